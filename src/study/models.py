@@ -1,0 +1,234 @@
+"""The paper's circuit models (SPEC S1), many agents stacked along a leading dimension.
+
+A :class:`Model` is stateless: it holds the config and turns a parameter dict
+(every tensor with a leading agent dimension A) and inputs (A, batch, d) into
+Q-values (A, batch, actions). Keeping the parameters outside the model makes
+target networks, masked optimiser steps and parameter-shift checks plain
+tensor operations.
+
+Parameter names and groups (S2's learning rates are per group):
+
+====================  =============================  ===================
+family                ``variational``                ``input_scaling``
+====================  =============================  ===================
+skolik_baseline       theta (A, L, n, 2)             lam (A, n)
+skolik_reuploading    theta (A, L+1, n, 2)           lam (A, L, n)
+uqc_single/full       phi (A, L, n)                  w (A, L, n, d), b (A, L, n)
+uqc_partial           phi (A, L, n)                  w (A, L, n, d/n), b (A, L, n)
+====================  =============================  ===================
+
+and ``output_scaling``: w_out (A, actions) for every family.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, Sequence
+
+import torch
+
+from .config import ConfigError, field, from_dict, require
+from .simulator import CZRing, Layer, Observables, Rotation, evolve, parse_pauli
+
+Family = Literal["skolik_baseline", "skolik_reuploading", "uqc_single", "uqc_full", "uqc_partial"]
+FAMILIES: tuple[str, ...] = Family.__args__  # type: ignore[attr-defined]
+GROUPS = ("variational", "input_scaling", "output_scaling")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """One circuit model of SPEC S1; the same keys as the ``model:`` block of a params YAML."""
+
+    family: Family = field("skolik_reuploading", "circuit family (SPEC S1.1-S1.3)")
+    n_qubits: int = field(4, "number of qubits n (uqc_single requires 1)")
+    n_layers: int = field(5, "number of layers L")
+    input_dim: int = field(4, "size d of the (preprocessed) observation or feature vector")
+    observables: tuple[str, ...] = field(("Z0Z1", "Z2Z3"), "one Pauli string per action/output, e.g. Z0Z1")
+    entanglement: bool = field(True, "CZ ring between layers (SPEC S1); off gives product-state UQC")
+    input_scaling: bool = field(True, "train the input scaling (Skolik lambda, UQC w and b)")
+    output_scaling: bool = field(True, "train the output weights w_out (else fixed at 1)")
+    rescaling: Literal["skolik", "expectation"] = field("skolik", "f(e) = (e+1)/2 (skolik) or e (SPEC S1.4)")
+    init: Literal["paper", "uniform_2pi"] = field("paper", "paper: SPEC S1.5; uniform_2pi: phi, w, b ~ U[0, 2pi] (S6)")
+    precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
+
+    def __post_init__(self):
+        require(self.family in FAMILIES, "model.family", self.family, f"must be one of {', '.join(FAMILIES)}")
+        require(isinstance(self.n_qubits, int) and self.n_qubits >= 1, "model.n_qubits", self.n_qubits, "must be >= 1")
+        require(isinstance(self.n_layers, int) and self.n_layers >= 1, "model.n_layers", self.n_layers, "must be >= 1")
+        require(isinstance(self.input_dim, int) and self.input_dim >= 1, "model.input_dim", self.input_dim, "must be >= 1")
+        require(self.rescaling in ("skolik", "expectation"), "model.rescaling", self.rescaling, "must be 'skolik' or 'expectation'")
+        require(self.init in ("paper", "uniform_2pi"), "model.init", self.init, "must be 'paper' or 'uniform_2pi'")
+        require(len(self.observables) >= 1, "model.observables", self.observables, "list at least one Pauli string")
+        for obs in self.observables:
+            try:
+                parse_pauli(obs, self.n_qubits)
+            except ValueError as e:
+                raise ConfigError(f"model.observables={obs!r}: {e}") from None
+        if self.family == "uqc_single":
+            require(self.n_qubits == 1, "model.n_qubits", self.n_qubits, "uqc_single has exactly one qubit")
+        if self.family == "uqc_partial":
+            require(
+                self.input_dim % self.n_qubits == 0,
+                "model.input_dim",
+                self.input_dim,
+                f"partial encoding splits the input into n_qubits={self.n_qubits} equal chunks: d must be divisible by n",
+            )
+        if self.family.startswith("skolik"):
+            require(
+                self.input_dim == self.n_qubits,
+                "model.input_dim",
+                self.input_dim,
+                f"Skolik models encode one feature per qubit: d must equal n_qubits={self.n_qubits}",
+            )
+
+    @property
+    def n_actions(self) -> int:
+        return len(self.observables)
+
+
+class Model:
+    """A stack of independent agents of one circuit model (SPEC S1)."""
+
+    def __init__(self, config: ModelConfig):
+        self.config = config
+        self.n = config.n_qubits
+        self.L = config.n_layers
+        self.observables = Observables(config.observables, config.n_qubits)
+        self.cdtype = getattr(torch, config.precision)
+        self.dtype = torch.float32 if config.precision == "complex64" else torch.float64
+        self.skolik = config.family.startswith("skolik")
+
+    # ------------------------------------------------------------------ parameters
+
+    def shapes(self) -> dict[str, tuple[int, ...]]:
+        """Per-agent shape of every parameter tensor."""
+        c, n, L = self.config, self.n, self.L
+        if c.family == "skolik_baseline":
+            shapes = {"theta": (L, n, 2), "lam": (n,)}
+        elif c.family == "skolik_reuploading":
+            shapes = {"theta": (L + 1, n, 2), "lam": (L, n)}
+        else:
+            dq = c.input_dim // n if c.family == "uqc_partial" else c.input_dim
+            shapes = {"phi": (L, n), "w": (L, n, dq), "b": (L, n)}
+        shapes["w_out"] = (c.n_actions,)
+        return shapes
+
+    def groups(self) -> dict[str, tuple[str, ...]]:
+        """Parameter names of each optimiser group (SPEC S2)."""
+        if self.skolik:
+            return {"variational": ("theta",), "input_scaling": ("lam",), "output_scaling": ("w_out",)}
+        return {"variational": ("phi",), "input_scaling": ("w", "b"), "output_scaling": ("w_out",)}
+
+    def trainable_groups(self) -> tuple[str, ...]:
+        """The groups an optimiser updates; the others stay at their initial values."""
+        c = self.config
+        flags = {"variational": True, "input_scaling": c.input_scaling, "output_scaling": c.output_scaling}
+        return tuple(g for g in GROUPS if flags[g])
+
+    def init_params(self, seeds: Sequence[int], device: str | torch.device = "cpu") -> dict[str, torch.Tensor]:
+        """Initial parameters of len(seeds) agents, agent k drawn from its own generator seeds[k]."""
+        per_agent = [self._init_one(int(s)) for s in seeds]
+        return {k: torch.stack([p[k] for p in per_agent]).to(device) for k in per_agent[0]}
+
+    def _init_one(self, seed: int) -> dict[str, torch.Tensor]:
+        g = torch.Generator().manual_seed(seed)
+        shapes, dt = self.shapes(), self.dtype
+        uniform = lambda shape, hi: torch.rand(shape, generator=g, dtype=dt) * hi  # noqa: E731
+        p: dict[str, torch.Tensor] = {}
+        if self.skolik:
+            p["theta"] = uniform(shapes["theta"], math.pi)  # S1.5: theta ~ U[0, pi]
+            p["lam"] = torch.ones(shapes["lam"], dtype=dt)
+        elif self.config.init == "uniform_2pi":  # S1.5 / S6: barren-plateau initialisation
+            p["phi"] = uniform(shapes["phi"], 2 * math.pi)
+            p["w"] = uniform(shapes["w"], 2 * math.pi)
+            p["b"] = uniform(shapes["b"], 2 * math.pi)
+        else:
+            p["phi"] = uniform(shapes["phi"], math.pi)
+            p["w"] = torch.randn(shapes["w"], generator=g, dtype=dt) * 0.01  # N(0, 0.01) as std
+            p["b"] = torch.zeros(shapes["b"], dtype=dt)
+        p["w_out"] = torch.ones(shapes["w_out"], dtype=dt)
+        return p
+
+    def check_params(self, params: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Validate an explicitly given parameter dict (names and (A, ...) shapes); returns it."""
+        shapes = self.shapes()
+        missing = set(shapes) - set(params)
+        extra = set(params) - set(shapes)
+        if missing or extra:
+            raise ValueError(f"parameters: expected {sorted(shapes)}, missing {sorted(missing)}, unknown {sorted(extra)}")
+        A = None
+        for k, shape in shapes.items():
+            t = params[k]
+            if tuple(t.shape[1:]) != shape:
+                raise ValueError(f"parameter {k}: per-agent shape must be {shape}, got {tuple(t.shape[1:])}")
+            if A is not None and t.shape[0] != A:
+                raise ValueError(f"parameter {k}: has {t.shape[0]} agents, others have {A}")
+            A = t.shape[0]
+        return params
+
+    # ------------------------------------------------------------------ circuit
+
+    def circuit(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> list[Layer]:
+        """The gate layers for inputs x (A, B, d); per-agent angles broadcast as (A, 1, n)."""
+        c, L = self.config, self.L
+        if x.dim() != 3 or x.shape[-1] != c.input_dim:
+            raise ValueError(f"inputs must have shape (agents, batch, {c.input_dim}), got {tuple(x.shape)}")
+        x = x.to(self.dtype)
+        layers: list[Layer] = []
+        if c.family == "skolik_baseline":
+            lam = params["lam"][:, None, :]
+            layers.append(Rotation("x", torch.atan(lam * x)))  # S1.2: angle atan(lambda s)
+            for l in range(L):
+                layers += self._skolik_variational(params["theta"][:, None, l])
+                if c.entanglement:
+                    layers.append(CZRing())
+        elif c.family == "skolik_reuploading":
+            enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n)
+            for l in range(L):
+                layers += self._skolik_variational(params["theta"][:, None, l])
+                if c.entanglement:
+                    layers.append(CZRing())
+                layers.append(Rotation("x", enc[:, :, l]))
+            layers += self._skolik_variational(params["theta"][:, None, L])
+        else:
+            w, b = params["w"], params["b"]
+            if c.family == "uqc_partial":
+                xs = x.reshape(*x.shape[:-1], self.n, -1)  # qubit q sees chunk q (S1.3)
+                z = torch.einsum("alqj,abqj->ablq", w, xs)
+            else:
+                z = torch.einsum("alqj,abj->ablq", w, x)
+            z = z + b[:, None]
+            phi = params["phi"][:, None]  # (A, 1, L, n)
+            for l in range(L):
+                layers.append(Rotation("z", 2 * z[:, :, l]))
+                layers.append(Rotation("y", 2 * phi[:, :, l]))
+                if c.entanglement and l < L - 1:
+                    layers.append(CZRing())
+        return layers
+
+    @staticmethod
+    def _skolik_variational(theta_l: torch.Tensor) -> list[Layer]:
+        return [Rotation("y", theta_l[..., 0]), Rotation("z", theta_l[..., 1])]
+
+    # ------------------------------------------------------------------ outputs
+
+    def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+        """<O_a> for every agent, input and observable: (A, B, actions)."""
+        state = evolve(self.n, self.circuit(params, x), self.cdtype)
+        return self.observables.expectations(state)
+
+    def rescale(self, params: dict[str, torch.Tensor], e: torch.Tensor) -> torch.Tensor:
+        """Q = w_out * f(e), f of S1.4."""
+        f = (e + 1) / 2 if self.config.rescaling == "skolik" else e
+        return params["w_out"][:, None, :] * f
+
+    def __call__(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+        """Q-values (A, B, actions) of inputs x (A, B, d)."""
+        return self.rescale(params, self.expectations(params, x))
+
+
+def build_model(config: ModelConfig | dict) -> Model:
+    """Build a :class:`Model` from a ModelConfig or the ``model:`` dict of a params YAML."""
+    if isinstance(config, dict):
+        config = from_dict(ModelConfig, config, "model")
+    return Model(config)

@@ -1,0 +1,64 @@
+"""Adam with AMSGrad for a stack of agents, one learning rate per parameter group (SPEC S2).
+
+Equivalent, agent by agent, to ``torch.optim.Adam(amsgrad=True)`` with one
+param group per trainable group, but: every state tensor carries the leading
+agent dimension, each agent has its own step count, and a boolean mask says
+which agents step. A masked-out agent changes neither its parameters nor any
+optimiser state (an agent that has solved is frozen, SPEC S4). Groups that are
+not trainable get no state and never change.
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+import torch
+
+
+class StackedAMSGrad:
+    """Masked, per-agent AMSGrad over a dict of (A, ...) parameter tensors."""
+
+    def __init__(
+        self,
+        params: Mapping[str, torch.Tensor],
+        lrs: Mapping[str, float],
+        betas: tuple[float, float] = (0.9, 0.999),
+        eps: float = 1e-8,
+    ):
+        """lrs maps each trainable parameter name to its learning rate; other names stay fixed."""
+        self.lrs = dict(lrs)
+        self.beta1, self.beta2 = betas
+        self.eps = eps
+        any_p = next(iter(params.values()))
+        self.steps = torch.zeros(any_p.shape[0], dtype=torch.float64, device=any_p.device)
+        self.state = {
+            k: {
+                "m": torch.zeros_like(params[k]),
+                "v": torch.zeros_like(params[k]),
+                "vmax": torch.zeros_like(params[k]),
+            }
+            for k in self.lrs
+        }
+
+    @torch.no_grad()
+    def step(self, params: dict[str, torch.Tensor], grads: Mapping[str, torch.Tensor], mask: torch.Tensor) -> None:
+        """Update params in place for the agents where mask (A,) is True."""
+        if not bool(mask.any()):
+            return
+        self.steps = torch.where(mask, self.steps + 1, self.steps)
+        t = self.steps.clamp(min=1)
+        bc1 = 1 - self.beta1**t
+        bc2_sqrt = torch.sqrt(1 - self.beta2**t)
+        for k, lr in self.lrs.items():
+            p, g, s = params[k], grads[k], self.state[k]
+            shape = (-1,) + (1,) * (p.dim() - 1)
+            sel = mask.view(shape)
+            m = torch.where(sel, s["m"] + (g - s["m"]) * (1 - self.beta1), s["m"])
+            v = torch.where(sel, s["v"] * self.beta2 + (1 - self.beta2) * g * g, s["v"])
+            vmax = torch.where(sel, torch.maximum(s["vmax"], v), s["vmax"])
+            step_size = (lr / bc1).to(p.dtype).view(shape)
+            denom = vmax.sqrt() / bc2_sqrt.to(p.dtype).view(shape) + self.eps
+            p.copy_(torch.where(sel, p - step_size * m / denom, p))
+            s["m"], s["v"], s["vmax"] = m, v, vmax
+
+    def state_dict(self) -> dict:
+        return {"steps": self.steps.clone(), "state": {k: {n: t.clone() for n, t in s.items()} for k, s in self.state.items()}}

@@ -1,0 +1,60 @@
+"""The kinds of run a sweep can hold, and the one interface every kind implements.
+
+A run kind is a typed config class plus a function ``execute(config, progress)``
+that returns its metrics as a flat ``dict[str, numpy.ndarray]`` (what the
+store writes). ``progress``, when given, is called as
+``progress(done, total, **postfix)`` so that executors can drive a tqdm bar.
+Kinds live in their own modules and are imported only when used.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+Metrics = dict[str, np.ndarray]
+
+
+class Progress(Protocol):
+    def __call__(self, done: int, total: int, **postfix: Any) -> None: ...
+
+
+@dataclass(frozen=True)
+class RunKind:
+    """Where a kind's config class and functions live (module path, attribute names)."""
+
+    module: str
+    config: str
+    execute: str = "execute"
+    work: str = "work"  # work(config) -> int: units of progress, for plans and ETAs
+
+    def load(self, attr: str) -> Any:
+        return getattr(importlib.import_module(self.module), getattr(self, attr))
+
+
+KINDS: dict[str, RunKind] = {
+    "dqn": RunKind("study.dqn", "DQNRunConfig"),
+    "barren_plateau": RunKind("study.barren_plateau", "BarrenPlateauConfig"),
+    "supervised": RunKind("study.supervised", "SupervisedConfig"),
+}
+
+
+def kind(name: str) -> RunKind:
+    """The registered kind ``name``; unknown names fail naming the choices."""
+    if name not in KINDS:
+        from .config import ConfigError
+
+        raise ConfigError(f"kind={name!r}: unknown run kind; known kinds: {', '.join(KINDS)}")
+    return KINDS[name]
+
+
+def config_class(name: str) -> type:
+    return kind(name).load("config")
+
+
+def execute(name: str, config: Any, progress: Progress | None = None) -> Metrics:
+    """Run one config of kind ``name`` and return its metrics."""
+    fn: Callable[..., Metrics] = kind(name).load("execute")
+    return fn(config, progress)

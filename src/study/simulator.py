@@ -1,0 +1,293 @@
+"""Batched state-vector simulator in torch (SPEC S1).
+
+A circuit is a list of layers acting on n qubits, qubit 0 the most significant
+bit. Every layer carries tensors with arbitrary leading batch dimensions (for
+example agents x samples) that broadcast against each other, so one call
+evolves many circuits at once. The simulator knows nothing of models or RL.
+
+Speed comes from fusion: consecutive rotation layers are multiplied into one
+2x2 matrix per qubit, a product layer is applied as Kronecker blocks of up to
+``BLOCK`` qubits, the CZ ring is a precomputed +-1 diagonal, and all Pauli
+observables are read from one final state.
+"""
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Sequence
+
+import torch
+
+# Largest number of qubits fused into one Kronecker block (a 2^BLOCK square matrix per circuit).
+BLOCK = 4
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """One rotation exp(-i angle P / 2) on every qubit, P in {X, Y, Z}; angles has shape (..., n)."""
+
+    axis: str
+    angles: torch.Tensor
+
+
+@dataclass(frozen=True)
+class CZRing:
+    """CZ(q, q+1) for q = 0..n-2, plus CZ(n-1, 0) when n > 2 (SPEC S1)."""
+
+
+Layer = Rotation | CZRing
+
+
+# --------------------------------------------------------------------------- gates
+
+
+def rotation_matrices(axis: str, angles: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    """2x2 matrices of exp(-i a P / 2) for every angle: shape angles.shape + (2, 2)."""
+    c = torch.cos(angles / 2).to(dtype)
+    s = torch.sin(angles / 2).to(dtype)
+    if axis == "x":
+        m = [c, -1j * s, -1j * s, c]
+    elif axis == "y":
+        m = [c, -s, s, c]
+    elif axis == "z":
+        zero = torch.zeros_like(c)
+        m = [c - 1j * s, zero, zero, c + 1j * s]
+    else:
+        raise ValueError(f"rotation axis must be 'x', 'y' or 'z', got {axis!r}")
+    return torch.stack(m, dim=-1).reshape(*angles.shape, 2, 2)
+
+
+@lru_cache(maxsize=None)
+def _cz_ring_signs(n: int) -> torch.Tensor:
+    """The CZ ring as a +-1 diagonal over the 2^n basis states (float64, cached)."""
+    idx = torch.arange(2**n)
+    bits = [(idx >> (n - 1 - q)) & 1 for q in range(n)]
+    pairs = [(q, q + 1) for q in range(n - 1)] + ([(n - 1, 0)] if n > 2 else [])
+    sign = torch.ones(2**n, dtype=torch.float64)
+    for a, b in pairs:
+        sign = sign * (1 - 2 * (bits[a] & bits[b]))
+    return sign
+
+
+def cz_ring_signs(n: int, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
+    """+-1 diagonal of the CZ ring on n qubits, in the state's dtype and device."""
+    return _cz_ring_signs(n).to(device=device, dtype=dtype)
+
+
+def _kron_vectors(vectors: torch.Tensor) -> torch.Tensor:
+    """Kronecker product over the qubit axis: (..., k, 2) -> (..., 2^k), qubit 0 most significant."""
+    out = vectors[..., 0, :]
+    for q in range(1, vectors.shape[-2]):
+        out = (out[..., :, None] * vectors[..., q, None, :]).flatten(-2)
+    return out
+
+
+def _kron_matrices(mats: torch.Tensor) -> torch.Tensor:
+    """Kronecker product over the qubit axis: (..., k, 2, 2) -> (..., 2^k, 2^k)."""
+    out = mats[..., 0, :, :]
+    for q in range(1, mats.shape[-3]):
+        m = mats[..., q, :, :]
+        d = out.shape[-1] * 2
+        out = (out[..., :, None, :, None] * m[..., None, :, None, :]).reshape(*out.shape[:-2], d, d)
+    return out
+
+
+def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
+    """Apply one single-qubit matrix per qubit, mats (..., n, 2, 2), to state (..., 2^n)."""
+    n = mats.shape[-3]
+    batch = torch.broadcast_shapes(state.shape[:-1], mats.shape[:-3])
+    for start in range(0, n, BLOCK):
+        k = min(BLOCK, n - start)
+        block = _kron_matrices(mats[..., start : start + k, :, :])  # (..., 2^k, 2^k)
+        left, right = 2**start, 2 ** (n - start - k)
+        psi = state.reshape(*state.shape[:-1], left, 2**k, right)
+        psi = torch.matmul(block[..., None, :, :], psi)  # broadcast over the left qubits
+        state = psi.reshape(*batch, 2**n)
+    return state
+
+
+# --------------------------------------------------------------------------- circuits
+
+
+def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZRing]:
+    """Multiply runs of consecutive rotations into one (..., n, 2, 2) matrix per qubit."""
+    fused: list[torch.Tensor | CZRing] = []
+    for layer in layers:
+        if isinstance(layer, CZRing):
+            fused.append(layer)
+            continue
+        m = rotation_matrices(layer.axis, layer.angles, dtype)
+        if fused and isinstance(fused[-1], torch.Tensor):
+            fused[-1] = torch.matmul(m, fused[-1])  # later gate acts after: M_new @ M_old
+        else:
+            fused.append(m)
+    return fused
+
+
+def evolve(
+    n: int,
+    layers: Sequence[Layer],
+    dtype: torch.dtype = torch.complex64,
+    device: torch.device | str | None = None,
+) -> torch.Tensor:
+    """Final state (..., 2^n) of the circuit applied to |0...0>."""
+    fused = fuse(layers, dtype)
+    if device is None:
+        device = next((f.device for f in fused if isinstance(f, torch.Tensor)), torch.device("cpu"))
+    state: torch.Tensor | None = None
+    for op in fused:
+        if isinstance(op, CZRing):
+            if state is None:  # CZ on |0...0> does nothing
+                continue
+            state = state * cz_ring_signs(n, state.real.dtype, device)
+        elif state is None:
+            # First product layer on |0...0>: the state is the Kronecker product of first columns.
+            state = _kron_vectors(op[..., :, 0])
+        else:
+            state = apply_product(state, op)
+    if state is None:
+        state = torch.zeros(2**n, dtype=dtype, device=device)
+        state[0] = 1
+    return state
+
+
+# --------------------------------------------------------------------------- observables
+
+_TERM = re.compile(r"([XYZ])(\d+)")
+
+
+@dataclass(frozen=True)
+class PauliString:
+    """A product of Pauli operators, e.g. ``Z0Z1`` or ``X0X1X2``, on distinct qubits."""
+
+    label: str
+    ops: tuple[tuple[str, int], ...]
+
+    @property
+    def qubits(self) -> tuple[int, ...]:
+        return tuple(q for _, q in self.ops)
+
+    @property
+    def diagonal(self) -> bool:
+        return all(p == "Z" for p, _ in self.ops)
+
+
+def parse_pauli(label: str, n: int | None = None) -> PauliString:
+    """Parse ``'Z0Z1'``-style labels; with n given, every qubit index must be < n."""
+    if not isinstance(label, str) or not label or _TERM.sub("", label) != "":
+        raise ValueError(f"observable {label!r} is not a Pauli string like 'Z0Z1' or 'X0X1X2'")
+    ops = tuple((p, int(q)) for p, q in _TERM.findall(label))
+    qubits = [q for _, q in ops]
+    if len(set(qubits)) != len(qubits):
+        raise ValueError(f"observable {label!r} names a qubit twice")
+    if n is not None and max(qubits) >= n:
+        raise ValueError(f"observable {label!r} acts on qubit {max(qubits)} but the circuit has n_qubits={n}")
+    return PauliString(label, ops)
+
+
+class Observables:
+    """A fixed list of Pauli strings on n qubits, measured together from one state."""
+
+    def __init__(self, labels: Sequence[str], n: int):
+        if len(labels) == 0:
+            raise ValueError("observables must list at least one Pauli string")
+        self.n = n
+        self.paulis = [parse_pauli(lab, n) for lab in labels]
+        idx = torch.arange(2**n)
+        bit = lambda q: (idx >> (n - 1 - q)) & 1  # noqa: E731
+        # Every Pauli string maps |b> to phase(b) |b xor mask>.
+        flips, phases = [], []
+        for p in self.paulis:
+            mask = 0
+            phase = torch.ones(2**n, dtype=torch.complex128)
+            for op, q in p.ops:
+                sign = 1 - 2 * bit(q)
+                if op in "XY":
+                    mask |= 1 << (n - 1 - q)
+                if op == "Z":
+                    phase = phase * sign
+                elif op == "Y":  # Y|0> = i|1>, Y|1> = -i|0>
+                    phase = phase * (1j * sign)
+            flips.append(idx ^ mask)
+            phases.append(phase)
+        self._flip = torch.stack(flips)  # (k, 2^n)
+        self._phase = torch.stack(phases)  # (k, 2^n)
+        self.all_diagonal = all(p.diagonal for p in self.paulis)
+        self._cache: dict = {}
+
+    @property
+    def labels(self) -> list[str]:
+        return [p.label for p in self.paulis]
+
+    def __len__(self) -> int:
+        return len(self.paulis)
+
+    def _tables(self, dtype: torch.dtype, device: torch.device):
+        key = (dtype, device)
+        if key not in self._cache:
+            real = torch.empty((), dtype=dtype).real.dtype
+            self._cache[key] = (
+                self._phase.real.T.to(device=device, dtype=real).contiguous(),  # (2^n, k) Z signs
+                self._flip.to(device),
+                self._phase.to(device=device, dtype=dtype),
+            )
+        return self._cache[key]
+
+    def expectations(self, state: torch.Tensor) -> torch.Tensor:
+        """<psi|P_k|psi> for every string k: (..., 2^n) -> (..., k), real."""
+        signs, flip, phase = self._tables(state.dtype, state.device)
+        if self.all_diagonal:
+            probs = state.real**2 + state.imag**2
+            return probs @ signs
+        # sum_b conj(psi[b ^ mask]) phase(b) psi[b], all strings at once.
+        flipped = state[..., flip]  # (..., k, 2^n)
+        return (flipped.conj() * phase * state[..., None, :]).sum(-1).real
+
+
+def expectations(
+    n: int,
+    layers: Sequence[Layer],
+    observables: Observables,
+    dtype: torch.dtype = torch.complex64,
+) -> torch.Tensor:
+    """Evolve |0...0> through the layers and return every observable: shape (..., k)."""
+    return observables.expectations(evolve(n, layers, dtype))
+
+
+# --------------------------------------------------------------------------- parameter shift
+
+
+def parameter_shift(
+    n: int,
+    layers: Sequence[Layer],
+    observables: Observables,
+    dtype: torch.dtype = torch.complex64,
+) -> list[torch.Tensor | None]:
+    """d<O_k>/d angle by the two-term shift rule, one tensor (..., n, k) per rotation layer.
+
+    Each rotation exp(-i a P/2) has eigenvalues +-1/2, so d f/d a = (f(a + pi/2) - f(a - pi/2)) / 2
+    exactly. Independent of autograd; CZ layers get None.
+    """
+    layers = [
+        Rotation(layer.axis, layer.angles.detach()) if isinstance(layer, Rotation) else layer
+        for layer in layers
+    ]
+    grads: list[torch.Tensor | None] = []
+    for i, layer in enumerate(layers):
+        if not isinstance(layer, Rotation):
+            grads.append(None)
+            continue
+        per_qubit = []
+        for q in range(n):
+            values = []
+            for shift in (math.pi / 2, -math.pi / 2):
+                angles = layer.angles.clone()
+                angles[..., q] = angles[..., q] + shift
+                shifted = list(layers)
+                shifted[i] = Rotation(layer.axis, angles)
+                values.append(expectations(n, shifted, observables, dtype))
+            per_qubit.append((values[0] - values[1]) / 2)
+        grads.append(torch.stack(per_qubit, dim=-2))
+    return grads
