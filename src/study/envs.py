@@ -1,0 +1,68 @@
+"""Gymnasium environments and the paper's observation preprocessing (SPEC S3).
+
+``CartPole-v0``: 200 steps, solved at a 100-episode mean >= 195.
+``Acrobot-v1``: 500 steps, solved at a 100-episode mean >= -100; its six
+observations (cos th1, sin th1, cos th2, sin th2, w1, w2) are reduced to four
+features, the same for every model family.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+from .config import ConfigError
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What the trainer needs to know of an environment."""
+
+    id: str
+    features: int  # size of the preprocessed observation
+    actions: int
+    max_steps: int
+    solve_threshold: float  # mean return over the last 100 episodes that counts as solved
+
+
+ENVS = {
+    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0),
+    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0),
+}
+
+
+def env_spec(env_id: str) -> EnvSpec:
+    """The EnvSpec of a supported environment; others fail naming the choices."""
+    if env_id not in ENVS:
+        raise ConfigError(f"env.id={env_id!r}: unsupported environment; choose one of {', '.join(ENVS)}")
+    return ENVS[env_id]
+
+
+def make_env(env_id: str) -> gym.Env:
+    """A real gymnasium environment, with its registered time limit."""
+    env_spec(env_id)
+    return gym.make(env_id)
+
+
+def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:
+    """Observations (..., raw) -> model features (..., 4), as the authors fed them (SPEC S3)."""
+    obs = np.asarray(obs, dtype=np.float64)
+    if env_id == "CartPole-v0":
+        # Skolik models see arctan(obs) (then their own atan(lambda s)); UQC sees obs unchanged.
+        return np.arctan(obs) if family.startswith("skolik") else obs
+    if env_id == "Acrobot-v1":
+        cos1, cos2, w1, w2 = obs[..., 0], obs[..., 2], obs[..., 4], obs[..., 5]
+        # The angles come back from their cosines; the velocities (|w1| <= 4pi, |w2| <= 9pi) map to [0, 2pi].
+        return np.stack(
+            [
+                np.arccos(np.clip(cos1, -1, 1)),
+                np.arccos(np.clip(cos2, -1, 1)),
+                (w1 + 4 * math.pi) / (8 * math.pi) * 2 * math.pi,
+                (w2 + 9 * math.pi) / (18 * math.pi) * 2 * math.pi,
+            ],
+            axis=-1,
+        )
+    env_spec(env_id)
+    raise AssertionError("unreachable")
