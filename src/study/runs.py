@@ -4,7 +4,9 @@ A run kind is a typed config class plus a function ``execute(config, progress)``
 that returns its metrics as a flat ``dict[str, numpy.ndarray]`` (what the
 store writes). ``progress``, when given, is called as
 ``progress(done, total, **postfix)`` so that executors can drive a tqdm bar.
-Kinds live in their own modules and are imported only when used.
+``work(config)`` describes the size of a run (for example agents and
+environment steps) and ``estimate_seconds(config)`` predicts its wall time on
+this machine from a short, cached calibration. Kinds live in their own modules and are imported only when used.
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ class RunKind:
     module: str
     config: str
     execute: str = "execute"
-    work: str = "work"  # work(config) -> int: units of progress, for plans and ETAs
+    work: str = "work"  # work(config) -> dict: runs, agents, steps... for `study plan`
+    estimate: str = "estimate_seconds"  # estimate_seconds(config) -> float, from a short calibration
 
     def load(self, attr: str) -> Any:
         return getattr(importlib.import_module(self.module), getattr(self, attr))
