@@ -1,0 +1,111 @@
+"""PennyLane ``default.qubit`` reference circuits, written gate by gate from SPEC S1.1-S1.4.
+
+Independent of study.models/study.simulator: only the parameter dict layout
+(leading agent dimension, names of src/study/models.py) and the config fields
+are shared. One agent and one input per call; with torch tensors that require
+grad, PennyLane's torch backprop gives the reference gradients.
+"""
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from typing import Any, Mapping
+
+import pennylane as qml
+import torch
+
+_PAULI = {"X": qml.PauliX, "Y": qml.PauliY, "Z": qml.PauliZ}
+
+
+def _cfg(config: Any, key: str):
+    return config[key] if isinstance(config, Mapping) else getattr(config, key)
+
+
+def pauli_observable(label: str):
+    """``'X0Y2'`` -> PauliX(0) @ PauliY(2) (SPEC S1.4)."""
+    terms = re.findall(r"([XYZ])(\d+)", label)
+    ops = [_PAULI[p](int(q)) for p, q in terms]
+    return ops[0] if len(ops) == 1 else qml.prod(*ops)
+
+
+def cz_ring(n: int) -> None:
+    """SPEC S1: CZ(q, q+1) for q = 0..n-2, plus CZ(n-1, 0) when n > 2."""
+    for q in range(n - 1):
+        qml.CZ(wires=[q, q + 1])
+    if n > 2:
+        qml.CZ(wires=[n - 1, 0])
+
+
+def gates(family: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
+    """Queue the gates of one circuit for one agent's parameters p (no agent dim) and input s (d,)."""
+    if family == "skolik_baseline":  # S1.1
+        for q in range(n):
+            qml.RX(torch.atan(p["lam"][q] * s[q]), wires=q)
+        for l in range(L):
+            for q in range(n):
+                qml.RY(p["theta"][l, q, 0], wires=q)
+                qml.RZ(p["theta"][l, q, 1], wires=q)
+            if entanglement:
+                cz_ring(n)
+    elif family == "skolik_reuploading":  # S1.2, variational layer first and last (authors' code)
+        for l in range(L):
+            for q in range(n):
+                qml.RY(p["theta"][l, q, 0], wires=q)
+                qml.RZ(p["theta"][l, q, 1], wires=q)
+            if entanglement:
+                cz_ring(n)
+            for q in range(n):
+                qml.RX(torch.atan(p["lam"][l, q] * s[q]), wires=q)
+        for q in range(n):
+            qml.RY(p["theta"][L, q, 0], wires=q)
+            qml.RZ(p["theta"][L, q, 1], wires=q)
+    elif family in ("uqc_single", "uqc_full", "uqc_partial"):  # S1.3
+        d = s.shape[0]
+        for l in range(L):
+            for q in range(n):
+                if family == "uqc_partial":
+                    chunk = d // n
+                    x = s[q * chunk : (q + 1) * chunk]
+                else:
+                    x = s
+                w = p["w"][l] if family == "uqc_single" and p["w"].dim() == 2 else p["w"][l, q]
+                qml.RZ(2 * (torch.dot(w, x) + p["b"][l, q]), wires=q)
+                qml.RY(2 * p["phi"][l, q], wires=q)
+            if entanglement and l < L - 1:
+                cz_ring(n)
+    else:
+        raise ValueError(f"unknown family {family!r}")
+
+
+@lru_cache(maxsize=None)
+def _qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[str, ...]):
+    dev = qml.device("default.qubit", wires=n)
+
+    @qml.qnode(dev, interface="torch", diff_method="backprop")
+    def circuit(p, s):
+        gates(family, n, L, entanglement, p, s)
+        return [qml.expval(pauli_observable(o)) for o in observables]
+
+    return circuit
+
+
+def expectations(config: Any, params: Mapping[str, torch.Tensor], k: int, s: torch.Tensor) -> torch.Tensor:
+    """<O_a> (actions,) of agent k of the stacked params on one input s (d,)."""
+    qnode = _qnode(
+        _cfg(config, "family"),
+        _cfg(config, "n_qubits"),
+        _cfg(config, "n_layers"),
+        bool(_cfg(config, "entanglement")),
+        tuple(_cfg(config, "observables")),
+    )
+    p = {name: t[k] for name, t in params.items()}
+    dtype = p["w_out"].dtype
+    out = qnode(p, s.to(dtype))
+    return torch.stack([torch.as_tensor(o).to(dtype) for o in out])
+
+
+def q_values(config: Any, params: Mapping[str, torch.Tensor], k: int, s: torch.Tensor) -> torch.Tensor:
+    """Q(s, a) = w_out[a] f(<O_a>) (SPEC S1.4) for agent k on one input s (d,)."""
+    e = expectations(config, params, k, s)
+    f = (e + 1) / 2 if _cfg(config, "rescaling") == "skolik" else e
+    return params["w_out"][k] * f
