@@ -33,3 +33,319 @@ def verdict_table(verdicts: list[Verdict]):
     import pandas as pd
 
     return pd.DataFrame([v.row() for v in verdicts], columns=["claim", "numbers", "verdict"])
+
+
+# --------------------------------------------------------------------------- RL helpers
+
+MIN_EPISODES = 20  # fewer episodes per agent than this: returns say nothing
+MIN_TRAIN_STEPS = 300  # fewer training steps before the first solve: no gradient trend to read
+
+
+def _env(r) -> str:
+    return r.config.env
+
+
+def _m(r):
+    return r.config.model
+
+
+def _enough_returns(results) -> bool:
+    return bool(results) and all(r.metrics["returns"].shape[1] >= MIN_EPISODES for r in results)
+
+
+def mean_return(r) -> float:
+    """Mean over agents and over all episodes: the area under the learning curve."""
+    import numpy as np
+
+    return float(np.nanmean(r.metrics["returns"]))
+
+
+def final_return(r, last: int = 100) -> float:
+    """Mean over agents of the mean return over their last ``last`` episodes."""
+    from .metrics import final_return as f
+
+    return f(r.metrics["returns"], last)
+
+
+_RANDOM: dict = {}
+
+
+def random_policy_return(env_id: str, episodes: int = 50, seed: int = 0) -> float:
+    """Mean return of a uniformly random policy on the real environment (cached)."""
+    key = (env_id, episodes, seed)
+    if key not in _RANDOM:
+        import numpy as np
+
+        from .envs import env_spec, make_env
+
+        env, rng, total = make_env(env_id), np.random.default_rng(seed), 0.0
+        env.reset(seed=seed)
+        for _ in range(episodes):
+            done = False
+            while not done:
+                _, r, term, trunc, _ = env.step(int(rng.integers(env_spec(env_id).actions)))
+                total += r
+                done = term or trunc
+            env.reset()
+        _RANDOM[key] = total / episodes
+    return _RANDOM[key]
+
+
+def _label(r) -> str:
+    m = _m(r)
+    bits = [m.family, f"n={m.n_qubits}"]
+    if m.family.startswith("skolik"):
+        bits += [f"in={'on' if m.input_scaling else 'off'}", f"out={'on' if m.output_scaling else 'off'}"]
+    else:
+        bits += [f"ent={'on' if m.entanglement else 'off'}"]
+    return f"{_env(r)} " + " ".join(bits)
+
+
+def _pairs(results, axis: str, key):
+    """Pairs (with axis True, with axis False) of runs equal in everything that key(r) returns."""
+    on, off = {}, {}
+    for r in results:
+        (on if getattr(_m(r), axis) else off)[key(r)] = r
+    return [(on[k], off[k]) for k in on if k in off]
+
+
+# --------------------------------------------------------------------------- claims 1-3, 5 (Fig. 4, 5)
+
+
+def claim_no_output_scaling(results, random_returns: dict | None = None) -> Verdict:
+    """S9.1: without trainable output scaling the returns are no better than a random policy."""
+    from .envs import env_spec
+
+    claim = "No output scaling -> returns no better than a random policy"
+    runs = [r for r in results if not _m(r).output_scaling]
+    if not _enough_returns(runs):
+        return Verdict(claim, UNKNOWN, "no runs without output scaling, or too few episodes")
+    rows, ok = [], True
+    for r in runs:
+        base = (random_returns or {}).get(_env(r))
+        if base is None:
+            base = random_policy_return(_env(r))
+        # "No better": within 10% of the gap between random play and the solve threshold.
+        margin = 0.1 * abs(env_spec(_env(r)).solve_threshold - base)
+        value = final_return(r)
+        ok &= value <= base + margin
+        rows.append(f"{_label(r)}: {value:.1f} (random {base:.1f})")
+    return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
+
+
+def _better_in(pairs, fraction: float, claim: str, what: str) -> Verdict:
+    if not pairs or not _enough_returns([r for p in pairs for r in p]):
+        return Verdict(claim, UNKNOWN, f"no comparable pairs {what}, or too few episodes")
+    wins = [mean_return(a) > mean_return(b) for a, b in pairs]
+    rows = [f"{_label(a)}: {mean_return(a):.1f} vs {mean_return(b):.1f}" for a, b in pairs]
+    ok = sum(wins) >= fraction * len(wins) if fraction < 1 else all(wins)
+    evidence = f"{sum(wins)}/{len(wins)} pairs higher (mean return over all episodes): " + "; ".join(rows)
+    return Verdict(claim, HOLDS if ok else FAILS, evidence, {"wins": sum(wins), "pairs": len(wins)})
+
+
+def claim_input_scaling(results) -> Verdict:
+    """S9.2: trainable input scaling gives higher returns, other settings equal (output scaling on)."""
+    runs = [r for r in results if _m(r).output_scaling]
+    pairs = _pairs(runs, "input_scaling", lambda r: (_env(r), _m(r).family))
+    return _better_in(pairs, 1.0, "Input scaling -> higher returns than without", "with output scaling on")
+
+
+def claim_reuploading(results) -> Verdict:
+    """S9.3: data re-uploading gives higher returns in most settings."""
+    key = lambda r: (_env(r), _m(r).input_scaling, _m(r).output_scaling)  # noqa: E731
+    base = {key(r): r for r in results if _m(r).family == "skolik_baseline"}
+    pairs = [(r, base[key(r)]) for r in results if _m(r).family == "skolik_reuploading" and key(r) in base]
+    return _better_in(pairs, 0.5 + 1e-9, "Data re-uploading -> higher returns in most settings", "baseline vs re-uploading")
+
+
+def _grad_curves(r):
+    from .metrics import gradient_stats
+
+    return gradient_stats(r.metrics["grad_norm_total"], r.metrics["solved_episode"])
+
+
+def claim_gradient_trend(results) -> Verdict:
+    """S9.4: CartPole gradient norm and variance rise, peak, then fall; Acrobot they keep rising."""
+    claim = "CartPole: gradient norm/variance rise, peak, then fall; Acrobot: they keep rising"
+    runs = [r for r in results if _m(r).output_scaling]
+    rows, votes = [], []
+    for r in runs:
+        mean, var = _grad_curves(r)
+        if len(mean) < MIN_TRAIN_STEPS:
+            continue
+        for name, curve in (("norm", mean), ("var", var)):
+            peak = int(curve.argmax())
+            hi, start, end = curve[peak], curve[: max(1, len(curve) // 20)].mean(), curve[-1]
+            if _env(r) == "CartPole-v0":
+                ok = start < 0.8 * hi and end < 0.8 * hi and 0 < peak < len(curve) - 1
+            else:
+                ok = end >= 0.8 * hi and end > start
+            votes.append(ok)
+            rows.append(f"{_label(r)} {name}: start {start:.3g}, peak {hi:.3g} at step {peak}, end {end:.3g}")
+    if not votes:
+        return Verdict(claim, UNKNOWN, f"fewer than {MIN_TRAIN_STEPS} training steps before the first solve")
+    ok = sum(votes) > len(votes) / 2
+    return Verdict(claim, HOLDS if ok else FAILS, f"{sum(votes)}/{len(votes)} curves follow the pattern: " + "; ".join(rows))
+
+
+def claim_reuploading_variance(results) -> Verdict:
+    """S9.5: re-uploading models reach the largest gradient variance (per environment)."""
+    import numpy as np
+
+    claim = "Re-uploading models have the largest gradient variance"
+    rows, ok, seen = [], True, False
+    for env in sorted({_env(r) for r in results}):
+        peaks = []  # (peak variance, run)
+        for r in results:
+            if _env(r) != env:
+                continue
+            _, var = _grad_curves(r)
+            if len(var) >= MIN_TRAIN_STEPS:
+                peaks.append((float(np.nanmax(var)), r))
+        if len({_m(r).family for _, r in peaks}) < 2:
+            continue
+        seen = True
+        value, best = max(peaks, key=lambda p: p[0])
+        ok &= _m(best).family == "skolik_reuploading"
+        rows.append(f"{env}: largest peak variance {value:.3g} from {_label(best)}")
+    if not seen:
+        return Verdict(claim, UNKNOWN, "need both families with enough training steps")
+    return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
+
+
+# --------------------------------------------------------------------------- claim 6 (Fig. 6, 7)
+
+
+def _spearman(x, y) -> float:
+    import numpy as np
+
+    rx, ry = np.argsort(np.argsort(x)), np.argsort(np.argsort(y))
+    if np.std(rx) == 0 or np.std(ry) == 0:
+        return 0.0
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def claims_target_period(results) -> list[Verdict]:
+    """S9.6: larger C converges more slowly; C=1 as good as moderate C; the loss is calmer as C grows."""
+    import numpy as np
+
+    from .metrics import rolling_mean
+
+    texts = (
+        "Larger C -> slower convergence",
+        "C = 1 as good as or better than moderate C",
+        "Loss more stable (lower peaks) as C grows",
+    )
+    verdicts = []
+    for text, test in zip(texts, ("speed", "small", "loss")):
+        rows, votes = [], []
+        for env in sorted({_env(r) for r in results}):
+            runs = sorted((r for r in results if _env(r) == env), key=lambda r: r.config.dqn.target_every)
+            if len(runs) < 3 or not _enough_returns(runs):
+                continue
+            cs = [r.config.dqn.target_every for r in runs]
+            auc = [mean_return(r) for r in runs]
+            if test == "speed":
+                rho = _spearman(cs, auc)
+                votes.append(rho < 0)
+                rows.append(f"{env}: Spearman(C, mean return) = {rho:.2f}; " + ", ".join(f"C={c}: {a:.1f}" for c, a in zip(cs, auc)))
+            elif test == "small":
+                # Noise allowance: one standard error of the C=1 mean over agents.
+                per_agent = np.nanmean(runs[0].metrics["returns"], axis=1)
+                se = float(np.std(per_agent) / np.sqrt(len(per_agent)))
+                votes.append(auc[0] + se >= auc[1])
+                rows.append(f"{env}: C={cs[0]}: {auc[0]:.1f} +- {se:.1f} vs C={cs[1]}: {auc[1]:.1f}")
+            else:
+                peaks = [float(np.nanmax(rolling_mean(np.nanmean(r.metrics["loss"], axis=0), 100))) for r in runs]
+                rho = _spearman(cs, peaks)
+                votes.append(rho < 0)
+                rows.append(f"{env}: Spearman(C, loss peak) = {rho:.2f}; " + ", ".join(f"C={c}: {p:.3g}" for c, p in zip(cs, peaks)))
+        if not votes:
+            verdicts.append(Verdict(text, UNKNOWN, "need at least 3 values of C with enough episodes"))
+        else:
+            verdicts.append(Verdict(text, HOLDS if all(votes) else FAILS, "; ".join(rows)))
+    return verdicts
+
+
+# --------------------------------------------------------------------------- claim 7 (Fig. 8)
+
+
+def claims_entanglement(results, random_returns: dict | None = None) -> list[Verdict]:
+    """S9.7: partial encoding needs entanglement; full learns without; 1 qubit solves CartPole, not Acrobot."""
+    from .envs import env_spec
+    from .metrics import solved_fraction
+
+    out = []
+    uqc = [r for r in results if _m(r).family in ("uqc_full", "uqc_partial")]
+    key = lambda r: (_env(r), _m(r).family, _m(r).n_qubits)  # noqa: E731
+    partial = [p for p in _pairs(uqc, "entanglement", key) if _m(p[0]).family == "uqc_partial"]
+    out.append(_better_in(partial, 1.0, "Partial encoding needs entanglement", "partial encoding, CZ on vs off"))
+
+    claim = "Full encoding learns without entanglement"
+    full_off = [r for r in uqc if _m(r).family == "uqc_full" and not _m(r).entanglement]
+    if not _enough_returns(full_off):
+        out.append(Verdict(claim, UNKNOWN, "no full-encoding runs without entanglement, or too few episodes"))
+    else:
+        rows, ok = [], True
+        for r in full_off:
+            base = (random_returns or {}).get(_env(r))
+            base = random_policy_return(_env(r)) if base is None else base
+            # "Learns": closes at least half of the gap between random play and the solve threshold.
+            goal = base + 0.5 * (env_spec(_env(r)).solve_threshold - base)
+            ok &= final_return(r) >= goal
+            rows.append(f"{_label(r)}: final {final_return(r):.1f} (random {base:.1f}, half-way {goal:.1f})")
+        out.append(Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows)))
+
+    single = [r for r in results if _m(r).family == "uqc_single"]
+    cart = [r for r in single if _env(r) == "CartPole-v0"]
+    claim = "A single-qubit UQC solves CartPole-v0"
+    if not cart or cart[0].metrics["returns"].shape[1] < 100:
+        out.append(Verdict(claim, UNKNOWN, "needs a CartPole single-qubit run of at least 100 episodes"))
+    else:
+        frac = solved_fraction(cart[0].metrics["solved_episode"])
+        out.append(Verdict(claim, HOLDS if frac >= 0.5 else FAILS, f"{frac:.0%} of agents solved", {"solved": frac}))
+
+    claim = "Acrobot-v1 needs more than one qubit"
+    acro1 = [r for r in single if _env(r) == "Acrobot-v1"]
+    multi = [r for r in uqc if _env(r) == "Acrobot-v1"]
+    if not acro1 or not multi or not _enough_returns(acro1 + multi):
+        out.append(Verdict(claim, UNKNOWN, "needs single- and multi-qubit Acrobot runs with enough episodes"))
+    else:
+        one = final_return(acro1[0])
+        best = max(multi, key=final_return)
+        ok = final_return(best) > one and solved_fraction(acro1[0].metrics["solved_episode"]) < 0.5
+        out.append(
+            Verdict(claim, HOLDS if ok else FAILS, f"1 qubit: final {one:.1f}; best multi-qubit {_label(best)}: {final_return(best):.1f}")
+        )
+    return out
+
+
+# --------------------------------------------------------------------------- claim 9 (Fig. 10)
+
+
+def claim_qubit_scaling(results, max_ratio: float = 10.0) -> Verdict:
+    """S9.9: gradient norm and variance stay of the same order (ratio < max_ratio) as n grows."""
+    import numpy as np
+
+    claim = "Qubit scaling: gradient norm and variance stay of the same order as n grows"
+    rows, ok, seen = [], True, False
+    for env in sorted({_env(r) for r in results}):
+        level = {}
+        for r in results:
+            if _env(r) != env:
+                continue
+            mean, var = _grad_curves(r)
+            if len(mean) >= MIN_TRAIN_STEPS:
+                level[_m(r).n_qubits] = (float(np.nanmedian(mean)), float(np.nanmedian(var)))
+        if len(level) < 3:
+            continue
+        seen = True
+        ns = sorted(level)
+        for i, name in enumerate(("norm", "variance")):
+            vals = np.array([level[n][i] for n in ns])
+            ratio = float(vals.max() / max(vals.min(), 1e-300))
+            ok &= ratio < max_ratio
+            rows.append(f"{env} {name}: max/min over n={ns} is {ratio:.2f}")
+    if not seen:
+        return Verdict(claim, UNKNOWN, f"need at least 3 qubit counts with {MIN_TRAIN_STEPS}+ training steps")
+    return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
