@@ -91,7 +91,7 @@ def random_policy_return(env_id: str, episodes: int = 50, seed: int = 0) -> floa
     return _RANDOM[key]
 
 
-def _label(r) -> str:
+def describe(r) -> str:
     m = _m(r)
     bits = [m.family, f"n={m.n_qubits}"]
     if m.family.startswith("skolik"):
@@ -129,7 +129,7 @@ def claim_no_output_scaling(results, random_returns: dict | None = None) -> Verd
         margin = 0.1 * abs(env_spec(_env(r)).solve_threshold - base)
         value = final_return(r)
         ok &= value <= base + margin
-        rows.append(f"{_label(r)}: {value:.1f} (random {base:.1f})")
+        rows.append(f"{describe(r)}: {value:.1f} (random {base:.1f})")
     return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
 
 
@@ -137,7 +137,7 @@ def _better_in(pairs, fraction: float, claim: str, what: str) -> Verdict:
     if not pairs or not _enough_returns([r for p in pairs for r in p]):
         return Verdict(claim, UNKNOWN, f"no comparable pairs {what}, or too few episodes")
     wins = [mean_return(a) > mean_return(b) for a, b in pairs]
-    rows = [f"{_label(a)}: {mean_return(a):.1f} vs {mean_return(b):.1f}" for a, b in pairs]
+    rows = [f"{describe(a)}: {mean_return(a):.1f} vs {mean_return(b):.1f}" for a, b in pairs]
     ok = sum(wins) >= fraction * len(wins) if fraction < 1 else all(wins)
     evidence = f"{sum(wins)}/{len(wins)} pairs higher (mean return over all episodes): " + "; ".join(rows)
     return Verdict(claim, HOLDS if ok else FAILS, evidence, {"wins": sum(wins), "pairs": len(wins)})
@@ -181,7 +181,7 @@ def claim_gradient_trend(results) -> Verdict:
             else:
                 ok = end >= 0.8 * hi and end > start
             votes.append(ok)
-            rows.append(f"{_label(r)} {name}: start {start:.3g}, peak {hi:.3g} at step {peak}, end {end:.3g}")
+            rows.append(f"{describe(r)} {name}: start {start:.3g}, peak {hi:.3g} at step {peak}, end {end:.3g}")
     if not votes:
         return Verdict(claim, UNKNOWN, f"fewer than {MIN_TRAIN_STEPS} training steps before the first solve")
     ok = sum(votes) > len(votes) / 2
@@ -207,7 +207,7 @@ def claim_reuploading_variance(results) -> Verdict:
         seen = True
         value, best = max(peaks, key=lambda p: p[0])
         ok &= _m(best).family == "skolik_reuploading"
-        rows.append(f"{env}: largest peak variance {value:.3g} from {_label(best)}")
+        rows.append(f"{env}: largest peak variance {value:.3g} from {describe(best)}")
     if not seen:
         return Verdict(claim, UNKNOWN, "need both families with enough training steps")
     return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
@@ -293,7 +293,7 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
             # "Learns": closes at least half of the gap between random play and the solve threshold.
             goal = base + 0.5 * (env_spec(_env(r)).solve_threshold - base)
             ok &= final_return(r) >= goal
-            rows.append(f"{_label(r)}: final {final_return(r):.1f} (random {base:.1f}, half-way {goal:.1f})")
+            rows.append(f"{describe(r)}: final {final_return(r):.1f} (random {base:.1f}, half-way {goal:.1f})")
         out.append(Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows)))
 
     single = [r for r in results if _m(r).family == "uqc_single"]
@@ -315,7 +315,7 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
         best = max(multi, key=final_return)
         ok = final_return(best) > one and solved_fraction(acro1[0].metrics["solved_episode"]) < 0.5
         out.append(
-            Verdict(claim, HOLDS if ok else FAILS, f"1 qubit: final {one:.1f}; best multi-qubit {_label(best)}: {final_return(best):.1f}")
+            Verdict(claim, HOLDS if ok else FAILS, f"1 qubit: final {one:.1f}; best multi-qubit {describe(best)}: {final_return(best):.1f}")
         )
     return out
 

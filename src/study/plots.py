@@ -1,0 +1,103 @@
+"""The paper's RL panels, drawn from stored results (no training here).
+
+Every function takes results (objects with ``.config`` and ``.metrics``, as the
+store returns them) and returns a matplotlib Figure with one column per
+environment; :func:`save` writes it as PNG and PDF.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable, Iterable
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .metrics import gradient_stats, return_stats, rolling_mean
+
+
+def describe(result) -> str:
+    """A short legend label for a DQN run: what distinguishes it within its figure."""
+    tags = getattr(result, "tags", None)
+    if tags:
+        return ", ".join(f"{k.split('.')[-1]}={v}" for k, v in tags.items())
+    m = result.config.model
+    return f"{m.family} n={m.n_qubits}"
+
+
+def by_env(results: Iterable) -> dict[str, list]:
+    """Results grouped by environment id, in first-seen order."""
+    out: dict[str, list] = {}
+    for r in results:
+        out.setdefault(r.config.env, []).append(r)
+    return out
+
+
+def _columns(groups: dict, rows: int = 1, height: float = 3.6):
+    fig, axes = plt.subplots(rows, len(groups), figsize=(6.2 * len(groups), height * rows), squeeze=False)
+    return fig, axes
+
+
+def plot_returns(results, label: Callable = describe, window: int = 1) -> plt.Figure:
+    """Mean return +- std over agents per episode (paper Fig. 4, 6, 8, 10 top)."""
+    groups = by_env(results)
+    fig, axes = _columns(groups)
+    for ax, (env, runs) in zip(axes[0], groups.items()):
+        for r in runs:
+            mean, std = return_stats(r.metrics["returns"])
+            mean, std = rolling_mean(mean, window), rolling_mean(std, window)
+            x = np.arange(1, len(mean) + 1)
+            (line,) = ax.plot(x, mean, lw=1.2, label=label(r))
+            ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.15, lw=0)
+        ax.set(title=env, xlabel="episode", ylabel="return")
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def plot_gradients(results, label: Callable = describe, window: int = 100) -> plt.Figure:
+    """Rolling mean over agents of the gradient norm (top) and its variance over agents (bottom),
+    per training step, before the first agent solved (SPEC S5; paper Fig. 5, 6, 10 bottom)."""
+    groups = by_env(results)
+    fig, axes = _columns(groups, rows=2, height=3.2)
+    for j, (env, runs) in enumerate(groups.items()):
+        for r in runs:
+            mean, var = gradient_stats(r.metrics["grad_norm_total"], r.metrics["solved_episode"], window)
+            axes[0, j].plot(mean, lw=1.1, label=label(r))
+            axes[1, j].plot(var, lw=1.1, label=label(r))
+        axes[0, j].set(title=env, ylabel="mean gradient norm")
+        axes[1, j].set(xlabel="training step", ylabel="variance of the norm")
+        for ax in axes[:, j]:
+            if any(line.get_ydata().size and np.nanmin(line.get_ydata()) > 0 for line in ax.get_lines()):
+                ax.set_yscale("log")
+        axes[0, j].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def plot_loss(results, label: Callable = describe, window: int = 100) -> plt.Figure:
+    """Mean loss over agents per training step, rolling mean (paper Fig. 7)."""
+    groups = by_env(results)
+    fig, axes = _columns(groups)
+    for ax, (env, runs) in zip(axes[0], groups.items()):
+        for r in runs:
+            loss = r.metrics["loss"]
+            if loss.size:
+                ax.plot(rolling_mean(np.nanmean(loss, axis=0), window), lw=1.1, label=label(r))
+        ax.set(title=env, xlabel="training step", ylabel="loss (MSE)")
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    return fig
+
+
+def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
+    """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext in ("png", "pdf"):
+        final = folder / f"{name}.{ext}"
+        tmp = folder / f".{name}.tmp.{ext}"
+        fig.savefig(tmp, dpi=130, bbox_inches="tight")
+        tmp.replace(final)
+        paths.append(final)
+    return paths
