@@ -8,6 +8,7 @@ features, the same for every model family.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -43,7 +44,9 @@ def env_spec(env_id: str) -> EnvSpec:
 def make_env(env_id: str) -> gym.Env:
     """A real gymnasium environment, with its registered time limit."""
     env_spec(env_id)
-    return gym.make(env_id)
+    with warnings.catch_warnings():  # CartPole-v0 is old but it is the paper's environment
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return gym.make(env_id)
 
 
 def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:

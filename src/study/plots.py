@@ -18,10 +18,21 @@ from .metrics import gradient_stats, return_stats, rolling_mean
 def describe(result) -> str:
     """A short legend label for a DQN run: what distinguishes it within its figure."""
     tags = getattr(result, "tags", None)
-    if tags:
-        return ", ".join(f"{k.split('.')[-1]}={v}" for k, v in tags.items())
-    m = result.config.model
-    return f"{m.family} n={m.n_qubits}"
+    if not tags:
+        m = result.config.model
+        return f"{m.family} n={m.n_qubits}"
+    parts = []
+    for key, value in tags.items():
+        short = key.split(".")[-1]
+        if isinstance(value, bool):
+            parts.append(f"{short.replace('_', ' ')} {'on' if value else 'off'}")
+        elif short in ("family",):
+            parts.append(str(value))
+        elif short == "qubits":
+            parts.append(f"n={value}")
+        else:
+            parts.append(f"{short}={value}")
+    return ", ".join(parts)
 
 
 def by_env(results: Iterable) -> dict[str, list]:
@@ -46,7 +57,7 @@ def plot_returns(results, label: Callable = describe, window: int = 1) -> plt.Fi
             mean, std = return_stats(r.metrics["returns"])
             mean, std = rolling_mean(mean, window), rolling_mean(std, window)
             x = np.arange(1, len(mean) + 1)
-            (line,) = ax.plot(x, mean, lw=1.2, label=label(r))
+            (line,) = ax.plot(x, mean, lw=1.2, marker="o" if len(x) == 1 else None, label=label(r))
             ax.fill_between(x, mean - std, mean + std, color=line.get_color(), alpha=0.15, lw=0)
         ax.set(title=env, xlabel="episode", ylabel="return")
         ax.legend(fontsize=7, loc="best")
