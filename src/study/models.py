@@ -28,7 +28,7 @@ from typing import Literal, Sequence
 import torch
 
 from .config import ConfigError, field, from_dict, require
-from .simulator import CZRing, Layer, Observables, Rotation, evolve, parse_pauli
+from .simulator import CZRing, Layer, Observables, Product, Rotation, evolve, parse_pauli
 
 Family = Literal["skolik_baseline", "skolik_reuploading", "uqc_single", "uqc_full", "uqc_partial"]
 FAMILIES: tuple[str, ...] = Family.__args__  # type: ignore[attr-defined]
@@ -210,11 +210,53 @@ class Model:
     def _skolik_variational(theta_l: torch.Tensor) -> list[Layer]:
         return [Rotation("y", theta_l[..., 0]), Rotation("z", theta_l[..., 1])]
 
+    def fused_circuit(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> list[Layer]:
+        """The same circuit as :meth:`circuit`, each run of rotations already fused into one 2x2 per qubit.
+
+        The 2x2s of all layers come from closed forms in a handful of bulk tensor ops (fewer
+        small ops and autograd nodes than one rotation at a time); the gates are those of S1.1-S1.3.
+        """
+        c, L = self.config, self.L
+        if x.dim() != 3 or x.shape[-1] != c.input_dim:
+            raise ValueError(f"inputs must have shape (agents, batch, {c.input_dim}), got {tuple(x.shape)}")
+        x = x.to(self.dtype)
+        if self.skolik:
+            theta = params["theta"][:, None]  # (A, 1, L', n, 2)
+            V = _rz_ry(theta[..., 1], theta[..., 0], self.cdtype)  # RZ(theta_1) RY(theta_0), (A, 1, L', n, 2, 2)
+            if c.family == "skolik_baseline":
+                enc = torch.atan(params["lam"][:, None, :] * x)  # (A, B, n)
+                first = torch.matmul(V[:, :, 0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
+                rest = [V[:, :, l] for l in range(1, L)]
+                ops: list[Layer] = [Product(first)]
+                for m in rest:
+                    ops += [CZRing(), Product(m)] if c.entanglement else [Product(m)]
+                return ops + [CZRing()] if c.entanglement else ops
+            enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n), S1.2
+            P = torch.matmul(V[:, :, 1:], _rx(enc, self.cdtype))  # RX(x_l) then RY, RZ of layer l+1
+            ops = [Product(V[:, :, 0])]
+            for l in range(L):
+                ops += [CZRing(), Product(P[:, :, l])] if c.entanglement else [Product(P[:, :, l])]
+            return ops
+        w, b = params["w"], params["b"]
+        if c.family == "uqc_partial":
+            xs = x.reshape(*x.shape[:-1], self.n, -1)  # qubit q sees chunk q (S1.3)
+            z = torch.einsum("alqj,abqj->ablq", w, xs)
+        else:
+            z = torch.einsum("alqj,abj->ablq", w, x)
+        z = z + b[:, None]
+        P = _ry_rz(params["phi"][:, None], z, self.cdtype)  # RZ(2 z) then RY(2 phi): (A, B, L, n, 2, 2)
+        ops = []
+        for l in range(L):
+            if l > 0 and c.entanglement:
+                ops.append(CZRing())
+            ops.append(Product(P[:, :, l]))
+        return ops
+
     # ------------------------------------------------------------------ outputs
 
     def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
         """<O_a> for every agent, input and observable: (A, B, actions)."""
-        state = evolve(self.n, self.circuit(params, x), self.cdtype)
+        state = evolve(self.n, self.fused_circuit(params, x), self.cdtype)
         return self.observables.expectations(state)
 
     def rescale(self, params: dict[str, torch.Tensor], e: torch.Tensor) -> torch.Tensor:
@@ -225,6 +267,33 @@ class Model:
     def __call__(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
         """Q-values (A, B, actions) of inputs x (A, B, d)."""
         return self.rescale(params, self.expectations(params, x))
+
+
+def _rz_ry(b: torch.Tensor, a: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
+    """RZ(b) RY(a) per element: [[e^-ib/2 c, -e^-ib/2 s], [e^ib/2 s, e^ib/2 c]], c, s of a/2."""
+    ca, sa = torch.cos(a / 2), torch.sin(a / 2)
+    cb, sb = torch.cos(b / 2), torch.sin(b / 2)
+    re = torch.stack([ca, -sa, sa, ca], -1) * cb[..., None]
+    im = torch.stack([-ca, sa, sa, ca], -1) * sb[..., None]
+    return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
+
+
+def _ry_rz(phi: torch.Tensor, z: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
+    """RY(2 phi) RZ(2 z) per element (UQC gate, S1.3), broadcasting phi against z."""
+    cb, sb = torch.cos(phi), torch.sin(phi)
+    ca, sa = torch.cos(z), torch.sin(z)
+    re = torch.stack([cb, -sb, sb, cb], -1) * ca[..., None]
+    im = torch.stack([-cb, -sb, -sb, cb], -1) * sa[..., None]
+    return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
+
+
+def _rx(a: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
+    """RX(a) = [[c, -i s], [-i s, c]] per element, c, s of a/2."""
+    c, s = torch.cos(a / 2), torch.sin(a / 2)
+    zero = torch.zeros_like(c)
+    re = torch.stack([c, zero, zero, c], -1)
+    im = torch.stack([zero, -s, -s, zero], -1)
+    return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
 
 
 def build_model(config: ModelConfig | dict) -> Model:

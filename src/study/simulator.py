@@ -20,8 +20,9 @@ from typing import Sequence
 
 import torch
 
-# Largest number of qubits fused into one Kronecker block (a 2^BLOCK square matrix per circuit).
-BLOCK = 4
+# Largest number of qubits fused into one Kronecker block (a 2^BLOCK square matrix per circuit);
+# a layer is split into ceil(n / BLOCK) near-equal blocks (measured fastest: 3, i.e. 4 qubits as 2+2).
+BLOCK = 3
 
 
 @dataclass(frozen=True)
@@ -33,11 +34,21 @@ class Rotation:
 
 
 @dataclass(frozen=True)
+class Product:
+    """Given single-qubit matrices applied as they are, one per qubit: mats (..., n, 2, 2).
+
+    Lets callers that know a closed form build a whole layer's fused 2x2s in a few bulk ops.
+    """
+
+    mats: torch.Tensor
+
+
+@dataclass(frozen=True)
 class CZRing:
     """CZ(q, q+1) for q = 0..n-2, plus CZ(n-1, 0) when n > 2 (SPEC S1)."""
 
 
-Layer = Rotation | CZRing
+Layer = Rotation | Product | CZRing
 
 
 # --------------------------------------------------------------------------- gates
@@ -94,16 +105,27 @@ def _kron_matrices(mats: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def _blocks(n: int) -> list[tuple[int, int]]:
+    """(start, size) of ceil(n / BLOCK) contiguous qubit blocks of near-equal size."""
+    count = -(-n // BLOCK)
+    sizes = [n // count + (i < n % count) for i in range(count)]
+    starts = [sum(sizes[:i]) for i in range(count)]
+    return list(zip(starts, sizes))
+
+
 def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     """Apply one single-qubit matrix per qubit, mats (..., n, 2, 2), to state (..., 2^n)."""
     n = mats.shape[-3]
     batch = torch.broadcast_shapes(state.shape[:-1], mats.shape[:-3])
-    for start in range(0, n, BLOCK):
-        k = min(BLOCK, n - start)
+    for start, k in _blocks(n):
         block = _kron_matrices(mats[..., start : start + k, :, :])  # (..., 2^k, 2^k)
         left, right = 2**start, 2 ** (n - start - k)
-        psi = state.reshape(*state.shape[:-1], left, 2**k, right)
-        psi = torch.matmul(block[..., None, :, :], psi)  # broadcast over the left qubits
+        if right == 1:  # last qubits: psi (left, 2^k) @ block^T
+            psi = torch.matmul(state.reshape(*state.shape[:-1], left, 2**k), block.transpose(-1, -2))
+        elif left == 1:  # first qubits: block @ psi (2^k, right)
+            psi = torch.matmul(block, state.reshape(*state.shape[:-1], 2**k, right))
+        else:  # middle qubits: broadcast the block over the left qubits
+            psi = torch.matmul(block[..., None, :, :], state.reshape(*state.shape[:-1], left, 2**k, right))
         state = psi.reshape(*batch, 2**n)
     return state
 
@@ -118,7 +140,7 @@ def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZR
         if isinstance(layer, CZRing):
             fused.append(layer)
             continue
-        m = rotation_matrices(layer.axis, layer.angles, dtype)
+        m = layer.mats.to(dtype) if isinstance(layer, Product) else rotation_matrices(layer.axis, layer.angles, dtype)
         if fused and isinstance(fused[-1], torch.Tensor):
             fused[-1] = torch.matmul(m, fused[-1])  # later gate acts after: M_new @ M_old
         else:
