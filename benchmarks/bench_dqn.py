@@ -1,0 +1,110 @@
+"""Whole DQN loop: agent-steps per second of study's trainer vs the same loop on PennyLane.
+
+One agent-step = epsilon-greedy action + environment step + store + the update when scheduled
+(SPEC S4). study trains A = 10 agents in lockstep (the Fig. 4 configurations); PennyLane runs
+the same loop for one agent with default.qubit (torch, backprop), which is what A independent
+PennyLane agents cost, per agent. Both loops start from scratch, so the episodes are the short
+early ones of training, where updates dominate.
+"""
+from __future__ import annotations
+
+import random
+import time
+from collections import deque
+
+import numpy as np
+import torch
+
+from benchmarks.bench_circuits import _pl_circuit
+from study.config import from_dict
+from study.dqn import DQNRunConfig, train
+from study.envs import env_spec, make_env, preprocess
+from study.models import build_model
+
+FIG4 = {
+    "CartPole-v0": {
+        "dqn": {"batch_size": 16, "update_every": 1, "target_every": 1, "buffer_size": 10000},
+        "model": {"family": "skolik_reuploading", "observables": ["Z0Z1", "Z2Z3"], "rescaling": "skolik"},
+        "episodes": 12,
+        "pennylane_steps": 150,
+    },
+    "Acrobot-v1": {
+        "dqn": {"batch_size": 32, "update_every": 5, "target_every": 250, "buffer_size": 50000},
+        "model": {"family": "skolik_reuploading", "observables": ["Z0", "Z1Z2", "Z3"], "rescaling": "expectation"},
+        "episodes": 2,
+        "pennylane_steps": 400,
+    },
+}
+
+
+def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
+    c = FIG4[env]
+    return from_dict(DQNRunConfig, {"env": env, "agents": agents, "dqn": {**c["dqn"], "episodes": episodes}, "model": c["model"]})
+
+
+def study_rate(env: str, agents: int = 10) -> float:
+    """Agent-steps per second of study.dqn.train for the Fig. 4 configuration."""
+    train(config(env, agents, 1))  # warm-up
+    t0 = time.perf_counter()
+    m = train(config(env, agents, FIG4[env]["episodes"]))
+    return float(m["agent_steps"].sum()) / (time.perf_counter() - t0)
+
+
+def pennylane_rate(env: str, steps: int) -> float:
+    """Agent-steps per second of one agent running the same DQN loop on PennyLane default.qubit."""
+    cfg = config(env, 1, 1)
+    hp, spec = cfg.dqn, env_spec(env)
+    model = build_model(cfg.model)
+    mcfg = {**cfg.model.__dict__, "observables": list(cfg.model.observables)}
+    circuit = _pl_circuit(mcfg)
+    init = model.init_params([0])
+    online = {k: v[0].clone().requires_grad_(True) for k, v in init.items()}
+    target = {k: v.detach().clone() for k, v in online.items()}
+    lr = {"variational": 1e-3, "input_scaling": 1e-3, "output_scaling": 0.1}
+    opt = torch.optim.Adam(
+        [{"params": [online[n] for n in model.groups()[g]], "lr": lr[g]} for g in model.trainable_groups()], amsgrad=True
+    )
+
+    def q(p, s):
+        e = torch.stack(circuit(p, s), dim=-1)
+        return p["w_out"] * ((e + 1) / 2 if cfg.model.rescaling == "skolik" else e)
+
+    envi, rng, buffer = make_env(env), random.Random(0), deque(maxlen=hp.buffer_size)
+    obs = preprocess(env, envi.reset(seed=0)[0], cfg.model.family)
+    eps = 1.0
+    t0 = time.perf_counter()
+    for t in range(1, steps + 1):
+        with torch.no_grad():
+            greedy = int(q(online, torch.tensor(obs, dtype=torch.float32)).argmax())
+        action = rng.randrange(spec.actions) if rng.random() < eps else greedy
+        o, r, term, trunc, _ = envi.step(action)
+        nxt = preprocess(env, o, cfg.model.family)
+        buffer.append((obs, action, r, nxt, float(term or trunc)))
+        obs = nxt
+        if t % hp.update_every == 0:
+            batch = [buffer[rng.randrange(len(buffer))] for _ in range(hp.batch_size)]
+            s, a, rew, s2, d = (torch.tensor(np.array(x), dtype=torch.float32) for x in zip(*batch))
+            with torch.no_grad():
+                y = rew + hp.gamma * q(target, s2).max(-1).values * (1 - d)
+            loss = ((y - q(online, s).gather(-1, a.long()[:, None]).squeeze(-1)) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        if t % hp.target_every == 0:
+            target = {k: v.detach().clone() for k, v in online.items()}
+        if term or trunc:
+            eps = max(hp.epsilon_min, eps * hp.epsilon_decay)
+            obs = preprocess(env, envi.reset()[0], cfg.model.family)
+    return steps / (time.perf_counter() - t0)
+
+
+def run() -> dict:
+    rows = []
+    for env in FIG4:
+        ours = study_rate(env)
+        theirs = pennylane_rate(env, FIG4[env]["pennylane_steps"])
+        rows.append(
+            dict(env=env, agents=10, study_agent_steps_per_s=round(ours, 1),
+                 pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))
+        )
+    return {"unit": "agent-steps per second (action + env step + store + scheduled update)", "rows": rows}
