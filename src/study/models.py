@@ -222,20 +222,22 @@ class Model:
         x = x.to(self.dtype)
         if self.skolik:
             theta = params["theta"][:, None]  # (A, 1, L', n, 2)
-            V = _rz_ry(theta[..., 1], theta[..., 0], self.cdtype)  # RZ(theta_1) RY(theta_0), (A, 1, L', n, 2, 2)
+            a, b = theta.unbind(-1)  # unbind, not indexing: one backward node instead of one per slice
+            V = _rz_ry(b, a, self.cdtype)  # RZ(theta_1) RY(theta_0), (A, 1, L', n, 2, 2)
             if c.family == "skolik_baseline":
                 enc = torch.atan(params["lam"][:, None, :] * x)  # (A, B, n)
-                first = torch.matmul(V[:, :, 0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
-                rest = [V[:, :, l] for l in range(1, L)]
+                Vs = V.unbind(2)
+                first = torch.matmul(Vs[0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
                 ops: list[Layer] = [Product(first)]
-                for m in rest:
+                for m in Vs[1:]:
                     ops += [CZRing(), Product(m)] if c.entanglement else [Product(m)]
                 return ops + [CZRing()] if c.entanglement else ops
             enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n), S1.2
-            P = torch.matmul(V[:, :, 1:], _rx(enc, self.cdtype))  # RX(x_l) then RY, RZ of layer l+1
-            ops = [Product(V[:, :, 0])]
+            first, rest = V.split([1, L], dim=2)
+            P = torch.matmul(rest, _rx(enc, self.cdtype)).unbind(2)  # RX(x_l) then RY, RZ of layer l+1
+            ops = [Product(first[:, :, 0])]
             for l in range(L):
-                ops += [CZRing(), Product(P[:, :, l])] if c.entanglement else [Product(P[:, :, l])]
+                ops += [CZRing(), Product(P[l])] if c.entanglement else [Product(P[l])]
             return ops
         w, b = params["w"], params["b"]
         if c.family == "uqc_partial":
@@ -246,10 +248,10 @@ class Model:
         z = z + b[:, None]
         P = _ry_rz(params["phi"][:, None], z, self.cdtype)  # RZ(2 z) then RY(2 phi): (A, B, L, n, 2, 2)
         ops = []
-        for l in range(L):
+        for l, m in enumerate(P.unbind(2)):
             if l > 0 and c.entanglement:
                 ops.append(CZRing())
-            ops.append(Product(P[:, :, l]))
+            ops.append(Product(m))
         return ops
 
     # ------------------------------------------------------------------ outputs

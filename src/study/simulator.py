@@ -89,20 +89,25 @@ def cz_ring_signs(n: int, dtype: torch.dtype, device: torch.device | str) -> tor
 
 def _kron_vectors(vectors: torch.Tensor) -> torch.Tensor:
     """Kronecker product over the qubit axis: (..., k, 2) -> (..., 2^k), qubit 0 most significant."""
-    out = vectors[..., 0, :]
-    for q in range(1, vectors.shape[-2]):
-        out = (out[..., :, None] * vectors[..., q, None, :]).flatten(-2)
+    vs = vectors.unbind(-2)
+    out = vs[0]
+    for v in vs[1:]:
+        out = (out[..., :, None] * v[..., None, :]).flatten(-2)
+    return out
+
+
+def _kron_list(mats: Sequence[torch.Tensor]) -> torch.Tensor:
+    """Kronecker product of a list of (..., 2, 2) matrices -> (..., 2^k, 2^k), first factor most significant."""
+    out = mats[0]
+    for m in mats[1:]:
+        d = out.shape[-1] * 2
+        out = (out[..., :, None, :, None] * m[..., None, :, None, :]).reshape(*out.shape[:-2], d, d)
     return out
 
 
 def _kron_matrices(mats: torch.Tensor) -> torch.Tensor:
     """Kronecker product over the qubit axis: (..., k, 2, 2) -> (..., 2^k, 2^k)."""
-    out = mats[..., 0, :, :]
-    for q in range(1, mats.shape[-3]):
-        m = mats[..., q, :, :]
-        d = out.shape[-1] * 2
-        out = (out[..., :, None, :, None] * m[..., None, :, None, :]).reshape(*out.shape[:-2], d, d)
-    return out
+    return _kron_list(mats.unbind(-3))
 
 
 def _blocks(n: int) -> list[tuple[int, int]]:
@@ -117,8 +122,9 @@ def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     """Apply one single-qubit matrix per qubit, mats (..., n, 2, 2), to state (..., 2^n)."""
     n = mats.shape[-3]
     batch = torch.broadcast_shapes(state.shape[:-1], mats.shape[:-3])
+    per_qubit = mats.unbind(-3)
     for start, k in _blocks(n):
-        block = _kron_matrices(mats[..., start : start + k, :, :])  # (..., 2^k, 2^k)
+        block = _kron_list(per_qubit[start : start + k])  # (..., 2^k, 2^k)
         left, right = 2**start, 2 ** (n - start - k)
         if right == 1:  # last qubits: psi (left, 2^k) @ block^T
             psi = torch.matmul(state.reshape(*state.shape[:-1], left, 2**k), block.transpose(-1, -2))
