@@ -28,7 +28,7 @@ from typing import Literal, Sequence
 import torch
 
 from .config import ConfigError, field, from_dict, require
-from .simulator import CZRing, Layer, Observables, Product, Rotation, evolve, parse_pauli
+from .simulator import CZRing, Layer, Observables, Product, ProductStack, Rotation, evolve, parse_pauli
 
 Family = Literal["skolik_baseline", "skolik_reuploading", "uqc_single", "uqc_full", "uqc_partial"]
 FAMILIES: tuple[str, ...] = Family.__args__  # type: ignore[attr-defined]
@@ -226,19 +226,14 @@ class Model:
             V = _rz_ry(b, a, self.cdtype)  # RZ(theta_1) RY(theta_0), (A, 1, L', n, 2, 2)
             if c.family == "skolik_baseline":
                 enc = torch.atan(params["lam"][:, None, :] * x)  # (A, B, n)
-                Vs = V.unbind(2)
-                first = torch.matmul(Vs[0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
-                ops: list[Layer] = [Product(first)]
-                for m in Vs[1:]:
-                    ops += [CZRing(), Product(m)] if c.entanglement else [Product(m)]
+                V0, rest = V.split([1, L - 1], dim=2)
+                first = torch.matmul(V0[:, :, 0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
+                ops: list[Layer] = [Product(first), ProductStack(rest, c.entanglement)]
                 return ops + [CZRing()] if c.entanglement else ops
             enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n), S1.2
             first, rest = V.split([1, L], dim=2)
-            P = torch.matmul(rest, _rx(enc, self.cdtype)).unbind(2)  # RX(x_l) then RY, RZ of layer l+1
-            ops = [Product(first[:, :, 0])]
-            for l in range(L):
-                ops += [CZRing(), Product(P[l])] if c.entanglement else [Product(P[l])]
-            return ops
+            P = torch.matmul(rest, _rx(enc, self.cdtype))  # RX(x_l) then RY, RZ of layer l+1
+            return [Product(first[:, :, 0]), ProductStack(P, c.entanglement)]
         w, b = params["w"], params["b"]
         if c.family == "uqc_partial":
             xs = x.reshape(*x.shape[:-1], self.n, -1)  # qubit q sees chunk q (S1.3)
@@ -247,12 +242,8 @@ class Model:
             z = torch.einsum("alqj,abj->ablq", w, x)
         z = z + b[:, None]
         P = _ry_rz(params["phi"][:, None], z, self.cdtype)  # RZ(2 z) then RY(2 phi): (A, B, L, n, 2, 2)
-        ops = []
-        for l, m in enumerate(P.unbind(2)):
-            if l > 0 and c.entanglement:
-                ops.append(CZRing())
-            ops.append(Product(m))
-        return ops
+        first, rest = P.split([1, L - 1], dim=2)
+        return [Product(first[:, :, 0]), ProductStack(rest, c.entanglement)]
 
     # ------------------------------------------------------------------ outputs
 

@@ -44,11 +44,23 @@ class Product:
 
 
 @dataclass(frozen=True)
+class ProductStack:
+    """L product layers at once, mats (..., L, n, 2, 2), each preceded by a CZ ring when ring is True.
+
+    Same circuit as ``[CZRing(), Product(mats[..., l, :, :, :]) for l in range(L)]``; each
+    Kronecker block is built for all L layers in one op.
+    """
+
+    mats: torch.Tensor
+    ring: bool = True
+
+
+@dataclass(frozen=True)
 class CZRing:
     """CZ(q, q+1) for q = 0..n-2, plus CZ(n-1, 0) when n > 2 (SPEC S1)."""
 
 
-Layer = Rotation | Product | CZRing
+Layer = Rotation | Product | ProductStack | CZRing
 
 
 # --------------------------------------------------------------------------- gates
@@ -118,33 +130,53 @@ def _blocks(n: int) -> list[tuple[int, int]]:
     return list(zip(starts, sizes))
 
 
+def _apply_blocks(state: torch.Tensor, n: int, blocks: Sequence[tuple[int, int, torch.Tensor]]) -> torch.Tensor:
+    """Apply Kronecker blocks (start, k, matrix (..., 2^k, 2^k)) covering all n qubits to state (..., 2^n)."""
+    for start, k, block in blocks:
+        left, right = 2**start, 2 ** (n - start - k)
+        lead = state.shape[:-1]
+        if right == 1:  # last qubits: psi (left, 2^k) @ block^T
+            psi = torch.matmul(state.reshape(*lead, left, 2**k), block.transpose(-1, -2))
+        elif left == 1:  # first qubits: block @ psi (2^k, right)
+            psi = torch.matmul(block, state.reshape(*lead, 2**k, right))
+        else:  # middle qubits: broadcast the block over the left qubits
+            psi = torch.matmul(block[..., None, :, :], state.reshape(*lead, left, 2**k, right))
+        state = psi.reshape(*psi.shape[: -3 if left > 1 and right > 1 else -2], 2**n)
+    return state
+
+
 def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     """Apply one single-qubit matrix per qubit, mats (..., n, 2, 2), to state (..., 2^n)."""
     n = mats.shape[-3]
-    batch = torch.broadcast_shapes(state.shape[:-1], mats.shape[:-3])
     per_qubit = mats.unbind(-3)
-    for start, k in _blocks(n):
-        block = _kron_list(per_qubit[start : start + k])  # (..., 2^k, 2^k)
-        left, right = 2**start, 2 ** (n - start - k)
-        if right == 1:  # last qubits: psi (left, 2^k) @ block^T
-            psi = torch.matmul(state.reshape(*state.shape[:-1], left, 2**k), block.transpose(-1, -2))
-        elif left == 1:  # first qubits: block @ psi (2^k, right)
-            psi = torch.matmul(block, state.reshape(*state.shape[:-1], 2**k, right))
-        else:  # middle qubits: broadcast the block over the left qubits
-            psi = torch.matmul(block[..., None, :, :], state.reshape(*state.shape[:-1], left, 2**k, right))
-        state = psi.reshape(*batch, 2**n)
+    blocks = [(start, k, _kron_list(per_qubit[start : start + k])) for start, k in _blocks(n)]
+    return _apply_blocks(state, n, blocks)
+
+
+def apply_stack(state: torch.Tensor, mats: torch.Tensor, signs: torch.Tensor | None) -> torch.Tensor:
+    """For l = 0..L-1: multiply by the +-1 diagonal signs (if given), then product mats[..., l, :, :, :]."""
+    n = mats.shape[-3]
+    per_qubit = mats.unbind(-3)  # each (..., L, 2, 2)
+    blocks = [(start, k, _kron_list(per_qubit[start : start + k]).unbind(-3)) for start, k in _blocks(n)]
+    for l in range(mats.shape[-4]):
+        if signs is not None:
+            state = state * signs
+        state = _apply_blocks(state, n, [(start, k, b[l]) for start, k, b in blocks])
     return state
 
 
 # --------------------------------------------------------------------------- circuits
 
 
-def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZRing]:
+def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZRing | ProductStack]:
     """Multiply runs of consecutive rotations into one (..., n, 2, 2) matrix per qubit."""
-    fused: list[torch.Tensor | CZRing] = []
+    fused: list[torch.Tensor | CZRing | ProductStack] = []
     for layer in layers:
         if isinstance(layer, CZRing):
             fused.append(layer)
+            continue
+        if isinstance(layer, ProductStack):
+            fused.append(ProductStack(layer.mats.to(dtype), layer.ring))
             continue
         m = layer.mats.to(dtype) if isinstance(layer, Product) else rotation_matrices(layer.axis, layer.angles, dtype)
         if fused and isinstance(fused[-1], torch.Tensor):
@@ -163,10 +195,19 @@ def evolve(
     """Final state (..., 2^n) of the circuit applied to |0...0>."""
     fused = fuse(layers, dtype)
     if device is None:
-        device = next((f.device for f in fused if isinstance(f, torch.Tensor)), torch.device("cpu"))
+        device = next(
+            (f.device if isinstance(f, torch.Tensor) else f.mats.device for f in fused if not isinstance(f, CZRing)),
+            torch.device("cpu"),
+        )
     state: torch.Tensor | None = None
     for op in fused:
-        if isinstance(op, CZRing):
+        if isinstance(op, ProductStack):
+            if state is None:
+                state = torch.zeros(2**n, dtype=dtype, device=device)
+                state[0] = 1
+            signs = cz_ring_signs(n, state.real.dtype, device) if op.ring else None
+            state = apply_stack(state, op.mats, signs)
+        elif isinstance(op, CZRing):
             if state is None:  # CZ on |0...0> does nothing
                 continue
             state = state * cz_ring_signs(n, state.real.dtype, device)
