@@ -1,0 +1,7 @@
+"""``python -m study``: the command line of :mod:`study.cli`."""
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

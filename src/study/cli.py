@@ -1,0 +1,249 @@
+"""Command line: ``python -m study <command> ...``.
+
+Each command is one function registered with :func:`subcommand`; its
+``arguments`` callback adds its options (the helpers below add the shared
+ones). Bad input (unknown key, wrong type or value, missing profile or file)
+exits with status 2 and a one-line message before any compute starts.
+"""
+from __future__ import annotations
+
+import argparse
+import heapq
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import yaml
+
+from .config import ConfigError
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+@dataclass(frozen=True)
+class Command:
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+COMMANDS: dict[str, Command] = {}
+
+
+def subcommand(name: str, help: str, arguments: Callable[[argparse.ArgumentParser], None] = lambda p: None):
+    """Register the decorated ``fn(args) -> exit status`` as ``python -m study <name>``."""
+
+    def register(fn: Callable[[argparse.Namespace], int]):
+        COMMANDS[name] = Command(name, help, arguments, fn)
+        return fn
+
+    return register
+
+
+class UsageError(ConfigError):
+    """A command-line argument is malformed."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2, no usage dump)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+# shared arguments ---------------------------------------------------------------------------
+
+def sweep_arguments(p: argparse.ArgumentParser) -> None:
+    """A sweep file, its profile and config overrides."""
+    p.add_argument("sweep", help="sweep file, e.g. params/scaling_ablation.yaml")
+    p.add_argument("--profile", default="paper", help="profile of the sweep file (default: paper)")
+    p.add_argument("--device", choices=["cpu", "cuda"], default=None,
+                   help="set every run's device (default: the sweep's)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a (dotted) config key in every run, value parsed as YAML; repeatable")
+
+
+def store_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results", default="results", metavar="DIR", help="results store (default: results)")
+
+
+def executor_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run on this Dask scheduler (store DIR must be shared with its workers)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: cpu count; 0 runs in this process)")
+
+
+def parse_overrides(items: list[str], device: str | None = None) -> dict[str, Any]:
+    """``["a.b=3", "c=[x, y]"]`` -> ``{"a.b": 3, "c": ["x", "y"]}`` (values parsed as YAML)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise UsageError(f"--set {item!r}: expected KEY=VALUE, e.g. agents=3")
+        try:
+            out[key] = yaml.safe_load(text) if text.strip() else ""
+        except yaml.YAMLError:
+            raise UsageError(f"--set {key}={text!r}: value is not valid YAML") from None
+    if device is not None:
+        out["device"] = device
+    return out
+
+
+def load_sweep_from_args(args: argparse.Namespace):
+    from .sweep import load_sweep
+
+    return load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device))
+
+
+def fmt_seconds(s: float | None) -> str:
+    """Human wall time: 45 s, 12 min, 3 h 20 min."""
+    if s is None:
+        return "?"
+    if s < 90:
+        return f"{s:.0f} s"
+    if s < 5400:
+        return f"{s / 60:.0f} min"
+    return f"{int(s // 3600)} h {int(round(s % 3600 / 60))} min"
+
+
+def makespan(durations: list[float], workers: int) -> float:
+    """Wall time of greedy longest-first scheduling of ``durations`` over ``workers``."""
+    if not durations:
+        return 0.0
+    loads = [0.0] * max(1, min(workers, len(durations)))
+    for d in sorted(durations, reverse=True):
+        heapq.heapreplace(loads, loads[0] + d)
+    return max(loads)
+
+
+def _kind_fn(kind: str, attr: str):
+    from .runs import kind as run_kind
+
+    try:
+        return run_kind(kind).load(attr)
+    except (ImportError, AttributeError):
+        return None
+
+
+# commands -----------------------------------------------------------------------------------
+
+def _plan_arguments(p: argparse.ArgumentParser) -> None:
+    sweep_arguments(p)
+    store_arguments(p)
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local workers to divide the estimate over (default: cpu count)")
+
+
+@subcommand("plan", "print the runs of a sweep, their work and estimated wall time", _plan_arguments)
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .store import Store
+
+    sweep = load_sweep_from_args(args)
+    store = Store(args.results)
+    work_fn, est_fn = _kind_fn(sweep.kind, "work"), _kind_fn(sweep.kind, "estimate")
+    rows, totals, estimates, missing = [], {}, [], []
+    for spec in sweep.runs:
+        work = dict(work_fn(spec.config)) if work_fn else {}
+        try:
+            est = float(est_fn(spec.config)) if est_fn else None
+        except Exception:  # an estimate must never stop a plan
+            est = None
+        cached = store.contains(spec.kind, spec.config)
+        agents = work.pop("agents", getattr(spec.config, "agents", "-"))
+        for k, v in [("agents", agents), *work.items()]:
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                totals[k] = totals.get(k, 0) + v
+        tags = " ".join(f"{a.rsplit('.', 1)[-1]}={v}" for a, v in spec.tags.items()) or "-"
+        rows.append((spec.group, tags, str(agents), " ".join(f"{k}={_num(v)}" for k, v in work.items()),
+                     fmt_seconds(est), "cached" if cached else ""))
+        estimates.append(est)
+        if not cached:
+            missing.append(est)
+    header = ("group", "tags", "agents", "work", "estimate", "")
+    widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
+    print(f"{sweep.name} ({sweep.kind}), profile {sweep.profile}: {sweep.description}".rstrip(": "))
+    for r in [header, *rows]:
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    workers = args.workers if args.workers else (os.cpu_count() or 1)
+    n_cached = len(rows) - len(missing)
+    print(f"{len(rows)} runs ({n_cached} cached); totals: "
+          + ", ".join(f"{k}={_num(v)}" for k, v in totals.items()))
+    if any(e is None for e in estimates):
+        print("estimate: not available for this kind")
+    else:
+        todo = [e for e in missing if e is not None]
+        rest = (f"{fmt_seconds(makespan(todo, workers))} for the {len(todo)} runs not in {args.results} "
+                f"on {min(workers, len(todo))} local workers") if todo else f"all runs are in {args.results}"
+        print(f"estimated wall time on this machine: {fmt_seconds(sum(estimates))} for all runs "
+              f"in one process; {rest}")
+    return EXIT_OK
+
+
+def _num(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.3g}"
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10000:
+        return f"{v:,}"
+    return str(v)
+
+
+def _run_arguments(p: argparse.ArgumentParser) -> None:
+    sweep_arguments(p)
+    store_arguments(p)
+    executor_arguments(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+@subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
+def cmd_run(args: argparse.Namespace) -> int:
+    from .executors import run_sweep
+    from .store import Store
+
+    if args.workers is not None and args.workers < 0:
+        raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
+    sweep = load_sweep_from_args(args)
+    results = run_sweep(sweep, Store(args.results), scheduler=args.scheduler, workers=args.workers,
+                        progress=not args.no_progress)
+    if args.no_progress:
+        print(results.summary())
+    return EXIT_OK
+
+
+# entry point --------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="python -m study", description="qrl-study: sweeps, results store and reports")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for cmd in COMMANDS.values():
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        cmd.arguments(p)
+        p.set_defaults(_run=cmd.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` and run the command; returns the exit status."""
+    from .executors import SweepRunError
+
+    args = build_parser().parse_args(argv)
+    prog = f"python -m study {args.command}"
+    try:
+        return args._run(args)
+    except ConfigError as e:
+        print(f"{prog}: error: {_one_line(e)}", file=sys.stderr)
+        return EXIT_USAGE
+    except SweepRunError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted (completed runs are stored)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split("\n"))

@@ -1,0 +1,261 @@
+"""Sweeps: a ``params/<name>.yaml`` file and a profile expanded into typed run specs.
+
+File format (top-level keys ``kind``, ``description``, ``defaults``, ``groups``,
+``profiles``)::
+
+    kind: dqn
+    description: Fig. 4 and 5
+    defaults: {agents: 10, model: {n_qubits: 4}}
+    groups:                       # ordered; one group = one panel
+      CartPole-v0:
+        set: {env: {id: CartPole-v0}}
+        vary:                     # cross product, in axis order
+          model.family: [skolik_baseline, skolik_reuploading]
+          n: [{label: "2", set: {model: {n_qubits: 2}}}]
+    profiles:
+      paper: {}
+      quick: {defaults: {agents: 3}, groups: {CartPole-v0: {set: {...}, vary: {...}}}, only: [CartPole-v0]}
+
+Merge order for one run: defaults <- profile.defaults <- group.set <-
+profile.groups[g].set <- axis values (axis order) <- overrides. Every run's
+config goes through :func:`study.config.from_dict`, so bad input fails here,
+before any compute, naming the run, the key and the value.
+"""
+from __future__ import annotations
+
+import copy
+import itertools
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import yaml
+
+from .config import ConfigError, from_dict
+
+TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles")
+PROFILE_KEYS = ("description", "defaults", "groups", "only")
+GROUP_KEYS = ("description", "set", "vary")
+PROFILE_GROUP_KEYS = ("set", "vary")
+COMPOUND_KEYS = ("label", "set")
+
+
+class SweepError(ConfigError):
+    """A sweep file, profile or override is malformed (subclass of ConfigError)."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep: its kind, panel (group), axis tags and typed config."""
+
+    kind: str
+    group: str
+    tags: dict[str, Any]
+    config: Any
+
+    @property
+    def label(self) -> str:
+        """``group axis=value ...`` with dotted axis names shortened to their last part."""
+        parts = [self.group] + [f"{axis.rsplit('.', 1)[-1]}={value}" for axis, value in self.tags.items()]
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """The runs of one sweep file under one profile, in file order."""
+
+    name: str
+    kind: str
+    description: str
+    profile: str
+    runs: tuple[RunSpec, ...]
+    groups: tuple[str, ...] = ()
+    path: Path | None = None
+    overrides: dict = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+    def __iter__(self):
+        return iter(self.runs)
+
+    def group(self, name: str) -> list[RunSpec]:
+        return [r for r in self.runs if r.group == name]
+
+
+def resolve_sweep_path(path: str | Path) -> Path:
+    """``path`` as given, else with ``.yaml`` added, else ``params/<path>.yaml`` in cwd or a parent."""
+    p = Path(path)
+    candidates = [p, p.with_name(p.name + ".yaml")]
+    if not p.is_absolute():
+        for base in [Path.cwd(), *Path.cwd().parents]:
+            candidates += [base / "params" / p.name, base / "params" / (p.name + ".yaml")]
+    for c in candidates:
+        if c.is_file():
+            return c
+    raise SweepError(f"sweep file {str(path)!r}: no such file")
+
+
+def _read(path: str | Path) -> tuple[Path, dict]:
+    p = resolve_sweep_path(path)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as e:
+        raise SweepError(f"{p}: not valid YAML: {str(e).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise SweepError(f"{p}: expected a mapping with keys {', '.join(TOP_KEYS)}, got {data!r}")
+    _check_keys(data, TOP_KEYS, f"{p.name}")
+    return p, data
+
+
+def _check_keys(d: Mapping, allowed: tuple[str, ...], where: str) -> None:
+    for k in d:
+        if k not in allowed:
+            raise SweepError(f"{where}: unknown key {k!r} (value {d[k]!r}); known keys: {', '.join(allowed)}")
+
+
+def _mapping(value: Any, where: str) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SweepError(f"{where}: expected a mapping, got {value!r}")
+    return value
+
+
+def sweep_profiles(path: str | Path) -> list[str]:
+    """The profile names of a sweep file, in file order."""
+    p, data = _read(path)
+    return list(_mapping(data.get("profiles"), f"{p.name}: profiles"))
+
+
+def dotted(key: str, value: Any) -> dict:
+    """``("a.b.c", v)`` -> ``{"a": {"b": {"c": v}}}``."""
+    out: Any = value
+    for part in reversed(key.split(".")):
+        if not part:
+            raise SweepError(f"key {key!r}: empty part in dotted key")
+        out = {part: out}
+    return out
+
+
+def expand_dotted(d: Any) -> Any:
+    """Nest every dotted key of a (nested) mapping; field names never contain dots."""
+    if not isinstance(d, dict):
+        return d
+    out: dict = {}
+    for k, v in d.items():
+        v = expand_dotted(v)
+        piece = dotted(k, v) if isinstance(k, str) and "." in k else {k: v}
+        out = deep_merge(out, piece)
+    return out
+
+
+def deep_merge(base: Mapping, top: Mapping) -> dict:
+    """``top`` merged onto ``base``: mappings recursively, anything else replaced."""
+    out = copy.deepcopy(dict(base))
+    for k, v in top.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _axis_items(axis: str, values: Any, where: str) -> list[tuple[Any, dict]]:
+    """(tag, partial config) per value of one vary axis."""
+    if not isinstance(values, list) or not values:
+        raise SweepError(f"{where}: vary.{axis}: expected a non-empty list of values, got {values!r}")
+    items, seen = [], set()
+    for i, v in enumerate(values):
+        if isinstance(v, dict):
+            _check_keys(v, COMPOUND_KEYS, f"{where}: vary.{axis}[{i}]")
+            if "label" not in v or "set" not in v:
+                raise SweepError(f"{where}: vary.{axis}[{i}]: a compound value needs both label and set, got {v!r}")
+            tag, part = v["label"], expand_dotted(_mapping(v["set"], f"{where}: vary.{axis}[{i}].set"))
+        else:
+            tag, part = v, dotted(axis, v)
+        marker = repr(tag)
+        if marker in seen:
+            raise SweepError(f"{where}: vary.{axis}: value {tag!r} appears twice")
+        seen.add(marker)
+        items.append((tag, part))
+    return items
+
+
+def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
+    """Expand sweep file ``path`` under ``profile`` into typed runs; all validation happens here."""
+    from .runs import config_class, kind as run_kind
+
+    p, data = _read(path)
+    name = p.stem
+    if "kind" not in data:
+        raise SweepError(f"{p.name}: missing key kind (one of the run kinds)")
+    kind_name = data["kind"]
+    if not isinstance(kind_name, str):
+        raise SweepError(f"{p.name}: kind: expected a run kind name, got {kind_name!r}")
+    run_kind(kind_name)  # unknown kinds fail naming the choices
+    description = data.get("description") or ""
+    defaults = expand_dotted(_mapping(data.get("defaults"), f"{p.name}: defaults"))
+    groups = _mapping(data.get("groups"), f"{p.name}: groups")
+    if not groups:
+        raise SweepError(f"{p.name}: groups: at least one group is needed")
+    profiles = _mapping(data.get("profiles"), f"{p.name}: profiles")
+    if profile not in profiles:
+        known = ", ".join(profiles) or "(none)"
+        raise SweepError(f"{p.name}: unknown profile {profile!r}; profiles: {known}")
+    prof = _mapping(profiles[profile], f"{p.name}: profiles.{profile}")
+    where_p = f"{p.name}: profiles.{profile}"
+    _check_keys(prof, PROFILE_KEYS, where_p)
+    prof_defaults = expand_dotted(_mapping(prof.get("defaults"), f"{where_p}.defaults"))
+    prof_groups = _mapping(prof.get("groups"), f"{where_p}.groups")
+    for g in prof_groups:
+        if g not in groups:
+            raise SweepError(f"{where_p}.groups: unknown group {g!r}; groups: {', '.join(map(str, groups))}")
+    only = prof.get("only")
+    if only is not None:
+        if not isinstance(only, list):
+            raise SweepError(f"{where_p}.only: expected a list of groups, got {only!r}")
+        for g in only:
+            if g not in groups:
+                raise SweepError(f"{where_p}.only: unknown group {g!r}; groups: {', '.join(map(str, groups))}")
+    over: dict = {}
+    for k, v in (overrides or {}).items():
+        if v is not None:
+            if not isinstance(k, str):
+                raise SweepError(f"override {k!r}: expected a (dotted) key name")
+            over = deep_merge(over, dotted(k, expand_dotted(v)))
+
+    cls = config_class(kind_name)
+    runs: list[RunSpec] = []
+    selected = [g for g in groups if only is None or g in only]
+    for g in selected:
+        where_g = f"{p.name}: group {g}"
+        grp = _mapping(groups[g], where_g)
+        _check_keys(grp, GROUP_KEYS, where_g)
+        pg = _mapping(prof_groups.get(g), f"{where_p}.groups.{g}")
+        _check_keys(pg, PROFILE_GROUP_KEYS, f"{where_p}.groups.{g}")
+        vary = dict(_mapping(grp.get("vary"), f"{where_g}: vary"))
+        for axis, values in _mapping(pg.get("vary"), f"{where_p}.groups.{g}.vary").items():
+            if axis not in vary:
+                raise SweepError(f"{where_p}.groups.{g}.vary: {axis!r} is not an axis of group {g}; "
+                                 f"axes: {', '.join(vary) or '(none)'}")
+            vary[axis] = values
+        base = deep_merge(deep_merge(defaults, prof_defaults),
+                          expand_dotted(_mapping(grp.get("set"), f"{where_g}: set")))
+        base = deep_merge(base, expand_dotted(_mapping(pg.get("set"), f"{where_p}.groups.{g}.set")))
+        axes = [(axis, _axis_items(axis, values, where_g)) for axis, values in vary.items()]
+        for combo in itertools.product(*[items for _, items in axes]):
+            cfg = base
+            tags = {}
+            for (axis, _), (tag, part) in zip(axes, combo):
+                cfg = deep_merge(cfg, part)
+                tags[axis] = tag
+            cfg = deep_merge(cfg, over)
+            spec_label = RunSpec(kind_name, g, tags, None).label
+            try:
+                typed = from_dict(cls, cfg)
+            except ConfigError as e:
+                raise SweepError(f"{p.name} [profile {profile}] run {spec_label}: {e}") from None
+            runs.append(RunSpec(kind_name, g, tags, typed))
+    return Sweep(name=name, kind=kind_name, description=str(description), profile=profile,
+                 runs=tuple(runs), groups=tuple(selected), path=p, overrides=dict(overrides or {}))

@@ -1,0 +1,190 @@
+"""Results store: hashing, round trip, atomic writes, temp dirs of killed writers."""
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import toykind  # noqa: E402
+from toykind import ToyConfig, ToyEnv, ToyModel  # noqa: E402
+
+from study.config import to_dict  # noqa: E402
+from study.store import Store, StoreError, config_hash  # noqa: E402
+
+KIND = toykind.NAME
+
+
+def _metrics(seed=0):
+    rng = np.random.default_rng(seed)
+    return {"loss": rng.normal(size=(2, 5)), "solved": np.array([3, -1]), "flag": np.array(True)}
+
+
+def _variants(cfg):
+    """One config per leaf value of cfg, each differing from cfg in exactly that value."""
+    out = {}
+
+    def bump(v, tp_hint):
+        if isinstance(v, bool):
+            return not v
+        if isinstance(v, int):
+            return v + 1
+        if isinstance(v, float):
+            return v + 0.5
+        if isinstance(v, tuple):
+            return v[:-1] + (v[-1] + "'",)
+        return tp_hint[v]
+
+    literals = {"cpu": "cuda", "Line-v0": "Plane-v0", "sgd": "momentum"}
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(v):
+            for name, sub in _variants(v).items():
+                out[f"{f.name}.{name}"] = dataclasses.replace(cfg, **{f.name: sub})
+        elif f.name == "width":  # width and features must change together
+            out[f.name] = dataclasses.replace(cfg, width=v + 1, features=cfg.features + ("extra",))
+        else:
+            out[f.name] = dataclasses.replace(cfg, **{f.name: bump(v, literals)})
+    return out
+
+
+def test_hash_changes_with_every_config_value():
+    base = ToyConfig()
+    h0 = config_hash(KIND, base)
+    variants = _variants(base)
+    assert {"agents", "seed", "sleep", "env.id", "env.steps", "model.lr", "model.width", "model.features"} <= set(variants)
+    hashes = {name: config_hash(KIND, c) for name, c in variants.items()}
+    assert all(h != h0 for h in hashes.values()), hashes
+    assert len(set(hashes.values())) == len(hashes)
+    assert len(h0) == 16 and int(h0, 16) >= 0
+    assert config_hash("other_kind", base) != h0
+
+
+def test_hash_is_of_the_resolved_config():
+    # a dict, defaults spelled out or not, and an int for a float field are the same run
+    assert config_hash(KIND, {}) == config_hash(KIND, ToyConfig())
+    assert config_hash(KIND, {"model": {"lr": 1}}) == config_hash(KIND, ToyConfig(model=ToyModel(lr=1.0)))
+    assert config_hash(KIND, ToyConfig(model=ToyModel(lr=1))) == config_hash(KIND, {"model": {"lr": 1.0}})
+
+
+def test_put_then_get_round_trip(tmp_path):
+    store = Store(tmp_path / "results")
+    cfg = ToyConfig(seed=11, env=ToyEnv(steps=5))
+    assert store.get(KIND, cfg) is None
+    m = _metrics()
+    store.put(KIND, cfg, m, {"wall_seconds": 1.5, "started": "t0", "ended": "t1"})
+    r = store.get(KIND, cfg)
+    assert r is not None and r.cached and r.config == cfg
+    assert r.path == tmp_path / "results" / KIND / config_hash(KIND, cfg)
+    assert sorted(p.name for p in r.path.iterdir()) == ["config.json", "meta.json", "metrics.npz"]
+    stored = json.loads((r.path / "config.json").read_text())
+    assert stored == {"kind": KIND, "config": to_dict(cfg)}
+    assert r.meta["seed"] == 11 and r.meta["wall_seconds"] == 1.5 and r.meta["started"] == "t0"
+    assert {"python", "numpy", "study"} <= set(r.meta["versions"]) and r.meta["host"]
+    assert set(r.metrics) == set(m)
+    for k in m:
+        np.testing.assert_array_equal(r[k], m[k])
+        assert r[k].dtype == np.asarray(m[k]).dtype
+    assert [x.key for x in store.results(KIND)] == [r.key]
+
+
+def test_partial_temp_dir_is_not_a_result_and_rerun_completes(tmp_path):
+    store = Store(tmp_path)
+    cfg = ToyConfig(seed=3)
+    key = config_hash(KIND, cfg)
+    tmp = tmp_path / KIND / f".tmp-{key}-4242-deadbeef"
+    tmp.mkdir(parents=True)
+    (tmp / "config.json").write_text(json.dumps({"kind": KIND, "config": to_dict(cfg)}))
+    (tmp / "metrics.npz").write_bytes(b"PK\x03\x04 truncated")
+    assert store.get(KIND, cfg) is None
+    assert list(store.results()) == []
+    assert store.temp_dirs() == [tmp]
+    assert store.clean_temp(min_age_s=3600) == []  # too fresh to be called stale
+    store.put(KIND, cfg, _metrics(1))
+    r = store.get(KIND, cfg)
+    np.testing.assert_array_equal(r["loss"], _metrics(1)["loss"])
+    assert store.clean_temp(min_age_s=0) == [tmp]
+    assert store.temp_dirs() == [] and store.get(KIND, cfg) is not None
+
+
+_KILLED_WRITER = r"""
+import os, sys
+sys.path.insert(0, sys.argv[2])
+import numpy as np, toykind
+from study import store as st
+
+def savez(f, **arrays):
+    f.write(b"PK\x03\x04 half an archive")
+    f.flush()
+    os._exit(9)  # killed while writing metrics.npz
+
+st.np.savez = savez
+st.Store(sys.argv[1]).put("toy", toykind.ToyConfig(seed=5), {"loss": np.ones(3)})
+"""
+
+
+def test_writer_killed_mid_write_leaves_only_a_temp_dir(tmp_path):
+    tests_dir = str(Path(__file__).resolve().parent)
+    proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(tmp_path), tests_dir],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 9, proc.stderr
+    store = Store(tmp_path)
+    cfg = ToyConfig(seed=5)
+    (tmp,) = store.temp_dirs(KIND)
+    assert tmp.name.startswith(f".tmp-{config_hash(KIND, cfg)}-")
+    assert not (tmp_path / KIND / config_hash(KIND, cfg)).exists()
+    assert store.get(KIND, cfg) is None
+    r = store.put(KIND, cfg, {"loss": np.arange(3.0)})
+    np.testing.assert_array_equal(store.get(KIND, cfg)["loss"], np.arange(3.0))
+    assert r.key == config_hash(KIND, cfg)
+
+
+def test_failed_write_removes_its_temp_dir(tmp_path, monkeypatch):
+    from study import store as st
+
+    def broken(*a, **k):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(st.np, "savez", broken)
+    store = Store(tmp_path)
+    with pytest.raises(OSError, match="disk full"):
+        store.put(KIND, ToyConfig(), _metrics())
+    assert store.temp_dirs() == [] and store.get(KIND, ToyConfig()) is None
+
+
+def test_second_writer_keeps_the_first_result(tmp_path):
+    store = Store(tmp_path)
+    store.put(KIND, ToyConfig(), _metrics(0))
+    r = store.put(KIND, ToyConfig(), _metrics(1))
+    np.testing.assert_array_equal(r["loss"], _metrics(0)["loss"])
+    assert store.temp_dirs() == []
+
+
+def test_mismatching_config_json_is_an_error(tmp_path):
+    store = Store(tmp_path)
+    r = store.put(KIND, ToyConfig(), _metrics())
+    data = json.loads((r.path / "config.json").read_text())
+    data["config"]["agents"] = 99
+    (r.path / "config.json").write_text(json.dumps(data))
+    with pytest.raises(StoreError, match="does not match"):
+        store.get(KIND, ToyConfig())
+
+
+def test_non_numeric_metric_is_rejected(tmp_path):
+    with pytest.raises(StoreError, match="bad"):
+        Store(tmp_path).put(KIND, ToyConfig(), {"bad": np.array([{"a": 1}], dtype=object)})
+    assert not (tmp_path / KIND / config_hash(KIND, ToyConfig())).exists()
+
+
+def test_results_lists_complete_runs_with_typed_configs(tmp_path):
+    store = Store(tmp_path)
+    for s in range(3):
+        store.put(KIND, ToyConfig(seed=s), _metrics(s))
+    (tmp_path / KIND / ".tmp-x-1-2").mkdir()
+    found = sorted(r.config.seed for r in store.results())
+    assert found == [0, 1, 2]
+    assert os.path.isdir(tmp_path / KIND / ".tmp-x-1-2")
