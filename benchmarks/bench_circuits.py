@@ -1,0 +1,178 @@
+"""One DQN training step and one greedy action: study's batched simulator vs PennyLane default.qubit.
+
+Models: the Fig. 4 CartPole model (skolik_reuploading, n=4, L=5, batch 16,
+Z0Z1/Z2Z3, skolik rescaling, both scalings trainable) for A = 1 and 10 agents,
+and the 12-qubit full-encoding UQC (batch 32, two half-Z observables, d = 4)
+for A = 1. A training step is target forward on s' (no grad) + online forward
++ MSE backward + AMSGrad step (SPEC S2, S4). PennyLane runs one QNode per
+agent with parameter broadcasting over the batch, backprop, and
+torch.optim.Adam(amsgrad=True). Times are medians after warm-up, reported per
+agent-step; the harness fixes torch's thread count for both.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+from typing import Callable
+
+import torch
+
+from study.dqn import loss_and_grads
+from study.models import build_model
+from study.optim import StackedAMSGrad
+
+GAMMA = 0.99
+LR = {"variational": 1e-3, "input_scaling": 1e-3, "output_scaling": 1e-1}  # SPEC S2
+
+CARTPOLE = dict(
+    family="skolik_reuploading", n_qubits=4, n_layers=5, input_dim=4, observables=["Z0Z1", "Z2Z3"],
+    rescaling="skolik", input_scaling=True, output_scaling=True,
+)
+UQC12 = dict(
+    family="uqc_full", n_qubits=12, n_layers=5, input_dim=4,
+    observables=["Z0Z1Z2Z3Z4Z5", "Z6Z7Z8Z9Z10Z11"], rescaling="skolik",
+)
+
+
+def median_ms(fn: Callable[[], object], warmup: int = 3, min_repeats: int = 7, min_seconds: float = 1.5, max_repeats: int = 500) -> float:
+    """Median wall time of fn in milliseconds, after warm-up calls."""
+    for _ in range(warmup):
+        fn()
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < max_repeats and (len(times) < min_repeats or time.perf_counter() - start < min_seconds):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def make_batch(cfg: dict, A: int, B: int, seed: int = 0):
+    """A replay batch (s, a, r, s', done) per agent, observations like preprocessed CartPole states."""
+    g = torch.Generator().manual_seed(seed)
+    d, k = cfg["input_dim"], len(cfg["observables"])
+    s = torch.atan(torch.randn((A, B, d), generator=g))
+    s2 = torch.atan(torch.randn((A, B, d), generator=g))
+    a = torch.randint(0, k, (A, B), generator=g)
+    r = torch.ones((A, B))
+    done = (torch.rand((A, B), generator=g) < 0.1).float()
+    return s, a, r, s2, done
+
+
+# --------------------------------------------------------------------------- study
+
+
+def study_case(cfg: dict, A: int, B: int) -> tuple[Callable, Callable]:
+    model = build_model(cfg)
+    online = model.init_params(range(A))
+    target = {k: v.clone() for k, v in online.items()}
+    lrs = {name: LR[g] for g in model.trainable_groups() for name in model.groups()[g]}
+    opt = StackedAMSGrad(online, lrs)
+    batch = make_batch(cfg, A, B)
+    mask = torch.ones(A, dtype=torch.bool)
+    state = batch[0][:, :1]  # one state per agent
+
+    def step():
+        _, grads = loss_and_grads(model, online, target, batch, GAMMA)
+        opt.step(online, grads, mask)
+
+    @torch.no_grad()
+    def act():
+        return model(online, state).argmax(-1)
+
+    return step, act
+
+
+# --------------------------------------------------------------------------- PennyLane
+
+
+def _pl_circuit(cfg: dict):
+    """A default.qubit QNode for cfg (both benchmark families), broadcasting over a batch of inputs."""
+    import pennylane as qml
+
+    n, L = cfg["n_qubits"], cfg["n_layers"]
+    dev = qml.device("default.qubit", wires=n)
+    obs = [qml.prod(*[qml.PauliZ(int(q)) for q in lab[1:].split("Z")]) for lab in cfg["observables"]]
+
+    def ring():
+        for q in range(n - 1):
+            qml.CZ(wires=[q, q + 1])
+        if n > 2:
+            qml.CZ(wires=[n - 1, 0])
+
+    @qml.qnode(dev, interface="torch", diff_method="backprop")
+    def circuit(p, s):  # s: (B, d) or (d,)
+        if cfg["family"] == "skolik_reuploading":
+            for l in range(L):
+                for q in range(n):
+                    qml.RY(p["theta"][l, q, 0], wires=q)
+                    qml.RZ(p["theta"][l, q, 1], wires=q)
+                ring()
+                for q in range(n):
+                    qml.RX(torch.atan(p["lam"][l, q] * s[..., q]), wires=q)
+            for q in range(n):
+                qml.RY(p["theta"][L, q, 0], wires=q)
+                qml.RZ(p["theta"][L, q, 1], wires=q)
+        else:  # uqc_full
+            for l in range(L):
+                for q in range(n):
+                    qml.RZ(2 * (s @ p["w"][l, q] + p["b"][l, q]), wires=q)
+                    qml.RY(2 * p["phi"][l, q], wires=q)
+                if l < L - 1:
+                    ring()
+        return [qml.expval(o) for o in obs]
+
+    return circuit
+
+
+def pennylane_case(cfg: dict, A: int, B: int) -> tuple[Callable, Callable]:
+    model = build_model(cfg)  # only for initial parameters and group names
+    init = model.init_params(range(A))
+    batch = make_batch(cfg, A, B)
+    agents = []
+    for k in range(A):
+        online = {n: init[n][k].clone().requires_grad_(True) for n in init}
+        target = {n: v.detach().clone() for n, v in online.items()}
+        groups = [{"params": [online[n] for n in model.groups()[g]], "lr": LR[g]} for g in model.trainable_groups()]
+        agents.append((_pl_circuit(cfg), online, target, torch.optim.Adam(groups, amsgrad=True)))
+
+    def q_values(circuit, p, s):
+        e = torch.stack(circuit(p, s), dim=-1)
+        f = (e + 1) / 2 if cfg["rescaling"] == "skolik" else e
+        return p["w_out"] * f
+
+    def step():
+        for k, (circuit, online, target, opt) in enumerate(agents):
+            s, a, r, s2, done = (t[k] for t in batch)
+            with torch.no_grad():
+                y = r + GAMMA * q_values(circuit, target, s2).max(-1).values * (1 - done)
+            q = q_values(circuit, online, s).gather(-1, a[:, None]).squeeze(-1)
+            loss = ((y - q) ** 2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+
+    @torch.no_grad()
+    def act():
+        return [q_values(circuit, online, batch[0][k, 0]).argmax(-1) for k, (circuit, online, _, _) in enumerate(agents)]
+
+    return step, act
+
+
+# --------------------------------------------------------------------------- run
+
+
+CASES = [("cartpole_4q", CARTPOLE, 1, 16), ("cartpole_4q", CARTPOLE, 10, 16), ("uqc_12q", UQC12, 1, 32)]
+
+
+def run() -> dict:
+    rows = []
+    for name, cfg, A, B in CASES:
+        for what, idx in (("train_step", 0), ("greedy_action", 1)):
+            ours = median_ms(study_case(cfg, A, B)[idx]) / A
+            theirs = median_ms(pennylane_case(cfg, A, B)[idx], min_repeats=5, min_seconds=1.0) / A
+            rows.append(
+                dict(case=name, op=what, agents=A, batch=B if idx == 0 else 1,
+                     study_ms=round(ours, 4), pennylane_ms=round(theirs, 3), speedup=round(theirs / ours, 1))
+            )
+    return {"unit": "ms per agent-step (median)", "rows": rows}
