@@ -213,6 +213,48 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _validate_arguments(p: argparse.ArgumentParser) -> None:
+    store_arguments(p)
+    p.add_argument("--episodes", type=int, default=None, help="episodes per agent (default: 300)")
+    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+
+
+@subcommand("validate", "learning check: 10 agents of the Fig. 4 CartPole re-uploading model", _validate_arguments)
+def cmd_validate(args: argparse.Namespace) -> int:
+    from .validate import validate
+
+    print(validate(args.results, episodes=args.episodes, device=args.device))
+    return EXIT_OK
+
+
+def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default="paper", help="profile of every sweep file (default: paper)")
+    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="send the sweeps to this Dask scheduler")
+    p.add_argument("--reports", default="reports", metavar="DIR", help="output folder (default: reports)")
+    store_arguments(p)
+    p.add_argument("--notebook", action="append", default=None, help="only this notebook (repeatable)")
+
+
+@subcommand("reproduce", "execute every notebook headless into reports/<profile>/ with summary.md", _reproduce_arguments)
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import NOTEBOOKS, reproduce
+    from .sweep import sweep_profiles
+    from .notebook import project_root
+
+    for name in args.notebook or []:
+        if name not in NOTEBOOKS:
+            raise UsageError(f"--notebook {name!r}: unknown; choose from {', '.join(NOTEBOOKS)}")
+    names = args.notebook or None
+    for name in names or NOTEBOOKS:
+        path = project_root() / "params" / f"{name}.yaml"
+        if path.exists() and args.profile not in sweep_profiles(path):
+            raise UsageError(f"--profile {args.profile!r}: not in {path.name} (profiles: {', '.join(sweep_profiles(path))})")
+    reproduce(args.profile, scheduler=args.scheduler, device=args.device, reports=args.reports,
+              results=args.results, notebooks=names)
+    return EXIT_OK
+
+
 # entry point --------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ updates from one batched backward. Agent k's random streams depend only on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -364,19 +364,61 @@ def work(config: DQNRunConfig) -> dict:
 _CALIBRATION: dict = {}
 
 
-def estimate_seconds(config: DQNRunConfig) -> float:
-    """Estimated wall time: a short calibration run of this model gives seconds per tick.
-
-    Episodes are assumed to last half the time limit on average (agents that learn play longer
-    episodes, those that do not end early), so this is a rough, order-of-magnitude figure.
-    """
-    key = (config.env, config.model, config.agents, config.dqn.batch_size, config.dqn.update_every, config.device)
-    if key not in _CALIBRATION:
-        probe = replace(config, dqn=replace(config.dqn, episodes=3), first_agent=0)
+def _best_seconds(fn, repeats: int = 5) -> float:
+    fn()  # warm-up
+    times = []
+    for _ in range(repeats):
         t0 = time.perf_counter()
-        m = train(probe)
-        ticks = int(m["agent_steps"].max())
-        _CALIBRATION[key] = (time.perf_counter() - t0) / max(ticks, 1)
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.min(times))  # the least disturbed repeat: other processes only add time
+
+
+def tick_seconds(config: DQNRunConfig) -> float:
+    """Measured seconds of one lockstep tick: batched action, one env step per agent, the update
+    amortised over update_every (a calibration of a second or two, cached per model and sizes)."""
+    hp, A = config.dqn, config.agents
+    key = (config.env, config.model, A, hp.batch_size, hp.update_every, config.device)
+    if key not in _CALIBRATION:
+        spec, device = env_spec(config.env), torch.device(config.device)
+        model = Model(config.model)
+        online = model.init_params(range(A), device)
+        target = {k: v.clone() for k, v in online.items()}
+        opt = StackedAMSGrad(online, {n: 1e-3 for n in online})
+        g = torch.Generator().manual_seed(0)
+        rand = lambda *shape: torch.rand(shape, generator=g, dtype=model.dtype).to(device)  # noqa: E731
+        B = hp.batch_size
+        batch = (rand(A, B, spec.features), torch.zeros(A, B, dtype=torch.long, device=device), rand(A, B),
+                 rand(A, B, spec.features), torch.zeros(A, B, dtype=model.dtype, device=device))
+        mask = torch.ones(A, dtype=torch.bool, device=device)
+
+        def update():
+            _, grads = loss_and_grads(model, online, target, batch, hp.gamma)
+            opt.step(online, grads, mask)
+
+        def act():
+            with torch.no_grad():
+                model(online, batch[0][:, :1]).argmax(-1).cpu()
+
+        env = make_env(config.env)
+        env.reset(seed=0)
+
+        def env_steps():
+            for _ in range(A):
+                _, _, term, trunc, _ = env.step(0)
+                if term or trunc:
+                    env.reset()
+
+        _CALIBRATION[key] = _best_seconds(act) + _best_seconds(update) / hp.update_every + _best_seconds(env_steps)
+    return _CALIBRATION[key]
+
+
+def estimate_seconds(config: DQNRunConfig) -> float:
+    """Estimated wall time: measured seconds per tick x expected ticks.
+
+    The slowest agent sets the number of ticks; episodes are taken to last 60% of the time limit on
+    average (agents that learn CartPole play long episodes, Acrobot's early episodes hit the limit),
+    so read it as an order of magnitude.
+    """
     spec = env_spec(config.env)
-    ticks = config.dqn.episodes * spec.max_steps * 0.5
-    return _CALIBRATION[key] * ticks
+    return tick_seconds(config) * config.dqn.episodes * spec.max_steps * 0.6
