@@ -251,3 +251,59 @@ def test_stacked_amsgrad_equals_torch_adam_amsgrad_per_agent():
     assert not torch.equal(stacked["theta"][1], params["theta"][1])  # agent 1 stepped twice
     for n in shapes:  # agent 4 never stepped: parameters exactly as given
         assert torch.equal(stacked[n][4], params[n][4])
+
+
+# --------------------------------------------------------------------------- fast state path vs gate list
+
+
+def gate_list_state(model, params, x):
+    """The state of Model.circuit's plain gate list, run through study.simulator.evolve."""
+    from study.simulator import evolve
+
+    return evolve(model.n, model.circuit(params, x), model.cdtype)
+
+
+STATE_CASES = [
+    (fam, n, ent)
+    for fam in ("skolik_baseline", "skolik_reuploading", "uqc_full", "uqc_partial")
+    for n, ent in [(2, True), (5, False), (7, True), (9, True)]
+] + [("uqc_single", 1, True)]
+
+
+@pytest.mark.parametrize("family,n,ent", STATE_CASES, ids=[f"{f}-n{n}-{e}" for f, n, e in STATE_CASES])
+def test_model_state_equals_gate_list(family, n, ent):
+    """Model.state (samples-last form, dense or blocked) is the state of Model.circuit's gates, phase included."""
+    model = build_model(make_config(family, n, 3, ent, observables=["Z0"]))
+    gen = torch.Generator().manual_seed(n)
+    params = random_params(model, 2, gen)
+    x = torch.randn((2, 3, model.config.input_dim), generator=gen)
+    torch.testing.assert_close(model.state(params, x), gate_list_state(model, params, x), atol=2e-6, rtol=0)
+
+
+@pytest.mark.parametrize("dense_max,block", [(0, 1), (0, 2), (2, 3)])
+@pytest.mark.parametrize("family", ["skolik_baseline", "skolik_reuploading", "uqc_full"])
+def test_blocked_paths_match_pennylane(monkeypatch, family, dense_max, block):
+    """Every way of applying the shared products (dense, first/middle/last blocks, real views) is exact."""
+    import study.simulator as sim
+
+    monkeypatch.setattr(sim, "DENSE_MAX", dense_max)
+    monkeypatch.setattr(sim, "AGENT_BLOCK", block)
+    model = build_model(make_config(family, 4, 2, True))
+    gen = torch.Generator().manual_seed(block)
+    params = random_params(model, 2, gen)
+    x = 2 * torch.rand((2, 2, model.config.input_dim), generator=gen) - 1
+    weights = 2 * torch.rand((2, 2, model.config.n_actions), generator=gen) - 1
+    e, q, g = study_values_and_grads(model, params, x, weights)
+    e_ref, q_ref, g_ref = oracle_values_and_grads(model.config, params, x, weights)
+    torch.testing.assert_close(q.double(), q_ref, atol=1e-5, rtol=0)
+    for k in g_ref:
+        torch.testing.assert_close(g[k].double(), g_ref[k], atol=1e-5, rtol=0)
+
+
+def test_uqc_single_layer_gradients_exist():
+    """L = 1: the only RZ acts on |0> (a global phase), yet w and b stay in the graph with zero gradient."""
+    model = build_model(make_config("uqc_full", 3, 1))
+    params = {k: v.requires_grad_(True) for k, v in random_params(model, 2, torch.Generator().manual_seed(0)).items()}
+    q = model(params, torch.randn(2, 4, model.config.input_dim))
+    grads = torch.autograd.grad(q.sum(), [params["w"], params["b"], params["phi"]])
+    assert grads[0].abs().max() < 1e-6 and grads[1].abs().max() < 1e-6 and grads[2].abs().sum() > 1e-3

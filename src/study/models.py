@@ -28,7 +28,8 @@ from typing import Literal, Sequence
 import torch
 
 from .config import ConfigError, field, from_dict, require
-from .simulator import CZRing, Layer, Observables, Product, ProductStack, Rotation, evolve, parse_pauli
+from . import simulator as sim
+from .simulator import CZRing, Layer, Observables, Rotation, parse_pauli
 
 Family = Literal["skolik_baseline", "skolik_reuploading", "uqc_single", "uqc_full", "uqc_partial"]
 FAMILIES: tuple[str, ...] = Family.__args__  # type: ignore[attr-defined]
@@ -210,47 +211,96 @@ class Model:
     def _skolik_variational(theta_l: torch.Tensor) -> list[Layer]:
         return [Rotation("y", theta_l[..., 0]), Rotation("z", theta_l[..., 1])]
 
-    def fused_circuit(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> list[Layer]:
-        """The same circuit as :meth:`circuit`, each run of rotations already fused into one 2x2 per qubit.
+    def state(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+        """Final states (A, B, 2^n) of :meth:`circuit`, computed in the samples-last form.
 
-        The 2x2s of all layers come from closed forms in a handful of bulk tensor ops (fewer
-        small ops and autograd nodes than one rotation at a time); the gates are those of S1.1-S1.3.
+        Every non-diagonal gate of S1.1-S1.3 is shared by an agent's samples and every
+        per-sample gate is an RZ (RX = H RZ H), so each layer is one matmul over all samples
+        plus one elementwise phase. The UQC first-layer RZs act on |0...0>, so they are one phase.
         """
-        c, L = self.config, self.L
+        c, n, L, cd = self.config, self.n, self.L, self.cdtype
         if x.dim() != 3 or x.shape[-1] != c.input_dim:
             raise ValueError(f"inputs must have shape (agents, batch, {c.input_dim}), got {tuple(x.shape)}")
         x = x.to(self.dtype)
-        if self.skolik:
-            theta = params["theta"][:, None]  # (A, 1, L', n, 2)
-            a, b = theta.unbind(-1)  # unbind, not indexing: one backward node instead of one per slice
-            V = _rz_ry(b, a, self.cdtype)  # RZ(theta_1) RY(theta_0), (A, 1, L', n, 2, 2)
-            if c.family == "skolik_baseline":
-                enc = torch.atan(params["lam"][:, None, :] * x)  # (A, B, n)
-                V0, rest = V.split([1, L - 1], dim=2)
-                first = torch.matmul(V0[:, :, 0], _rx(enc, self.cdtype))  # S1.1: RX(x) then RY, RZ
-                ops: list[Layer] = [Product(first), ProductStack(rest, c.entanglement)]
-                return ops + [CZRing()] if c.entanglement else ops
-            enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n), S1.2
-            first, rest = V.split([1, L], dim=2)
-            P = torch.matmul(rest, _rx(enc, self.cdtype))  # RX(x_l) then RY, RZ of layer l+1
-            return [Product(first[:, :, 0]), ProductStack(P, c.entanglement)]
+        dense = n <= sim.DENSE_MAX
+        cz = sim.constant("cz", n, self.dtype, x.device) if c.entanglement else None
+        xt = x.transpose(-1, -2)  # (A, d, B): samples last
+        if c.family == "skolik_baseline":
+            # S1.1: RX(x) on |0>, then L x (RY, RZ, CZ ring); only the encoding is per sample.
+            enc = torch.atan(params["lam"][:, :, None] * xt)  # (A, n, B)
+            cs = torch.stack([torch.cos(enc / 2), torch.zeros_like(enc)], -2)  # RX(e)|0> = (cos, -i sin)
+            sn = torch.stack([torch.zeros_like(enc), -torch.sin(enc / 2)], -2)
+            cols = torch.complex(cs, sn).to(cd).movedim(-1, 1)  # (A, B, n, 2)
+            psi = sim._kron_vectors(cols).transpose(-1, -2)  # (A, 2^n, B)
+            a, b = params["theta"].unbind(-1)
+            V = _rz_ry(b, a, cd)  # (A, L, n, 2, 2)
+            if dense:
+                U = sim.kron_matrices(V)
+                if cz is not None:
+                    U = cz[:, None] * U  # CZ ring after the layer: diag(cz) U
+                for u in U.unbind(1):
+                    psi = sim.apply_dense(psi, u)
+            else:
+                for v in V.unbind(1):
+                    psi = sim.apply_shared(psi, v)
+                    psi = psi if cz is None else psi * cz[:, None]
+            return psi.transpose(-1, -2)
+        if c.family == "skolik_reuploading":
+            # S1.2 with RX(e) = H RZ(e) H: between two encodings the shared part is H CZ V_l H.
+            a, b = params["theta"].unbind(-1)
+            V0, Vr = _rz_ry(b, a, cd).split([1, L], dim=1)  # (A, 1 | L, n, 2, 2)
+            H = sim.constant("h", n, self.dtype, x.device)
+            D = sim.rz_phases(torch.atan(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
+            psi = sim.kron_columns(V0[:, 0])  # (A, 2^n): V_0 |0>
+            if cz is not None:
+                psi = psi * cz
+            if dense:
+                K = sim.kron_matrices(torch.matmul(Vr, H.to(cd)))  # (A, L, 2^n, 2^n): (V_l H) on every qubit
+                Hd = sim.kron_matrices(H)
+                psi = torch.matmul(psi, Hd.T.to(cd))[..., None]  # H^n V_0|0>, (A, 2^n, 1)
+                mid, last = K.split([L - 1, 1], dim=1)
+                if cz is not None:
+                    mid = cz[:, None] * mid
+                U = list(torch.matmul(Hd.to(cd), mid).unbind(1)) + [last[:, 0]]
+                for l in range(L):
+                    psi = sim.apply_dense(psi * D[l], U[l])
+            else:
+                VH = torch.matmul(Vr, H.to(cd)).unbind(1)
+                psi = sim.apply_shared(psi[..., None], H)
+                for l in range(L):
+                    psi = sim.apply_shared(psi * D[l], VH[l])
+                    if l < L - 1:
+                        psi = psi if cz is None else psi * cz[:, None]
+                        psi = sim.apply_shared(psi, H)
+            return psi.transpose(-1, -2)
+        # S1.3: per qubit RZ(2 (w.s + b)) then RY(2 phi); CZ ring between layers.
         w, b = params["w"], params["b"]
         if c.family == "uqc_partial":
-            xs = x.reshape(*x.shape[:-1], self.n, -1)  # qubit q sees chunk q (S1.3)
-            z = torch.einsum("alqj,abqj->ablq", w, xs)
+            xs = xt.reshape(xt.shape[0], n, -1, xt.shape[-1])  # qubit q sees chunk q
+            z = torch.einsum("alqj,aqjb->alqb", w, xs)
         else:
-            z = torch.einsum("alqj,abj->ablq", w, x)
-        z = z + b[:, None]
-        P = _ry_rz(params["phi"][:, None], z, self.cdtype)  # RZ(2 z) then RY(2 phi): (A, B, L, n, 2, 2)
-        first, rest = P.split([1, L - 1], dim=2)
-        return [Product(first[:, :, 0]), ProductStack(rest, c.entanglement)]
+            z = torch.einsum("alqj,ajb->alqb", w, xt)
+        z = z + b[..., None]  # (A, L, n, B)
+        phi = params["phi"]
+        cp, sp = torch.cos(phi), torch.sin(phi)
+        R = torch.stack([cp, -sp, sp, cp], -1).reshape(*phi.shape, 2, 2)  # RY(2 phi), real: (A, L, n, 2, 2)
+        R0, Rr = R.split([1, L - 1], dim=1)
+        g = -z[:, 0].sum(1)  # first-layer RZs on |0...0>: a global phase exp(-i sum_q z_q), per sample (A, B)
+        psi = sim.kron_columns(R0[:, 0]).to(cd)[..., None] * torch.complex(torch.cos(g), torch.sin(g)).to(cd)[:, None, :]
+        if L > 1:
+            D = sim.rz_phases(2 * z[:, 1:], cd)  # (A, L-1, 2^n, B)
+            if cz is not None:
+                D = D * cz[:, None]  # CZ ring before layers 1..L-1 (diagonal: commutes with the RZs)
+            Dl, Rl = D.unbind(1), Rr.unbind(1)
+            for l in range(L - 1):
+                psi = sim.apply_shared(psi * Dl[l], Rl[l])
+        return psi.transpose(-1, -2)
 
     # ------------------------------------------------------------------ outputs
 
     def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
         """<O_a> for every agent, input and observable: (A, B, actions)."""
-        state = evolve(self.n, self.fused_circuit(params, x), self.cdtype)
-        return self.observables.expectations(state)
+        return self.observables.expectations(self.state(params, x))
 
     def rescale(self, params: dict[str, torch.Tensor], e: torch.Tensor) -> torch.Tensor:
         """Q = w_out * f(e), f of S1.4."""
@@ -268,24 +318,6 @@ def _rz_ry(b: torch.Tensor, a: torch.Tensor, cdtype: torch.dtype) -> torch.Tenso
     cb, sb = torch.cos(b / 2), torch.sin(b / 2)
     re = torch.stack([ca, -sa, sa, ca], -1) * cb[..., None]
     im = torch.stack([-ca, sa, sa, ca], -1) * sb[..., None]
-    return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
-
-
-def _ry_rz(phi: torch.Tensor, z: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
-    """RY(2 phi) RZ(2 z) per element (UQC gate, S1.3), broadcasting phi against z."""
-    cb, sb = torch.cos(phi), torch.sin(phi)
-    ca, sa = torch.cos(z), torch.sin(z)
-    re = torch.stack([cb, -sb, sb, cb], -1) * ca[..., None]
-    im = torch.stack([-cb, -sb, -sb, cb], -1) * sa[..., None]
-    return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
-
-
-def _rx(a: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
-    """RX(a) = [[c, -i s], [-i s, c]] per element, c, s of a/2."""
-    c, s = torch.cos(a / 2), torch.sin(a / 2)
-    zero = torch.zeros_like(c)
-    re = torch.stack([c, zero, zero, c], -1)
-    im = torch.stack([zero, -s, -s, zero], -1)
     return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
 
 

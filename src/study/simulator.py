@@ -9,6 +9,11 @@ Speed comes from fusion: consecutive rotation layers are multiplied into one
 2x2 matrix per qubit, a product layer is applied as Kronecker blocks of up to
 ``BLOCK`` qubits, the CZ ring is a precomputed +-1 diagonal, and all Pauli
 observables are read from one final state.
+
+The samples-last helpers (``apply_shared``, ``rz_phases``, ...) serve circuits
+whose non-diagonal gates are shared by all samples of an agent: the state is
+laid out (agents..., 2^n, B) so that a shared layer is one matmul over all
+samples and a per-sample RZ layer one elementwise phase (study.models uses them).
 """
 from __future__ import annotations
 
@@ -34,33 +39,11 @@ class Rotation:
 
 
 @dataclass(frozen=True)
-class Product:
-    """Given single-qubit matrices applied as they are, one per qubit: mats (..., n, 2, 2).
-
-    Lets callers that know a closed form build a whole layer's fused 2x2s in a few bulk ops.
-    """
-
-    mats: torch.Tensor
-
-
-@dataclass(frozen=True)
-class ProductStack:
-    """L product layers at once, mats (..., L, n, 2, 2), each preceded by a CZ ring when ring is True.
-
-    Same circuit as ``[CZRing(), Product(mats[..., l, :, :, :]) for l in range(L)]``; each
-    Kronecker block is built for all L layers in one op.
-    """
-
-    mats: torch.Tensor
-    ring: bool = True
-
-
-@dataclass(frozen=True)
 class CZRing:
     """CZ(q, q+1) for q = 0..n-2, plus CZ(n-1, 0) when n > 2 (SPEC S1)."""
 
 
-Layer = Rotation | Product | ProductStack | CZRing
+Layer = Rotation | CZRing
 
 
 # --------------------------------------------------------------------------- gates
@@ -153,32 +136,17 @@ def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     return _apply_blocks(state, n, blocks)
 
 
-def apply_stack(state: torch.Tensor, mats: torch.Tensor, signs: torch.Tensor | None) -> torch.Tensor:
-    """For l = 0..L-1: multiply by the +-1 diagonal signs (if given), then product mats[..., l, :, :, :]."""
-    n = mats.shape[-3]
-    per_qubit = mats.unbind(-3)  # each (..., L, 2, 2)
-    blocks = [(start, k, _kron_list(per_qubit[start : start + k]).unbind(-3)) for start, k in _blocks(n)]
-    for l in range(mats.shape[-4]):
-        if signs is not None:
-            state = state * signs
-        state = _apply_blocks(state, n, [(start, k, b[l]) for start, k, b in blocks])
-    return state
-
-
 # --------------------------------------------------------------------------- circuits
 
 
-def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZRing | ProductStack]:
+def fuse(layers: Sequence[Layer], dtype: torch.dtype) -> list[torch.Tensor | CZRing]:
     """Multiply runs of consecutive rotations into one (..., n, 2, 2) matrix per qubit."""
-    fused: list[torch.Tensor | CZRing | ProductStack] = []
+    fused: list[torch.Tensor | CZRing] = []
     for layer in layers:
         if isinstance(layer, CZRing):
             fused.append(layer)
             continue
-        if isinstance(layer, ProductStack):
-            fused.append(ProductStack(layer.mats.to(dtype), layer.ring))
-            continue
-        m = layer.mats.to(dtype) if isinstance(layer, Product) else rotation_matrices(layer.axis, layer.angles, dtype)
+        m = rotation_matrices(layer.axis, layer.angles, dtype)
         if fused and isinstance(fused[-1], torch.Tensor):
             fused[-1] = torch.matmul(m, fused[-1])  # later gate acts after: M_new @ M_old
         else:
@@ -195,19 +163,10 @@ def evolve(
     """Final state (..., 2^n) of the circuit applied to |0...0>."""
     fused = fuse(layers, dtype)
     if device is None:
-        device = next(
-            (f.device if isinstance(f, torch.Tensor) else f.mats.device for f in fused if not isinstance(f, CZRing)),
-            torch.device("cpu"),
-        )
+        device = next((f.device for f in fused if isinstance(f, torch.Tensor)), torch.device("cpu"))
     state: torch.Tensor | None = None
     for op in fused:
-        if isinstance(op, ProductStack):
-            if state is None:
-                state = torch.zeros(2**n, dtype=dtype, device=device)
-                state[0] = 1
-            signs = cz_ring_signs(n, state.real.dtype, device) if op.ring else None
-            state = apply_stack(state, op.mats, signs)
-        elif isinstance(op, CZRing):
+        if isinstance(op, CZRing):
             if state is None:  # CZ on |0...0> does nothing
                 continue
             state = state * cz_ring_signs(n, state.real.dtype, device)
@@ -220,6 +179,102 @@ def evolve(
         state = torch.zeros(2**n, dtype=dtype, device=device)
         state[0] = 1
     return state
+
+
+# --------------------------------------------------------------------------- samples-last form
+#
+# Circuits whose non-diagonal gates are shared by all samples of an agent (the variational
+# layers of SPEC S1.1-S1.3) and whose per-sample gates are diagonal (RZ encodings; RX = H RZ H)
+# run fastest with the state laid out as (agents..., 2^n, B): a shared product is then one
+# matmul against all B samples, and a per-sample diagonal is one elementwise multiply.
+
+# Up to this many qubits a shared product is applied as one dense 2^n x 2^n matrix per agent.
+DENSE_MAX = 4
+# Above DENSE_MAX, shared products are applied in Kronecker blocks of up to this many qubits.
+AGENT_BLOCK = 6
+
+
+@lru_cache(maxsize=None)
+def _z_table(n: int) -> torch.Tensor:
+    """(2^n, n) table of 1 - 2 b_q: the eigenvalue of Z_q on basis state b (float64, cached)."""
+    idx = torch.arange(2**n)
+    return torch.stack([1 - 2 * ((idx >> (n - 1 - q)) & 1) for q in range(n)], dim=-1).to(torch.float64)
+
+
+@lru_cache(maxsize=None)
+def _hadamards(n: int) -> torch.Tensor:
+    """H on every qubit, (n, 2, 2) float64."""
+    return (torch.tensor([[1.0, 1.0], [1.0, -1.0]], dtype=torch.float64) / math.sqrt(2)).expand(n, 2, 2)
+
+
+_CONST: dict = {}
+
+
+def constant(name: str, n: int, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
+    """Cached tables in dtype/device: ``z`` (2^n, n) Z eigenvalues, ``cz`` (2^n,) CZ-ring signs, ``h`` (n, 2, 2) Hadamards."""
+    key = (name, n, dtype, str(device))
+    if key not in _CONST:
+        base = {"z": _z_table, "cz": _cz_ring_signs, "h": _hadamards}[name](n)
+        _CONST[key] = base.to(device=device, dtype=dtype).contiguous()
+    return _CONST[key]
+
+
+def rz_phases(angles: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
+    """Diagonal of RZ(angles_q) on every qubit, samples last: angles (..., n, B) -> (..., 2^n, B) complex.
+
+    RZ(a) = diag(e^{-ia/2}, e^{ia/2}), so basis state b gets exp(-i/2 sum_q a_q (1 - 2 b_q)).
+    """
+    n = angles.shape[-2]
+    phase = torch.matmul(constant("z", n, angles.dtype, angles.device), angles) * -0.5
+    return torch.complex(torch.cos(phase), torch.sin(phase)).to(cdtype)
+
+
+def kron_columns(mats: torch.Tensor) -> torch.Tensor:
+    """The product of per-qubit matrices (..., n, 2, 2) applied to |0...0>: (..., 2^n)."""
+    return _kron_vectors(mats[..., :, 0])
+
+
+def kron_matrices(mats: torch.Tensor) -> torch.Tensor:
+    """Dense Kronecker product over the qubit axis: (..., n, 2, 2) -> (..., 2^n, 2^n), qubit 0 most significant."""
+    return _kron_matrices(mats)
+
+
+def _matmul_samples(m: torch.Tensor, state: torch.Tensor, lead: int, left: int, d: int, right: int) -> torch.Tensor:
+    """m (agents..., d, d) on the middle axis of state viewed as (agents..., left, d, right * samples)."""
+    keep = -2 if left == 1 else -3  # the out dims that are not (left,) d, rest
+    shape = (d, -1) if left == 1 else (left, d, -1)
+    if m.is_complex() or not state.is_complex():
+        x = state.reshape(*state.shape[:lead], *shape)
+        out = torch.matmul(m if left == 1 else m[..., None, :, :], x)
+        return out.reshape(*out.shape[:keep], *state.shape[-2:])
+    # Real matrix on a complex state: one real matmul on the (re, im) view, half the work.
+    x = torch.view_as_real(state).reshape(*state.shape[:lead], *shape)
+    out = torch.matmul(m if left == 1 else m[..., None, :, :], x)
+    return torch.view_as_complex(out.reshape(*out.shape[:keep], *state.shape[-2:], 2))
+
+
+def apply_shared(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
+    """Apply one 2x2 per qubit, shared by all samples: state (agents..., 2^n, B), mats (agents..., n, 2, 2).
+
+    mats may be real (then state stays complex and the real/imaginary parts are transformed together).
+    """
+    n, lead = mats.shape[-3], state.dim() - 2
+    if n <= DENSE_MAX:
+        return _matmul_samples(_kron_matrices(mats), state, lead, 1, 2**n, 1)
+    per_qubit = mats.unbind(-3)
+    count = -(-n // AGENT_BLOCK)
+    start = 0
+    for i in range(count):
+        k = n // count + (i < n % count)
+        block = _kron_list(per_qubit[start : start + k])
+        state = _matmul_samples(block, state, lead, 2**start, 2**k, 2 ** (n - start - k))
+        start += k
+    return state
+
+
+def apply_dense(state: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+    """Apply a dense matrix u (agents..., 2^n, 2^n), shared by all samples, to state (agents..., 2^n, B)."""
+    return _matmul_samples(u, state, state.dim() - 2, 1, u.shape[-1], 1)
 
 
 # --------------------------------------------------------------------------- observables
