@@ -247,26 +247,21 @@ class Model:
             return psi.transpose(-1, -2)
         if c.family == "skolik_reuploading":
             # S1.2 with RX(e) = H RZ(e) H: between two encodings the shared part is H CZ V_l H.
-            a, b = params["theta"].unbind(-1)
-            V0, Vr = _rz_ry(b, a, cd).split([1, L], dim=1)  # (A, 1 | L, n, 2, 2)
-            H = sim.constant("h", n, self.dtype, x.device)
+            col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
             D = sim.rz_phases(torch.atan(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
-            psi = sim.kron_columns(V0[:, 0])  # (A, 2^n): V_0 |0>
-            if cz is not None:
-                psi = psi * cz
+            psi = sim._kron_vectors(col0)  # (A, 2^n): V_0 |0>
             if dense:
-                K = sim.kron_matrices(torch.matmul(Vr, H.to(cd)))  # (A, L, 2^n, 2^n): (V_l H) on every qubit
-                Hd = sim.kron_matrices(H)
-                psi = torch.matmul(psi, Hd.T.to(cd))[..., None]  # H^n V_0|0>, (A, 2^n, 1)
-                mid, last = K.split([L - 1, 1], dim=1)
-                if cz is not None:
-                    mid = cz[:, None] * mid
-                U = list(torch.matmul(Hd.to(cd), mid).unbind(1)) + [last[:, 0]]
+                HC = sim.constant("hcz" if cz is not None else "hd", n, cd, x.device)  # H^n diag(cz)
+                mid, last = sim.kron_matrices(VH).split([L - 1, 1], dim=1)  # (V_l H) on every qubit
+                psi = torch.matmul(psi, HC.T)[..., None]  # H^n CZ V_0|0>, (A, 2^n, 1)
+                U = list(torch.matmul(HC, mid).unbind(1)) + [last[:, 0]]
                 for l in range(L):
                     psi = sim.apply_dense(psi * D[l], U[l])
             else:
-                VH = torch.matmul(Vr, H.to(cd)).unbind(1)
+                H = sim.constant("h", n, self.dtype, x.device)
+                psi = psi if cz is None else psi * cz
                 psi = sim.apply_shared(psi[..., None], H)
+                VH = VH.unbind(1)
                 for l in range(L):
                     psi = sim.apply_shared(psi * D[l], VH[l])
                     if l < L - 1:
@@ -319,6 +314,22 @@ def _rz_ry(b: torch.Tensor, a: torch.Tensor, cdtype: torch.dtype) -> torch.Tenso
     re = torch.stack([ca, -sa, sa, ca], -1) * cb[..., None]
     im = torch.stack([-ca, sa, sa, ca], -1) * sb[..., None]
     return torch.complex(re, im).to(cdtype).reshape(*re.shape[:-1], 2, 2)
+
+
+def _skolik_reupload_mats(theta: torch.Tensor, cdtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor]:
+    """From theta (A, L+1, n, 2): V_0|0> per qubit (A, n, 2) and V_l H per qubit for l >= 1 (A, L, n, 2, 2).
+
+    V = RZ(b) RY(a) (S1.2). V_0|0> = (e^{-ib/2} c, e^{ib/2} s); V H = cos(b/2) M - i sin(b/2) Z M with
+    M = RY(a) H = [[p, q], [q, -p]], p = (c - s)/sqrt2, q = (c + s)/sqrt2 (c, s of a/2).
+    """
+    half = theta / 2
+    (ca, cb), (sa, sb) = torch.cos(half).unbind(-1), torch.sin(half).unbind(-1)
+    col = torch.complex(torch.stack([ca, sa], -1) * cb[..., None], torch.stack([-ca, sa], -1) * sb[..., None])
+    p, q = (ca - sa) * math.sqrt(0.5), (ca + sa) * math.sqrt(0.5)
+    re = torch.stack([p, q, q, -p], -1) * cb[..., None]
+    im = torch.stack([-p, -q, q, -p], -1) * sb[..., None]
+    vh = torch.complex(re, im).reshape(*re.shape[:-1], 2, 2)
+    return col[:, 0].to(cdtype), vh[:, 1:].to(cdtype)
 
 
 def build_model(config: ModelConfig | dict) -> Model:

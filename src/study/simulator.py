@@ -191,7 +191,7 @@ def evolve(
 # Up to this many qubits a shared product is applied as one dense 2^n x 2^n matrix per agent.
 DENSE_MAX = 4
 # Above DENSE_MAX, shared products are applied in Kronecker blocks of up to this many qubits.
-AGENT_BLOCK = 6
+AGENT_BLOCK = 4
 
 
 @lru_cache(maxsize=None)
@@ -208,13 +208,21 @@ def _hadamards(n: int) -> torch.Tensor:
 
 
 _CONST: dict = {}
+_TABLES = {
+    "z": _z_table,
+    "cz": lambda n: _cz_ring_signs(n),
+    "h": _hadamards,
+    "hd": lambda n: _kron_matrices(_hadamards(n)),
+    "hcz": lambda n: _kron_matrices(_hadamards(n)) * _cz_ring_signs(n),  # H^n diag(cz)
+}
 
 
 def constant(name: str, n: int, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
-    """Cached tables in dtype/device: ``z`` (2^n, n) Z eigenvalues, ``cz`` (2^n,) CZ-ring signs, ``h`` (n, 2, 2) Hadamards."""
+    """Cached tables in dtype/device: ``z`` (2^n, n) Z eigenvalues, ``cz`` (2^n,) CZ-ring signs,
+    ``h`` (n, 2, 2) Hadamards, ``hd`` dense H^n, ``hcz`` dense H^n diag(cz)."""
     key = (name, n, dtype, str(device))
     if key not in _CONST:
-        base = {"z": _z_table, "cz": _cz_ring_signs, "h": _hadamards}[name](n)
+        base = _TABLES[name](n)
         _CONST[key] = base.to(device=device, dtype=dtype).contiguous()
     return _CONST[key]
 
