@@ -269,3 +269,39 @@ def test_parameter_shift_chained_to_parameters_equals_autograd(cfg):
     chained = torch.autograd.grad(outs, [params[k] for k in names], grad_outs)
     for k, ga, gs in zip(names, auto, chained):
         torch.testing.assert_close(gs, ga, atol=1e-10, rtol=0, msg=lambda m: f"{k}: {m}")
+
+
+# --------------------------------------------------------------------------- samples-last helpers
+
+
+def test_rz_phases_equal_rz_rotations_and_gradcheck():
+    from study.simulator import rz_phases
+
+    gen = torch.Generator().manual_seed(8)
+    angles = torch.rand((2, 3, 4), generator=gen, dtype=torch.float64) * 6  # (A, n, B)
+    D = rz_phases(angles, torch.complex128)  # (A, 2^n, B)
+    plus = torch.full((2, 4, 3), math.pi / 2, dtype=torch.float64)  # |+++> then RZ per qubit, samples first
+    psi = evolve(3, [Rotation("y", plus), Rotation("z", angles.transpose(1, 2))], torch.complex128)
+    torch.testing.assert_close(D.transpose(1, 2) / math.sqrt(8), psi, atol=1e-12, rtol=0)
+    a = angles[:1, :, :2].clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda t: torch.view_as_real(rz_phases(t, torch.complex128)), (a,))
+
+
+@pytest.mark.parametrize("n", [2, 5, 9])
+@pytest.mark.parametrize("real", [True, False])
+def test_apply_shared_equals_apply_product(n, real, monkeypatch):
+    import study.simulator as sim
+
+    gen = torch.Generator().manual_seed(n)
+    a = torch.rand((2, n, 2), generator=gen, dtype=torch.float64) * 6
+    mats = rotation_matrices("y", a[..., 0], torch.complex128)
+    if not real:
+        mats = rotation_matrices("z", a[..., 1], torch.complex128) @ mats
+    shared = mats.real.contiguous() if real else mats
+    psi = random_state((2, 3), n, gen)  # (A, B, 2^n)
+    ref = apply_product(psi, mats[:, None])
+    for dense_max, block in [(9, 4), (0, 4), (0, 2)]:
+        monkeypatch.setattr(sim, "DENSE_MAX", dense_max)
+        monkeypatch.setattr(sim, "AGENT_BLOCK", block)
+        out = sim.apply_shared(psi.transpose(1, 2).contiguous(), shared)
+        torch.testing.assert_close(out.transpose(1, 2), ref, atol=1e-12, rtol=0)

@@ -227,6 +227,21 @@ def constant(name: str, n: int, dtype: torch.dtype, device: torch.device | str) 
     return _CONST[key]
 
 
+class _UnitPhase(torch.autograd.Function):
+    """exp(i phase) for real phase, keeping cos and sin for the backward (no recomputation)."""
+
+    @staticmethod
+    def forward(ctx, phase):
+        c, s = torch.cos(phase), torch.sin(phase)
+        ctx.save_for_backward(c, s)
+        return torch.complex(c, s)
+
+    @staticmethod
+    def backward(ctx, g):
+        c, s = ctx.saved_tensors
+        return g.imag * c - g.real * s  # dL/dphase = dL/dRe (-sin) + dL/dIm cos
+
+
 def rz_phases(angles: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
     """Diagonal of RZ(angles_q) on every qubit, samples last: angles (..., n, B) -> (..., 2^n, B) complex.
 
@@ -234,7 +249,7 @@ def rz_phases(angles: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
     """
     n = angles.shape[-2]
     phase = torch.matmul(constant("z", n, angles.dtype, angles.device), angles) * -0.5
-    return torch.complex(torch.cos(phase), torch.sin(phase)).to(cdtype)
+    return _UnitPhase.apply(phase).to(cdtype)
 
 
 def kron_columns(mats: torch.Tensor) -> torch.Tensor:
