@@ -1,0 +1,347 @@
+"""Barren-plateau variance at the first DQN step (SPEC S6, paper Fig. 9 / Table 6; claim 8 of S9).
+
+For every n in ``qubits``: ``agents`` full-encoding UQCs (L layers, CZ ring,
+phi, w, b ~ U[0, 2 pi], w_out fixed at 1, ``skolik`` rescaling as on CartPole)
+take their first training step on CartPole-v0 and we record the norm of the
+gradient of the DQN loss over all parameters (w_out included, SPEC S4).
+
+Choices, all of them the literal first step of SPEC S4 with C = 1:
+
+- Agent k resets its own CartPole-v0 with a seed drawn from ``seed`` and k,
+  takes one uniformly random action (epsilon = 1) and stores that transition;
+  the UQC sees the raw observation (SPEC S3). The transition of agent k does
+  not depend on n or on the cost, and the parameters of agent k at a given n
+  are the same for both costs (common random numbers make the two curves
+  directly comparable).
+- The batch of ``batch_size`` transitions drawn with replacement from a
+  one-transition buffer is ``batch_size`` copies of it. The MSE over identical
+  rows equals the loss of the single row, so by default (``dedupe``) the
+  gradient is computed on the unique transition; tests/test_barren_plateau.py
+  checks that this equals the gradient over the full batch of copies.
+- Target = online parameters (C = 1), target values without gradient
+  (study.dqn.td_loss).
+- Variance over agents is the unbiased sample variance (ddof = 1,
+  :func:`gradient_variance`); the same sampler reproduces Cerezo et al.'s
+  closed forms in the tests.
+- Fits: natural log of the variance, least squares; exponential
+  ``log Var = slope * n + c`` and polynomial ``log Var = slope * log n + c``.
+- Agents are processed ``chunk`` at a time; memory grows linearly with the
+  chunk, about 36 MB per agent at n = 16 (complex64, autograd graph of one
+  online circuit plus the target forward). Measured peak RSS of a whole
+  16-qubit run: 0.35 GB with chunk 4, 0.81 GB with the default 16, 1.38 GB
+  with 32; the time per agent hardly changes between them on CPU.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal, Mapping
+
+import numpy as np
+import torch
+
+from .claims import FAILS, HOLDS, UNKNOWN, Verdict
+from .config import field, from_dict, require
+from .dqn import grad_norms, loss_and_grads
+from .envs import make_env, preprocess
+from .models import Model, ModelConfig
+from .runs import Metrics, Progress
+
+ENV_ID = "CartPole-v0"
+# A fit whose R^2 is below this does not count as "decays exponentially" (claim 8).
+R2_MIN = 0.9
+
+
+@dataclass(frozen=True)
+class BarrenPlateauConfig:
+    """One cost function of the Fig. 9 study (SPEC S6)."""
+
+    qubits: tuple[int, ...] = field((2, 4, 6, 8, 10, 12, 14, 16), "numbers of qubits n (even, >= 2)")
+    n_layers: int = field(5, "UQC layers L")
+    agents: int = field(1000, "independently initialised agents per n")
+    batch_size: int = field(16, "replay batch size of the first step (copies of the one stored transition)")
+    cost: Literal["local", "global"] = field("local", "local: two half Z products; global: Z0..Z{n-1} and X0..X{n-1}")
+    gamma: float = field(0.99, "discount factor")
+    seed: int = field(0, "master seed: agent k's environment, action and parameters derive from it")
+    chunk: int = field(16, "agents per batched gradient call (bounds memory: ~36 MB per agent at n = 16)")
+    dedupe: bool = field(True, "compute on the unique stored transition (same gradient as batch_size copies)")
+    precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
+    device: str = field("cpu", "torch device, e.g. cpu or cuda")
+
+    def __post_init__(self):
+        require(len(self.qubits) >= 1, "qubits", self.qubits, "list at least one number of qubits")
+        for n in self.qubits:
+            require(isinstance(n, int) and n >= 2 and n % 2 == 0, "qubits", self.qubits,
+                    "every n must be an even integer >= 2 (the local cost splits the qubits in halves)")
+        require(len(set(self.qubits)) == len(self.qubits), "qubits", self.qubits, "lists an n twice")
+        require(self.n_layers >= 1, "n_layers", self.n_layers, "must be >= 1")
+        require(self.agents >= 2, "agents", self.agents, "need at least 2 agents for a variance")
+        require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
+        require(self.cost in ("local", "global"), "cost", self.cost, "must be 'local' or 'global'")
+        require(0.0 <= self.gamma <= 1.0, "gamma", self.gamma, "must lie in [0, 1]")
+        require(self.chunk >= 1, "chunk", self.chunk, "must be >= 1")
+        require(self.precision in ("complex64", "complex128"), "precision", self.precision,
+                "must be 'complex64' or 'complex128'")
+        require(isinstance(self.device, str) and self.device.split(":")[0] in ("cpu", "cuda", "mps"),
+                "device", self.device, "must be a torch device such as 'cpu' or 'cuda'")
+
+
+def _as_config(config: BarrenPlateauConfig | dict) -> BarrenPlateauConfig:
+    return from_dict(BarrenPlateauConfig, config) if isinstance(config, dict) else config
+
+
+# --------------------------------------------------------------------------- model and data
+
+
+def observables(n: int, cost: str) -> tuple[str, str]:
+    """SPEC S6: local = two half Z products, global = Z on every qubit and X on every qubit."""
+    if cost == "local":
+        h = n // 2
+        return "".join(f"Z{q}" for q in range(h)), "".join(f"Z{q}" for q in range(h, n))
+    if cost == "global":
+        return "".join(f"Z{q}" for q in range(n)), "".join(f"X{q}" for q in range(n))
+    raise ValueError(f"cost must be 'local' or 'global', got {cost!r}")
+
+
+def model_config(config: BarrenPlateauConfig, n: int) -> ModelConfig:
+    """Full-encoding UQC of S6: uniform_2pi init, no output scaling, skolik rescaling (CartPole)."""
+    return ModelConfig(
+        family="uqc_full",
+        n_qubits=n,
+        n_layers=config.n_layers,
+        input_dim=4,
+        observables=observables(n, config.cost),
+        entanglement=True,
+        input_scaling=True,
+        output_scaling=False,
+        rescaling="skolik",
+        init="uniform_2pi",
+        precision=config.precision,
+    )
+
+
+def _seed(seed: int, *key: int) -> int:
+    """A 32-bit seed for one (purpose, ...) key, independent across keys."""
+    return int(np.random.SeedSequence(seed, spawn_key=tuple(key)).generate_state(1)[0])
+
+
+def param_seeds(seed: int, n: int, agents: int) -> list[int]:
+    """Parameter seed of every agent at n (shared by both costs)."""
+    return [_seed(seed, 1, n, k) for k in range(agents)]
+
+
+def first_transitions(seed: int, agents: int) -> dict[str, np.ndarray]:
+    """Each agent's first CartPole-v0 transition: own seeded reset, one uniformly random action (epsilon = 1)."""
+    env = make_env(ENV_ID)
+    s, a, r, s2, done = [], [], [], [], []
+    try:
+        for k in range(agents):
+            env_seed = _seed(seed, 0, k)
+            obs, _ = env.reset(seed=env_seed)
+            action = int(np.random.default_rng(env_seed).integers(env.action_space.n))
+            obs2, reward, terminated, truncated, _ = env.step(action)
+            s.append(preprocess(ENV_ID, obs, "uqc_full"))
+            a.append(action)
+            r.append(float(reward))
+            s2.append(preprocess(ENV_ID, obs2, "uqc_full"))
+            done.append(float(terminated or truncated))  # SPEC S4: done at termination and truncation
+    finally:
+        env.close()
+    return {"s": np.array(s), "a": np.array(a), "r": np.array(r), "s2": np.array(s2), "done": np.array(done)}
+
+
+def replay_batch(transitions: Mapping[str, np.ndarray], rows: slice, batch_size: int, dtype, device) -> tuple:
+    """The (s, a, r, s', done) batch of agents ``rows``: batch_size copies of each agent's one transition."""
+    def t(key, dt):
+        x = torch.as_tensor(transitions[key][rows], dtype=dt, device=device)
+        return x[:, None].expand(x.shape[0], batch_size, *x.shape[1:])
+
+    return t("s", dtype), t("a", torch.long), t("r", dtype), t("s2", dtype), t("done", dtype)
+
+
+def first_step_gradients(
+    model: Model, params: dict[str, torch.Tensor], batch: tuple, gamma: float
+) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """Loss (A,) and per-parameter gradients of the first DQN step, target = online (C = 1)."""
+    target = {k: v.detach() for k, v in params.items()}
+    return loss_and_grads(model, params, target, batch, gamma)
+
+
+# --------------------------------------------------------------------------- run kind
+
+
+def execute(config: BarrenPlateauConfig | dict, progress: Progress | None = None) -> Metrics:
+    """Per n the per-agent gradient norm (and per-group norms and loss) of the first step.
+
+    Returns ``qubits`` (len(qubits),) and ``grad_norm``, ``grad_norm_<group>``, ``loss``, each
+    (len(qubits), agents).
+    """
+    config = _as_config(config)
+    device = torch.device(config.device)
+    transitions = first_transitions(config.seed, config.agents)
+    copies = 1 if config.dedupe else config.batch_size
+    N, A = len(config.qubits), config.agents
+    out: dict[str, np.ndarray] = {"qubits": np.array(config.qubits, dtype=np.int64)}
+    chunks = [slice(i, min(i + config.chunk, A)) for i in range(0, A, config.chunk)]
+    total, done = N * len(chunks), 0
+    for i, n in enumerate(config.qubits):
+        model = Model(model_config(config, n))
+        seeds = param_seeds(config.seed, n, A)
+        for rows in chunks:
+            params = model.init_params(seeds[rows], device)
+            batch = replay_batch(transitions, rows, copies, model.dtype, device)
+            loss, grads = first_step_gradients(model, params, batch, config.gamma)
+            norms = grad_norms(model, grads)
+            for name, v in {"loss": loss, **{f"grad_norm_{g}": norms[g] for g in model.groups()},
+                            "grad_norm": norms["total"]}.items():
+                out.setdefault(name, np.full((N, A), np.nan))[i, rows] = v.detach().double().cpu().numpy()
+            done += 1
+            if progress is not None:
+                progress(done, total, n=n)
+    return out
+
+
+def work(config: BarrenPlateauConfig | dict) -> dict:
+    """Size of a run: agents per n and circuit evaluations (online + target per stored row)."""
+    config = _as_config(config)
+    rows = 1 if config.dedupe else config.batch_size
+    return {
+        "runs": 1,
+        "agents": config.agents,
+        "qubits": list(config.qubits),
+        "circuits": len(config.qubits) * config.agents * rows * 2,
+    }
+
+
+@lru_cache(maxsize=None)
+def _calibrate(device: str, precision: str, chunk: int, rows: int) -> tuple[float, float]:
+    """Seconds per agent a + b 2^n, from one timed chunk at n = 8 and n = 12 (cached per process)."""
+    times = {}
+    for n in (8, 12):
+        cfg = BarrenPlateauConfig(qubits=(n,), agents=max(chunk, 2), chunk=chunk, precision=precision,
+                                  device=device, dedupe=rows == 1, batch_size=rows)
+        model = Model(model_config(cfg, n))
+        params = model.init_params(range(chunk), device)
+        g = torch.Generator().manual_seed(0)
+        s = torch.randn((chunk, rows, 4), generator=g, dtype=model.dtype).to(device) * 0.05
+        batch = (s, torch.zeros((chunk, rows), dtype=torch.long, device=device),
+                 torch.ones((chunk, rows), dtype=model.dtype, device=device), s,
+                 torch.zeros((chunk, rows), dtype=model.dtype, device=device))
+        first_step_gradients(model, params, batch, 0.99)  # warm-up
+        t0 = time.perf_counter()
+        first_step_gradients(model, params, batch, 0.99)
+        times[n] = (time.perf_counter() - t0) / chunk
+    b = max((times[12] - times[8]) / (2**12 - 2**8), 0.0)
+    a = max(times[8] - b * 2**8, 0.0)
+    return a, b
+
+
+def estimate_seconds(config: BarrenPlateauConfig | dict) -> float:
+    """Predicted wall time from a short cached calibration (per-agent cost a + b 2^n, plus env resets)."""
+    config = _as_config(config)
+    rows = 1 if config.dedupe else config.batch_size
+    a, b = _calibrate(config.device, config.precision, min(config.chunk, config.agents), rows)
+    env_s = 2e-4 * config.agents
+    return env_s + sum(config.agents * (a + b * 2**n) for n in config.qubits)
+
+
+# --------------------------------------------------------------------------- analysis
+
+
+def gradient_variance(values: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Unbiased sample variance (ddof = 1) over independent draws: the study's variance sampler."""
+    return np.var(np.asarray(values, dtype=np.float64), axis=axis, ddof=1)
+
+
+@dataclass(frozen=True)
+class Fit:
+    """Least-squares line y = slope x + intercept, with R^2 and the slope's standard error."""
+
+    slope: float
+    intercept: float
+    r2: float
+    stderr: float
+
+
+def _linear_fit(x: np.ndarray, y: np.ndarray) -> Fit:
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if len(x) < 2:
+        raise ValueError("a fit needs at least two points")
+    slope, intercept = np.polyfit(x, y, 1)
+    resid = y - (slope * x + intercept)
+    ss_res, ss_tot = float(resid @ resid), float(((y - y.mean()) ** 2).sum())
+    r2 = 1.0 - ss_res / ss_tot if ss_tot > 0 else (1.0 if ss_res == 0 else 0.0)
+    sxx = float(((x - x.mean()) ** 2).sum())
+    stderr = math.sqrt(ss_res / (len(x) - 2) / sxx) if len(x) > 2 and sxx > 0 else float("nan")
+    return Fit(float(slope), float(intercept), float(r2), stderr)
+
+
+def fit_exponential(qubits: np.ndarray, var: np.ndarray) -> Fit:
+    """log Var = slope * n + intercept (natural log); -slope is the exponential decay rate."""
+    return _linear_fit(np.asarray(qubits, dtype=np.float64), np.log(var))
+
+
+def fit_polynomial(qubits: np.ndarray, var: np.ndarray) -> Fit:
+    """log Var = slope * log n + intercept: Var ~ n^slope."""
+    return _linear_fit(np.log(np.asarray(qubits, dtype=np.float64)), np.log(var))
+
+
+def _variance_curve(metrics: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """(qubits, Var over agents of the gradient norm) from execute()'s metrics, or from given ``variance``."""
+    qubits = np.asarray(metrics["qubits"])
+    var = np.asarray(metrics["variance"]) if "variance" in metrics else gradient_variance(metrics["grad_norm"])
+    return qubits, var
+
+
+def analyse(metrics: Mapping[str, np.ndarray]) -> dict:
+    """Var per n and both fits (None where fewer than 2 usable points), for a table or Fig. 9."""
+    qubits, var = _variance_curve(metrics)
+    ok = np.isfinite(var) & (var > 0)
+    fits = {"exponential": None, "polynomial": None}
+    if ok.sum() >= 2:
+        fits = {"exponential": fit_exponential(qubits[ok], var[ok]), "polynomial": fit_polynomial(qubits[ok], var[ok])}
+    return {"qubits": qubits, "variance": var, **fits}
+
+
+def check_claim(local: Mapping[str, np.ndarray], global_: Mapping[str, np.ndarray]) -> Verdict:
+    """SPEC S9 claim 8: global variance decays exponentially in n, the local one more slowly.
+
+    Holds when the global exponential fit has R^2 >= R2_MIN and a slope below zero by two
+    standard errors, and the local decay rate is smaller than the global one by two combined
+    standard errors. Fewer than 3 common n with positive variance: not enough data.
+    """
+    claim = "Global-cost gradient variance decays exponentially in n; local decays more slowly"
+    ql, vl = _variance_curve(local)
+    qg, vg = _variance_curve(global_)
+    common = sorted(
+        set(int(n) for n, v in zip(ql, vl) if np.isfinite(v) and v > 0)
+        & set(int(n) for n, v in zip(qg, vg) if np.isfinite(v) and v > 0)
+    )
+    if len(common) < 3:
+        return Verdict(claim, UNKNOWN, f"only {len(common)} common n with a positive variance (need 3)",
+                       {"qubits": common})
+    q = np.array(common, dtype=np.float64)
+    vl = np.array([vl[list(ql).index(n)] for n in common])
+    vg = np.array([vg[list(qg).index(n)] for n in common])
+    ge, gp = fit_exponential(q, vg), fit_polynomial(q, vg)
+    le, lp = fit_exponential(q, vl), fit_polynomial(q, vl)
+    se_g = 0.0 if not math.isfinite(ge.stderr) else ge.stderr
+    se_l = 0.0 if not math.isfinite(le.stderr) else le.stderr
+    global_exp = ge.r2 >= R2_MIN and ge.slope + 2 * se_g < 0
+    margin = 2 * math.hypot(se_g, se_l)
+    local_slower = (le.slope - ge.slope) > margin
+    numbers = {
+        "qubits": common,
+        "global_var": vg.tolist(),
+        "local_var": vl.tolist(),
+        "global_exp": vars(ge), "global_poly": vars(gp),
+        "local_exp": vars(le), "local_poly": vars(lp),
+    }
+    evidence = (
+        f"n = {common[0]}..{common[-1]} ({len(common)} values); global: rate {-ge.slope:.3f}/qubit "
+        f"(+-{se_g:.3f}), exp R^2 {ge.r2:.3f}, poly R^2 {gp.r2:.3f}; local: rate {-le.slope:.3f}/qubit "
+        f"(+-{se_l:.3f}), exp R^2 {le.r2:.3f}, poly R^2 {lp.r2:.3f} (Var ~ n^{lp.slope:.2f})"
+    )
+    return Verdict(claim, HOLDS if (global_exp and local_slower) else FAILS, evidence, numbers)

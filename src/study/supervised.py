@@ -1,0 +1,393 @@
+"""Supervised make_classification study (SPEC S8, paper Fig. 11-12 / Table 7; claim 10 of S9).
+
+For every n in ``qubits`` and every family (Skolik re-uploading, full-encoding
+UQC; n qubits, L = 5, paper initialisation of S1.5) ``models`` independently
+initialised models are trained together, as a stack of agents, with
+study.optim.StackedAMSGrad and the learning rates of S2.
+
+Choices the paper leaves open (written down here, and in the notebook):
+
+- Data: ``sklearn.datasets.make_classification(n_samples, n_features=n,
+  n_informative=2, n_redundant=min(2, n - 2), n_repeated=0, n_classes=2)``,
+  i.e. sklearn's defaults wherever they are valid (n >= 4) and no redundant
+  feature at n = 2, where the defaults do not fit (two clusters per class need
+  two informative features). ``informative="all"`` makes every feature
+  informative instead (n_informative = n, no redundant feature), a harder
+  problem for checking how much the verdicts depend on this choice. The
+  random_state is derived from ``seed`` and n, so both families see the same
+  data at each n.
+- Split: seeded, stratified ``train_test_split`` with ``validation_fraction``
+  (0.2: 400 training, 100 validation points).
+- Features: standardised with the training set's mean and standard deviation.
+  UQC sees them as they are (as it sees raw CartPole observations); Skolik sees
+  them through its own encoding atan(lambda x) (S1.2), without the extra
+  arctan applied to CartPole observations, which would squeeze the angles
+  into (-0.91, 0.91).
+- Outputs: two "Q-values" w_out[a] (<O_a> + 1) / 2 (``skolik`` rescaling, range
+  [0, w_out] like the one-hot target), O = the two half Z products of the qubit
+  scaling study; w_out trainable, initialised to 1.
+- Loss: MSE over the batch and both outputs against the one-hot label;
+  predicted class = argmax of the two outputs.
+- Batches: each model shuffles the training set with its own seed every epoch;
+  batches of ``batch_size``, the last one smaller (400 = 12 x 32 + 16).
+- Per epoch and model: ``train_acc`` and ``val_acc`` (whole sets, after the
+  epoch), ``mse`` (mean training-batch loss during the epoch), ``val_mse``,
+  ``grad_norm`` (norm over all parameters, mean over the epoch's batches).
+  ``grad_norm_var`` is the variance over models of each step's norm (as S5
+  does per training step), averaged over the epoch's steps.
+- The paper gives no number of epochs; ``epochs`` defaults to 50.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal, Mapping, Sequence
+
+import numpy as np
+import torch
+
+from .claims import FAILS, HOLDS, UNKNOWN, Verdict
+from .config import field, from_dict, require
+from .dqn import grad_norms
+from .models import Model, ModelConfig
+from .optim import StackedAMSGrad
+from .runs import Metrics, Progress
+
+SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
+FAMILIES = ("skolik_reuploading", "uqc_full")
+METRICS = ("train_acc", "val_acc", "mse", "val_mse", "grad_norm")  # per (n, epoch, model)
+EVAL_CHUNK = 32  # samples per no-grad evaluation call (bounds memory; fastest of 8-128 at 12 qubits)
+TREND_RHO = 0.8  # |Spearman rho| at or above this counts as a clear trend in n (claim 10)
+
+
+@dataclass(frozen=True)
+class SupervisedConfig:
+    """The Fig. 11-12 study: both families at every n (SPEC S8)."""
+
+    qubits: tuple[int, ...] = field((2, 4, 6, 8, 10, 12), "numbers of qubits n = features (even, >= 2)")
+    models: int = field(10, "independently initialised models per (family, n)")
+    epochs: int = field(50, "training epochs (the paper does not say)")
+    batch_size: int = field(32, "minibatch size")
+    n_samples: int = field(500, "make_classification points")
+    validation_fraction: float = field(0.2, "share of the points held out (stratified, seeded)")
+    families: tuple[SupervisedFamily, ...] = field(FAMILIES, "skolik_reuploading and/or uqc_full")
+    informative: Literal["two", "all"] = field("two", "make_classification: 2 informative features (sklearn default) or all n")
+    n_layers: int = field(5, "layers L")
+    lr_variational: float = field(0.001, "AMSGrad learning rate of theta / phi (SPEC S2)")
+    lr_input_scaling: float = field(0.001, "learning rate of lambda / UQC w and b (SPEC S2)")
+    lr_output_scaling: float = field(0.1, "learning rate of w_out (SPEC S2)")
+    seed: int = field(0, "master seed: data, split, initialisation and shuffles derive from it")
+    precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
+    device: str = field("cpu", "torch device, e.g. cpu or cuda")
+
+    def __post_init__(self):
+        require(len(self.qubits) >= 1, "qubits", self.qubits, "list at least one number of qubits")
+        for n in self.qubits:
+            require(isinstance(n, int) and n >= 2 and n % 2 == 0, "qubits", self.qubits,
+                    "every n must be an even integer >= 2 (two half-product observables)")
+        require(len(set(self.qubits)) == len(self.qubits), "qubits", self.qubits, "lists an n twice")
+        require(self.models >= 1, "models", self.models, "must be >= 1")
+        require(self.epochs >= 1, "epochs", self.epochs, "must be >= 1")
+        require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
+        require(0 < self.validation_fraction < 1, "validation_fraction", self.validation_fraction,
+                "must lie strictly between 0 and 1")
+        n_val = round(self.n_samples * self.validation_fraction)
+        require(self.n_samples >= 8 and 2 <= n_val <= self.n_samples - 2, "n_samples", self.n_samples,
+                "needs at least 2 training and 2 validation points of each split (>= 8 points)")
+        require(len(self.families) >= 1 and all(f in FAMILIES for f in self.families), "families",
+                self.families, f"choose from {', '.join(FAMILIES)}")
+        require(len(set(self.families)) == len(self.families), "families", self.families, "lists a family twice")
+        require(self.informative in ("two", "all"), "informative", self.informative, "must be 'two' or 'all'")
+        require(self.n_layers >= 1, "n_layers", self.n_layers, "must be >= 1")
+        for key in ("lr_variational", "lr_input_scaling", "lr_output_scaling"):
+            require(getattr(self, key) > 0, key, getattr(self, key), "must be > 0")
+        require(self.precision in ("complex64", "complex128"), "precision", self.precision,
+                "must be 'complex64' or 'complex128'")
+        require(isinstance(self.device, str) and self.device.split(":")[0] in ("cpu", "cuda", "mps"),
+                "device", self.device, "must be a torch device such as 'cpu' or 'cuda'")
+
+    def learning_rates(self) -> dict[str, float]:
+        """Learning rate of each S2 parameter group."""
+        return {"variational": self.lr_variational, "input_scaling": self.lr_input_scaling,
+                "output_scaling": self.lr_output_scaling}
+
+
+def _as_config(config: SupervisedConfig | dict) -> SupervisedConfig:
+    return from_dict(SupervisedConfig, config) if isinstance(config, dict) else config
+
+
+def _seed(seed: int, *key: int) -> int:
+    """A 32-bit seed for one (purpose, ...) key, independent across keys."""
+    return int(np.random.SeedSequence(seed, spawn_key=tuple(key)).generate_state(1)[0])
+
+
+# --------------------------------------------------------------------------- data and models
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Standardised train/validation features (N, n) and binary labels (N,)."""
+
+    x_train: np.ndarray
+    y_train: np.ndarray
+    x_val: np.ndarray
+    y_val: np.ndarray
+
+
+def make_dataset(
+    n: int, n_samples: int = 500, validation_fraction: float = 0.2, seed: int = 0, informative: str = "two"
+) -> Dataset:
+    """make_classification with n features, a stratified seeded split, training-set standardisation."""
+    from sklearn.datasets import make_classification
+    from sklearn.model_selection import train_test_split
+
+    n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)
+    x, y = make_classification(
+        n_samples=n_samples, n_features=n, n_informative=n_inf, n_redundant=n_red, n_repeated=0,
+        n_classes=2, random_state=_seed(seed, 0, n),
+    )
+    x_tr, x_va, y_tr, y_va = train_test_split(
+        x, y, test_size=validation_fraction, stratify=y, random_state=_seed(seed, 1, n) % 2**31
+    )
+    mean, std = x_tr.mean(0), x_tr.std(0)
+    std = np.where(std > 0, std, 1.0)
+    return Dataset((x_tr - mean) / std, y_tr.astype(np.int64), (x_va - mean) / std, y_va.astype(np.int64))
+
+
+def half_observables(n: int) -> tuple[str, str]:
+    """The qubit-scaling observables: Z_0..Z_{n/2-1} and Z_{n/2}..Z_{n-1}."""
+    h = n // 2
+    return "".join(f"Z{q}" for q in range(h)), "".join(f"Z{q}" for q in range(h, n))
+
+
+def model_config(config: SupervisedConfig, family: str, n: int) -> ModelConfig:
+    """n qubits, n features, both scalings trainable, paper initialisation, skolik rescaling."""
+    return ModelConfig(
+        family=family, n_qubits=n, n_layers=config.n_layers, input_dim=n, observables=half_observables(n),
+        entanglement=True, input_scaling=True, output_scaling=True, rescaling="skolik", init="paper",
+        precision=config.precision,
+    )
+
+
+def mse(q: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Per-model MSE (A,) of outputs q (A, B, 2) against one-hot labels (A, B)."""
+    onehot = torch.nn.functional.one_hot(labels, q.shape[-1]).to(q.dtype)
+    return ((q - onehot) ** 2).mean(dim=(-2, -1))
+
+
+@torch.no_grad()
+def evaluate(model: Model, params: dict[str, torch.Tensor], x: torch.Tensor, y: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Accuracy and MSE (A,) of every model on the whole set x (N, d), y (N,), in chunks."""
+    A = next(iter(params.values())).shape[0]
+    correct = torch.zeros(A, dtype=torch.float64, device=x.device)
+    sq = torch.zeros(A, dtype=torch.float64, device=x.device)
+    for i in range(0, len(x), EVAL_CHUNK):
+        xb, yb = x[i : i + EVAL_CHUNK], y[i : i + EVAL_CHUNK]
+        q = model(params, xb[None].expand(A, *xb.shape))
+        correct += (q.argmax(-1) == yb[None]).double().sum(-1)
+        sq += mse(q, yb[None].expand(A, len(yb))).double() * len(yb)
+    return (correct / len(x)).cpu().numpy(), (sq / len(x)).cpu().numpy()
+
+
+def train(
+    config: SupervisedConfig, family: str, n: int, data: Dataset, progress=None
+) -> dict[str, np.ndarray]:
+    """Train the stack of ``models`` models of one (family, n); per-epoch metrics (epochs, models)."""
+    device = torch.device(config.device)
+    model = Model(model_config(config, family, n))
+    fam = FAMILIES.index(family)
+    A, E = config.models, config.epochs
+    params = model.init_params([_seed(config.seed, 2, fam, n, k) for k in range(A)], device)
+    lrs = {name: config.learning_rates()[g] for g in model.trainable_groups() for name in model.groups()[g]}
+    opt = StackedAMSGrad(params, lrs)
+    mask = torch.ones(A, dtype=torch.bool, device=device)
+    x_tr = torch.as_tensor(data.x_train, dtype=model.dtype, device=device)
+    y_tr = torch.as_tensor(data.y_train, device=device)
+    x_va = torch.as_tensor(data.x_val, dtype=model.dtype, device=device)
+    y_va = torch.as_tensor(data.y_val, device=device)
+    shufflers = [torch.Generator().manual_seed(_seed(config.seed, 3, fam, n, k)) for k in range(A)]
+    N = len(x_tr)
+    out = {k: np.zeros((E, A)) for k in METRICS}
+    out["grad_norm_var"] = np.zeros(E)
+    for epoch in range(E):
+        perm = torch.stack([torch.randperm(N, generator=g) for g in shufflers]).to(device)  # (A, N)
+        losses, norms = [], []
+        for i in range(0, N, config.batch_size):
+            idx = perm[:, i : i + config.batch_size]  # (A, B): each model's own batch
+            leaves = {k: v.detach().requires_grad_(True) for k, v in params.items()}
+            loss = mse(model(leaves, x_tr[idx]), y_tr[idx])
+            grads = dict(zip(leaves, torch.autograd.grad(loss.sum(), list(leaves.values()))))
+            opt.step(params, grads, mask)
+            losses.append(loss.detach().double().cpu().numpy())
+            norms.append(grad_norms(model, grads)["total"].double().cpu().numpy())
+        norms_arr = np.array(norms)  # (steps, A)
+        out["mse"][epoch] = np.mean(losses, axis=0)
+        out["grad_norm"][epoch] = norms_arr.mean(0)
+        out["grad_norm_var"][epoch] = norms_arr.var(1, ddof=1).mean() if A > 1 else np.nan
+        out["train_acc"][epoch], _ = evaluate(model, params, x_tr, y_tr)
+        out["val_acc"][epoch], out["val_mse"][epoch] = evaluate(model, params, x_va, y_va)
+        if progress is not None:
+            progress(epoch)
+    return out
+
+
+# --------------------------------------------------------------------------- run kind
+
+
+def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -> Metrics:
+    """Every (family, n): keys ``<family>.<metric>`` of shape (len(qubits), epochs, models) and
+    ``<family>.grad_norm_var`` (len(qubits), epochs); plus ``qubits``."""
+    config = _as_config(config)
+    Q, E, A = len(config.qubits), config.epochs, config.models
+    out: dict[str, np.ndarray] = {"qubits": np.array(config.qubits, dtype=np.int64)}
+    total = len(config.families) * Q * E
+    done = 0
+    for i, n in enumerate(config.qubits):
+        data = make_dataset(n, config.n_samples, config.validation_fraction, config.seed, config.informative)
+        for family in config.families:
+            def tick(epoch, family=family, n=n):
+                nonlocal done
+                done += 1
+                if progress is not None:
+                    progress(done, total, family=family, n=n, epoch=epoch + 1)
+
+            res = train(config, family, n, data, tick)
+            for key, value in res.items():
+                shape = (Q, E) if key == "grad_norm_var" else (Q, E, A)
+                out.setdefault(f"{family}.{key}", np.full(shape, np.nan))[i] = value
+    return out
+
+
+def _steps_per_epoch(config: SupervisedConfig) -> tuple[int, int]:
+    n_val = round(config.n_samples * config.validation_fraction)
+    n_train = config.n_samples - n_val
+    return -(-n_train // config.batch_size), n_train
+
+
+def work(config: SupervisedConfig | dict) -> dict:
+    """Size of a run: models, epochs, optimiser steps and circuit evaluations."""
+    config = _as_config(config)
+    steps, n_train = _steps_per_epoch(config)
+    runs = len(config.families) * len(config.qubits)
+    per_epoch = config.models * (n_train + config.n_samples)  # training forwards + whole-set evaluation
+    return {
+        "runs": 1,
+        "agents": runs * config.models,  # models trained, over all (family, n)
+        "epochs": config.epochs,
+        "steps": runs * config.epochs * steps,
+        "circuits": runs * config.epochs * per_epoch,
+    }
+
+
+@lru_cache(maxsize=None)
+def _calibrate(family: str, models: int, batch_size: int, n_samples: int, val: float, precision: str, device: str):
+    """Seconds of one epoch a + b 2^n for one family, from timed epochs at n = 6 and n = 10 (cached)."""
+    times = {}
+    for n in (6, 10):
+        cfg = SupervisedConfig(qubits=(n,), models=models, epochs=1, batch_size=batch_size, n_samples=n_samples,
+                               validation_fraction=val, families=(family,), precision=precision, device=device)
+        data = make_dataset(n, n_samples, val, 0)
+        t0 = time.perf_counter()
+        train(cfg, family, n, data)
+        times[n] = time.perf_counter() - t0
+    b = max((times[10] - times[6]) / (2**10 - 2**6), 0.0)
+    return max(times[6] - b * 2**6, 0.0), b
+
+
+def estimate_seconds(config: SupervisedConfig | dict) -> float:
+    """Predicted wall time: per family an epoch costs a + b 2^n, from a short cached calibration."""
+    config = _as_config(config)
+    total = 0.0
+    for family in config.families:
+        a, b = _calibrate(family, config.models, config.batch_size, config.n_samples, config.validation_fraction,
+                          config.precision, config.device)
+        total += sum(config.epochs * (a + b * 2**n) for n in config.qubits)
+    return total
+
+
+# --------------------------------------------------------------------------- claim 10
+
+
+def spearman(x: Sequence[float], y: Sequence[float]) -> float:
+    """Spearman rank correlation (average ranks for ties); nan if either side is constant."""
+    from scipy.stats import rankdata
+
+    rx, ry = rankdata(x), rankdata(y)
+    if rx.std() == 0 or ry.std() == 0:
+        return float("nan")
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def summary(metrics: Mapping[str, np.ndarray], family: str) -> dict[str, np.ndarray]:
+    """Per n: final mean accuracies, best mean validation accuracy, first-epoch grad norm mean and variance."""
+    p = f"{family}."
+    return {
+        "qubits": np.asarray(metrics["qubits"]),
+        "final_train_acc": metrics[p + "train_acc"][:, -1].mean(-1),
+        "final_val_acc": metrics[p + "val_acc"][:, -1].mean(-1),
+        "best_val_acc": metrics[p + "val_acc"].mean(-1).max(-1),
+        "grad_norm_first": metrics[p + "grad_norm"][:, 0].mean(-1),
+        "grad_var_first": metrics[p + "grad_norm_var"][:, 0],
+    }
+
+
+def check_claims(metrics: Mapping[str, np.ndarray]) -> list[Verdict]:
+    """SPEC S9 claim 10 as four verdicts (accuracy, Skolik at 12 qubits, Skolik trend, UQC no trend).
+
+    Trends are judged on the first epoch (the paper: "decrease upon initialization") by the
+    Spearman correlation of n with the mean gradient norm and with its variance over models:
+    a clear trend is |rho| >= TREND_RHO over at least 3 values of n.
+    """
+    have = {f for f in FAMILIES if f"{f}.val_acc" in metrics}
+    sk = summary(metrics, "skolik_reuploading") if "skolik_reuploading" in have else None
+    uq = summary(metrics, "uqc_full") if "uqc_full" in have else None
+    qubits = [int(n) for n in np.asarray(metrics["qubits"])]
+    verdicts = []
+
+    claim = "UQC accuracy above Skolik at every n"
+    if sk is None or uq is None:
+        verdicts.append(Verdict(claim, UNKNOWN, "needs both families"))
+    else:
+        diff_val = uq["final_val_acc"] - sk["final_val_acc"]
+        diff_train = uq["final_train_acc"] - sk["final_train_acc"]
+        ok = bool(np.all(diff_val > 0) and np.all(diff_train > 0))
+        ev = "; ".join(
+            f"n={n}: val {u:.3f} vs {s:.3f}, train {ut:.3f} vs {st:.3f}"
+            for n, u, s, ut, st in zip(qubits, uq["final_val_acc"], sk["final_val_acc"],
+                                       uq["final_train_acc"], sk["final_train_acc"])
+        )
+        verdicts.append(Verdict(claim, HOLDS if ok else FAILS, "final epoch, mean over models (UQC vs Skolik): " + ev,
+                                {"qubits": qubits, "val_diff": diff_val.tolist(), "train_diff": diff_train.tolist()}))
+
+    claim = "Skolik validation accuracy below 70 % at 12 qubits"
+    if sk is None or 12 not in qubits:
+        verdicts.append(Verdict(claim, UNKNOWN, "needs Skolik at n = 12"))
+    else:
+        best = float(sk["best_val_acc"][qubits.index(12)])
+        verdicts.append(Verdict(claim, HOLDS if best < 0.70 else FAILS,
+                                f"best epoch's mean validation accuracy at n = 12: {best:.3f}", {"best_val_acc": best}))
+
+    for fam, s, claim, want in (
+        ("skolik_reuploading", sk, "Skolik gradient norm and its variance shrink with n", "decrease"),
+        ("uqc_full", uq, "UQC gradient norm and variance show no clear trend in n", "none"),
+    ):
+        if s is None or len(qubits) < 3:
+            verdicts.append(Verdict(claim, UNKNOWN, f"needs {fam} at 3 or more n"))
+            continue
+        rho_norm, rho_var = spearman(qubits, s["grad_norm_first"]), spearman(qubits, s["grad_var_first"])
+        if not (np.isfinite(rho_norm) and np.isfinite(rho_var)):
+            verdicts.append(Verdict(claim, UNKNOWN, "constant or missing gradient statistics"))
+            continue
+        if want == "decrease":
+            ok = rho_norm <= -TREND_RHO and rho_var <= -TREND_RHO
+        else:  # no clear trend in the norm, and no clear decrease of the variance (paper section 4.8)
+            ok = abs(rho_norm) < TREND_RHO and rho_var > -TREND_RHO
+        ev = (f"first epoch, Spearman rho with n: norm {rho_norm:+.2f} "
+              f"({', '.join(f'{v:.3g}' for v in s['grad_norm_first'])}), variance {rho_var:+.2f} "
+              f"({', '.join(f'{v:.3g}' for v in s['grad_var_first'])}); clear trend at |rho| >= {TREND_RHO}")
+        verdicts.append(Verdict(claim, HOLDS if ok else FAILS, ev,
+                                {"qubits": qubits, "rho_norm": rho_norm, "rho_var": rho_var,
+                                 "grad_norm_first": s["grad_norm_first"].tolist(),
+                                 "grad_var_first": s["grad_var_first"].tolist()}))
+    return verdicts
