@@ -264,16 +264,18 @@ def kron_matrices(mats: torch.Tensor) -> torch.Tensor:
 
 def _matmul_samples(m: torch.Tensor, state: torch.Tensor, lead: int, left: int, d: int, right: int) -> torch.Tensor:
     """m (agents..., d, d) on the middle axis of state viewed as (agents..., left, d, right * samples)."""
-    keep = -2 if left == 1 else -3  # the out dims that are not (left,) d, rest
-    shape = (d, -1) if left == 1 else (left, d, -1)
-    if m.is_complex() or not state.is_complex():
-        x = state.reshape(*state.shape[:lead], *shape)
-        out = torch.matmul(m if left == 1 else m[..., None, :, :], x)
-        return out.reshape(*out.shape[:keep], *state.shape[-2:])
-    # Real matrix on a complex state: one real matmul on the (re, im) view, half the work.
-    x = torch.view_as_real(state).reshape(*state.shape[:lead], *shape)
-    out = torch.matmul(m if left == 1 else m[..., None, :, :], x)
-    return torch.view_as_complex(out.reshape(*out.shape[:keep], *state.shape[-2:], 2))
+    real_view = state.is_complex() and not m.is_complex()  # real matrix: one real matmul on (re, im), half the work
+    x = torch.view_as_real(state) if real_view else state
+    x = x.reshape(*state.shape[:lead], left, d, -1)
+    if left == 1:
+        out = torch.matmul(m, x[..., 0, :, :])
+    elif x.shape[-1] >= d:  # broadcasting m over the left qubits costs less than the state
+        out = torch.matmul(m[..., None, :, :], x)
+    else:  # few columns: fold the left qubits into the rows of one matmul, x^T m^T
+        out = torch.matmul(x.transpose(-1, -2).reshape(*x.shape[:-3], -1, d), m.transpose(-1, -2))
+        out = out.reshape(*out.shape[:-2], left, x.shape[-1], d).transpose(-1, -2)
+    out = out.reshape(*out.shape[: -2 if left == 1 else -3], *state.shape[-2:], *((2,) if real_view else ()))
+    return torch.view_as_complex(out) if real_view else out
 
 
 def apply_shared(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
