@@ -11,6 +11,7 @@ import platform
 import sys
 import tempfile
 import time
+import traceback
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -69,6 +70,8 @@ def show(name: str, result: dict) -> None:
         if isinstance(value, list) and value and all(isinstance(r, dict) for r in value):
             print(f"{key}:")
             print(table(value))
+        elif isinstance(value, dict):
+            print(f"{key}: " + ", ".join(f"{k}={_fmt(v)}" for k, v in value.items()))
         else:
             print(f"{key}: {_fmt(value)}")
 
@@ -111,17 +114,23 @@ def main(argv: list[str] | None = None) -> int:
     # Same thread count for every timed library (PennyLane's default.qubit runs on torch here too).
     torch.set_num_threads(args.threads)
     meta = machine(args.threads)
+    failed = []
     for name in chosen:
-        module = importlib.import_module(f"benchmarks.bench_{name}")
         t0 = time.perf_counter()
-        result = module.run()
+        try:
+            result = importlib.import_module(f"benchmarks.bench_{name}").run()
+        except Exception:  # one broken benchmark must not lose the others' results
+            traceback.print_exc()
+            failed.append(name)
+            continue
         result = {**result, "meta": {**meta, "wall_s": round(time.perf_counter() - t0, 1)}}
         show(name, result)
         if not args.no_save:
             merge({name: result})
-    if not args.no_save:
-        print(f"\nmerged into {RESULTS.relative_to(Path.cwd()) if RESULTS.is_relative_to(Path.cwd()) else RESULTS}")
-    return 0
+            print(f"merged into {RESULTS}")
+    if failed:
+        print(f"\nfailed: {', '.join(failed)}", file=sys.stderr)
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@ for A = 1. A training step is target forward on s' (no grad) + online forward
 + MSE backward + AMSGrad step (SPEC S2, S4). PennyLane runs one QNode per
 agent with parameter broadcasting over the batch, backprop, and
 torch.optim.Adam(amsgrad=True). Times are medians after warm-up, reported per
-agent-step; the harness fixes torch's thread count for both.
+agent-step. Both libraries run on torch, so one thread setting covers both:
+``python -m benchmarks`` calls torch.set_num_threads(--threads, default 1) first,
+and the result records the count in effect.
 """
 from __future__ import annotations
 
@@ -175,4 +177,4 @@ def run() -> dict:
                 dict(case=name, op=what, agents=A, batch=B if idx == 0 else 1,
                      study_ms=round(ours, 4), pennylane_ms=round(theirs, 3), speedup=round(theirs / ours, 1))
             )
-    return {"unit": "ms per agent-step (median)", "rows": rows}
+    return {"unit": "ms per agent-step (median)", "torch_threads": torch.get_num_threads(), "rows": rows}

@@ -216,61 +216,71 @@ class Model:
 
         Every non-diagonal gate of S1.1-S1.3 is shared by an agent's samples and every
         per-sample gate is an RZ (RX = H RZ H), so each layer is one matmul over all samples
-        plus one elementwise phase. The UQC first-layer RZs act on |0...0>, so they are one phase.
+        plus one elementwise phase (see the samples-last section of study.simulator).
         """
-        c, n, L, cd = self.config, self.n, self.L, self.cdtype
+        c = self.config
         if x.dim() != 3 or x.shape[-1] != c.input_dim:
             raise ValueError(f"inputs must have shape (agents, batch, {c.input_dim}), got {tuple(x.shape)}")
-        x = x.to(self.dtype)
-        dense = n <= sim.DENSE_MAX
-        cz = sim.constant("cz", n, self.dtype, x.device) if c.entanglement else None
-        xt = x.transpose(-1, -2)  # (A, d, B): samples last
+        xt = x.to(self.dtype).transpose(-1, -2)  # (A, d, B): samples last
+        cz = sim.constant("cz", self.n, self.dtype, x.device) if c.entanglement else None
         if c.family == "skolik_baseline":
-            # S1.1: RX(x) on |0>, then L x (RY, RZ, CZ ring); only the encoding is per sample.
-            enc = torch.atan(params["lam"][:, :, None] * xt)  # (A, n, B)
-            cs = torch.stack([torch.cos(enc / 2), torch.zeros_like(enc)], -2)  # RX(e)|0> = (cos, -i sin)
-            sn = torch.stack([torch.zeros_like(enc), -torch.sin(enc / 2)], -2)
-            cols = torch.complex(cs, sn).to(cd).movedim(-1, 1)  # (A, B, n, 2)
-            psi = sim._kron_vectors(cols).transpose(-1, -2)  # (A, 2^n, B)
-            a, b = params["theta"].unbind(-1)
-            V = _rz_ry(b, a, cd)  # (A, L, n, 2, 2)
-            if dense:
-                U = sim.kron_matrices(V)
-                if cz is not None:
-                    U = cz[:, None] * U  # CZ ring after the layer: diag(cz) U
-                for u in U.unbind(1):
-                    psi = sim.apply_dense(psi, u)
-            else:
-                for v in V.unbind(1):
-                    psi = sim.apply_shared(psi, v)
-                    psi = psi if cz is None else psi * cz[:, None]
-            return psi.transpose(-1, -2)
-        if c.family == "skolik_reuploading":
-            # S1.2 with RX(e) = H RZ(e) H: between two encodings the shared part is H CZ V_l H.
-            col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
-            D = sim.rz_phases(torch.atan(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
-            psi = sim._kron_vectors(col0)  # (A, 2^n): V_0 |0>
-            if dense:
-                HC = sim.constant("hcz" if cz is not None else "hd", n, cd, x.device)  # H^n diag(cz)
-                mid, last = sim.kron_matrices(VH).split([L - 1, 1], dim=1)  # (V_l H) on every qubit
-                psi = torch.matmul(psi, HC.T)[..., None]  # H^n CZ V_0|0>, (A, 2^n, 1)
-                U = list(torch.matmul(HC, mid).unbind(1)) + [last[:, 0]]
-                for l in range(L):
-                    psi = sim.apply_dense(psi * D[l], U[l])
-            else:
-                H = sim.constant("h", n, self.dtype, x.device)
-                psi = psi if cz is None else psi * cz
-                psi = sim.apply_shared(psi[..., None], H)
-                VH = VH.unbind(1)
-                for l in range(L):
-                    psi = sim.apply_shared(psi * D[l], VH[l])
-                    if l < L - 1:
-                        psi = psi if cz is None else psi * cz[:, None]
-                        psi = sim.apply_shared(psi, H)
-            return psi.transpose(-1, -2)
-        # S1.3: per qubit RZ(2 (w.s + b)) then RY(2 phi); CZ ring between layers.
+            psi = self._state_skolik_baseline(params, xt, cz)
+        elif c.family == "skolik_reuploading":
+            psi = self._state_skolik_reuploading(params, xt, cz)
+        else:
+            psi = self._state_uqc(params, xt, cz)
+        return psi.transpose(-1, -2)
+
+    def _state_skolik_baseline(self, params, xt, cz) -> torch.Tensor:
+        """S1.1: RX(x) on |0...0> (the only per-sample gates), then L x (RY, RZ, CZ ring)."""
+        cd = self.cdtype
+        half = torch.atan(params["lam"][:, :, None] * xt) / 2  # (A, n, B)
+        zero = torch.zeros_like(half)
+        col = torch.complex(torch.stack([torch.cos(half), zero], -2), torch.stack([zero, -torch.sin(half)], -2))
+        psi = sim.kron_vectors(col.to(cd).movedim(-1, 1)).transpose(-1, -2)  # RX|0> = (cos, -i sin): (A, 2^n, B)
+        a, b = params["theta"].unbind(-1)
+        V = _rz_ry(b, a, cd)  # (A, L, n, 2, 2)
+        if self.n <= sim.DENSE_MAX:
+            U = sim.kron_matrices(V)
+            U = U if cz is None else cz[:, None] * U  # CZ ring after the layer: diag(cz) U
+            for u in U.unbind(1):
+                psi = sim.apply_dense(psi, u)
+            return psi
+        for v in V.unbind(1):
+            psi = sim.apply_shared(psi, v)
+            psi = psi if cz is None else psi * cz[:, None]
+        return psi
+
+    def _state_skolik_reuploading(self, params, xt, cz) -> torch.Tensor:
+        """S1.2 with RX(e) = H RZ(e) H: between two encodings the shared part is H CZ V_l H."""
+        n, L, cd = self.n, self.L, self.cdtype
+        col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
+        D = sim.rz_phases(torch.atan(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
+        psi = sim.kron_vectors(col0)  # (A, 2^n): V_0 |0>
+        if n <= sim.DENSE_MAX:
+            HC = sim.constant("hcz" if cz is not None else "hd", n, cd, xt.device)  # H^n diag(cz)
+            mid, last = sim.kron_matrices(VH).split([L - 1, 1], dim=1)  # (V_l H) on every qubit
+            psi = torch.matmul(psi, HC.T)[..., None]  # H^n CZ V_0|0>, (A, 2^n, 1)
+            U = list(torch.matmul(HC, mid).unbind(1)) + [last[:, 0]]
+            for l in range(L):
+                psi = sim.apply_dense(psi * D[l], U[l])
+            return psi
+        H = sim.constant("h", n, self.dtype, xt.device)
+        psi = psi if cz is None else psi * cz
+        psi = sim.apply_shared(psi[..., None], H)
+        VH = VH.unbind(1)
+        for l in range(L):
+            psi = sim.apply_shared(psi * D[l], VH[l])
+            if l < L - 1:
+                psi = psi if cz is None else psi * cz[:, None]
+                psi = sim.apply_shared(psi, H)
+        return psi
+
+    def _state_uqc(self, params, xt, cz) -> torch.Tensor:
+        """S1.3: per qubit RZ(2 (w.s + b)) then RY(2 phi); CZ ring between layers."""
+        n, L, cd = self.n, self.L, self.cdtype
         w, b = params["w"], params["b"]
-        if c.family == "uqc_partial":
+        if self.config.family == "uqc_partial":
             xs = xt.reshape(xt.shape[0], n, -1, xt.shape[-1])  # qubit q sees chunk q
             z = torch.einsum("alqj,aqjb->alqb", w, xs)
         else:
@@ -286,10 +296,9 @@ class Model:
             D = sim.rz_phases(2 * z[:, 1:], cd)  # (A, L-1, 2^n, B)
             if cz is not None:
                 D = D * cz[:, None]  # CZ ring before layers 1..L-1 (diagonal: commutes with the RZs)
-            Dl, Rl = D.unbind(1), Rr.unbind(1)
-            for l in range(L - 1):
-                psi = sim.apply_shared(psi * Dl[l], Rl[l])
-        return psi.transpose(-1, -2)
+            for d, r in zip(D.unbind(1), Rr.unbind(1)):
+                psi = sim.apply_shared(psi * d, r)
+        return psi
 
     # ------------------------------------------------------------------ outputs
 

@@ -252,6 +252,11 @@ def rz_phases(angles: torch.Tensor, cdtype: torch.dtype) -> torch.Tensor:
     return _UnitPhase.apply(phase).to(cdtype)
 
 
+def kron_vectors(vectors: torch.Tensor) -> torch.Tensor:
+    """Product state of one 2-vector per qubit: (..., n, 2) -> (..., 2^n), qubit 0 most significant."""
+    return _kron_vectors(vectors)
+
+
 def kron_columns(mats: torch.Tensor) -> torch.Tensor:
     """The product of per-qubit matrices (..., n, 2, 2) applied to |0...0>: (..., 2^n)."""
     return _kron_vectors(mats[..., :, 0])
