@@ -267,8 +267,11 @@ def test_parameter_shift_chained_to_parameters_equals_autograd(cfg):
         outs.append(layer.angles)
         grad_outs.append(gl)
     chained = torch.autograd.grad(outs, [params[k] for k in names], grad_outs)
-    for k, ga, gs in zip(names, auto, chained):
+    # ... and autograd through the model's own fast state path.
+    fast = torch.autograd.grad((model.expectations(params, x) * weights).sum(), [params[k] for k in names])
+    for k, ga, gs, gf in zip(names, auto, chained, fast):
         torch.testing.assert_close(gs, ga, atol=1e-10, rtol=0, msg=lambda m: f"{k}: {m}")
+        torch.testing.assert_close(gf, gs, atol=1e-10, rtol=0, msg=lambda m: f"{k} (Model.expectations): {m}")
 
 
 # --------------------------------------------------------------------------- samples-last helpers
