@@ -73,6 +73,19 @@ def run(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = No
     return [RunResult(s, r) for s, r in zip(sweep.runs, results)], info
 
 
+def merge_metrics(results) -> dict:
+    """One metrics dict from several runs whose keys are disjoint except for equal shared axes."""
+    import numpy as np
+
+    merged: dict = {}
+    for r in results:
+        for key, value in r.metrics.items():
+            if key in merged and not np.array_equal(merged[key], value):
+                raise ValueError(f"metric {key!r} differs between the runs being merged")
+            merged[key] = value
+    return merged
+
+
 def output_folder(figures_dir: str | os.PathLike, notebook: str) -> Path:
     """<figures_dir>/<notebook>/, created."""
     folder = Path(figures_dir) / notebook

@@ -112,3 +112,60 @@ def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
         tmp.replace(final)
         paths.append(final)
     return paths
+
+
+# --------------------------------------------------------------------------- Fig. 9, 11, 12
+
+
+def plot_variance_scaling(curves: dict[str, dict]) -> plt.Figure:
+    """Var over agents of the first-step gradient norm vs n, log scale, with the exponential and
+    polynomial fits of each cost (paper Fig. 9). curves maps a cost name to barren_plateau.analyse()."""
+    fig, ax = plt.subplots(figsize=(6.2, 4.2))
+    for name, a in curves.items():
+        q, var = np.asarray(a["qubits"], float), np.asarray(a["variance"], float)
+        (line,) = ax.plot(q, var, "o-", lw=1.2, label=f"{name} cost")
+        grid = np.linspace(q.min(), q.max(), 100)
+        for kind, style, xs in (("exponential", "--", grid), ("polynomial", ":", np.log(grid))):
+            fit = a.get(kind)
+            if fit is not None:
+                ax.plot(grid, np.exp(fit.slope * xs + fit.intercept), style, color=line.get_color(), lw=1,
+                        label=f"{name} {kind} fit, R$^2$={fit.r2:.3f}")
+    ax.set(yscale="log", xlabel="qubits n", ylabel="Var of the gradient norm", title="First training step, CartPole-v0")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def _per_n(ax, metrics: dict, family: str, key: str, reduce=lambda v: np.nanmean(v, axis=-1)):
+    qubits = np.asarray(metrics["qubits"])
+    cmap = plt.get_cmap("viridis")
+    for i, n in enumerate(qubits):
+        values = reduce(metrics[f"{family}.{key}"][i])
+        ax.plot(np.arange(1, len(values) + 1), values, color=cmap(i / max(1, len(qubits) - 1)), lw=1.2, label=f"n={n}")
+
+
+def plot_supervised_performance(metrics: dict, families=("skolik_reuploading", "uqc_full")) -> plt.Figure:
+    """Training accuracy, validation accuracy and training MSE per epoch, one line per n (Fig. 11)."""
+    fams = [f for f in families if f"{f}.val_acc" in metrics]
+    fig, axes = plt.subplots(len(fams), 3, figsize=(15, 3.4 * len(fams)), squeeze=False)
+    for row, family in zip(axes, fams):
+        for ax, (key, name) in zip(row, (("train_acc", "training accuracy"), ("val_acc", "validation accuracy"), ("mse", "MSE"))):
+            _per_n(ax, metrics, family, key)
+            ax.set(title=f"{family}: {name}", xlabel="epoch", ylabel=name)
+        row[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_supervised_gradients(metrics: dict, families=("skolik_reuploading", "uqc_full")) -> plt.Figure:
+    """Mean gradient norm over models and its variance over models per epoch, per n (Fig. 12)."""
+    fams = [f for f in families if f"{f}.grad_norm" in metrics]
+    fig, axes = plt.subplots(len(fams), 2, figsize=(11, 3.4 * len(fams)), squeeze=False)
+    for row, family in zip(axes, fams):
+        _per_n(row[0], metrics, family, "grad_norm")
+        _per_n(row[1], metrics, family, "grad_norm_var", reduce=lambda v: v)
+        row[0].set(title=f"{family}: gradient norm", xlabel="epoch", ylabel="mean norm", yscale="log")
+        row[1].set(title=f"{family}: variance over models", xlabel="epoch", ylabel="variance", yscale="log")
+        row[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig

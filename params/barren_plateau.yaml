@@ -1,0 +1,21 @@
+# Fig. 9 / Table 6: variance over 1000 uniformly initialised full-encoding UQC agents of the
+# gradient norm at the first CartPole-v0 training step, n = 2..16, local vs global cost (SPEC S6).
+kind: barren_plateau
+description: "Barren plateau: first-step gradient variance vs n, local and global cost (Fig. 9)"
+defaults:
+  agents: 1000
+  seed: 0
+  n_layers: 5
+  batch_size: 16
+  qubits: [2, 4, 6, 8, 10, 12, 14, 16]
+groups:
+  local:
+    set: {cost: local}
+  global:
+    set: {cost: global}
+profiles:
+  paper: {}
+  quick:
+    defaults: {agents: 300, qubits: [2, 4, 6, 8, 10, 12]}
+  smoke:
+    defaults: {agents: 16, qubits: [2, 4, 6]}

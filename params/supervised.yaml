@@ -1,0 +1,24 @@
+# Fig. 11 and 12 / Table 7: make_classification with n features, Skolik re-uploading vs
+# full-encoding UQC on n qubits, 10 models each, n = 2..12 (SPEC S8).
+kind: supervised
+description: "Supervised make_classification: Skolik re-uploading vs full-encoding UQC, n = 2..12 (Fig. 11, 12)"
+defaults:
+  models: 10
+  seed: 0
+  n_layers: 5
+  batch_size: 32
+  n_samples: 500
+  epochs: 50
+  qubits: [2, 4, 6, 8, 10, 12]
+groups:
+  make_classification:
+    vary:  # one run per family, so that the two train in parallel
+      family:
+        - {label: skolik_reuploading, set: {families: [skolik_reuploading]}}
+        - {label: uqc_full, set: {families: [uqc_full]}}
+profiles:
+  paper: {}
+  quick:
+    defaults: {models: 3, epochs: 8}
+  smoke:
+    defaults: {models: 2, epochs: 2, n_samples: 100, qubits: [2, 4]}
