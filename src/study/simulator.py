@@ -210,7 +210,7 @@ def _hadamards(n: int) -> torch.Tensor:
 _CONST: dict = {}
 _TABLES = {
     "z": _z_table,
-    "cz": lambda n: _cz_ring_signs(n),
+    "cz": _cz_ring_signs,
     "h": _hadamards,
     "hd": lambda n: _kron_matrices(_hadamards(n)),
     "hcz": lambda n: _kron_matrices(_hadamards(n)) * _cz_ring_signs(n),  # H^n diag(cz)
@@ -267,8 +267,9 @@ def kron_matrices(mats: torch.Tensor) -> torch.Tensor:
     return _kron_matrices(mats)
 
 
-def _matmul_samples(m: torch.Tensor, state: torch.Tensor, lead: int, left: int, d: int, right: int) -> torch.Tensor:
-    """m (agents..., d, d) on the middle axis of state viewed as (agents..., left, d, right * samples)."""
+def _matmul_samples(m: torch.Tensor, state: torch.Tensor, left: int, d: int) -> torch.Tensor:
+    """m (agents..., d, d) on the middle axis of state (agents..., 2^n, B) viewed as (agents..., left, d, rest)."""
+    lead = state.dim() - 2
     real_view = state.is_complex() and not m.is_complex()  # real matrix: one real matmul on (re, im), half the work
     x = torch.view_as_real(state) if real_view else state
     x = x.reshape(*state.shape[:lead], left, d, -1)
@@ -288,23 +289,23 @@ def apply_shared(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
 
     mats may be real (then state stays complex and the real/imaginary parts are transformed together).
     """
-    n, lead = mats.shape[-3], state.dim() - 2
+    n = mats.shape[-3]
     if n <= DENSE_MAX:
-        return _matmul_samples(_kron_matrices(mats), state, lead, 1, 2**n, 1)
+        return _matmul_samples(_kron_matrices(mats), state, 1, 2**n)
     per_qubit = mats.unbind(-3)
     count = -(-n // AGENT_BLOCK)
     start = 0
     for i in range(count):
         k = n // count + (i < n % count)
         block = _kron_list(per_qubit[start : start + k])
-        state = _matmul_samples(block, state, lead, 2**start, 2**k, 2 ** (n - start - k))
+        state = _matmul_samples(block, state, 2**start, 2**k)
         start += k
     return state
 
 
 def apply_dense(state: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
     """Apply a dense matrix u (agents..., 2^n, 2^n), shared by all samples, to state (agents..., 2^n, B)."""
-    return _matmul_samples(u, state, state.dim() - 2, 1, u.shape[-1], 1)
+    return _matmul_samples(u, state, 1, u.shape[-1])
 
 
 # --------------------------------------------------------------------------- observables
