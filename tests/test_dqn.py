@@ -23,9 +23,12 @@ def cfg(**kw) -> DQNRunConfig:
 
 
 def test_agent_in_stack_equals_agent_alone():
-    stack = train(cfg(agents=4, dqn={"episodes": 5}))
+    # complex128: batched matmuls of different shapes round differently in the last bit, and float32
+    # rounding would compound over hundreds of updates; in double precision it stays below 1e-6.
+    model = {"n_layers": 2, "precision": "complex128"}
+    stack = train(cfg(agents=4, dqn={"episodes": 5}, model=model))
     for k in range(4):
-        alone = train(cfg(agents=1, first_agent=k, dqn={"episodes": 5}))
+        alone = train(cfg(agents=1, first_agent=k, dqn={"episodes": 5}, model=model))
         np.testing.assert_array_equal(stack["returns"][k], alone["returns"][0])
         n = int(np.sum(~np.isnan(alone["loss"][0])))
         assert n > 0
