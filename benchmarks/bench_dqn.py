@@ -44,7 +44,7 @@ def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
 
 def study_rate(env: str, agents: int = 10) -> float:
     """Agent-steps per second of study.dqn.train for the Fig. 4 configuration."""
-    train(config(env, agents, 1))  # warm-up
+    train(config(env, agents, 1))  # warm-up (first calls allocate and fill caches)
     t0 = time.perf_counter()
     m = train(config(env, agents, FIG4[env]["episodes"]))
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0)
@@ -98,11 +98,15 @@ def pennylane_rate(env: str, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
-def run() -> dict:
+def run(repeats: int = 3) -> dict:
+    """Medians over ``repeats`` interleaved measurements of each side (the machine's speed drifts)."""
     rows = []
     for env in FIG4:
-        ours = study_rate(env)
-        theirs = pennylane_rate(env, FIG4[env]["pennylane_steps"])
+        ours_runs, theirs_runs = [], []
+        for _ in range(repeats):
+            ours_runs.append(study_rate(env))
+            theirs_runs.append(pennylane_rate(env, FIG4[env]["pennylane_steps"]))
+        ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
         rows.append(
             dict(env=env, agents=10, study_agent_steps_per_s=round(ours, 1),
                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))

@@ -104,26 +104,34 @@ class DQNRunConfig:
 def td_loss(
     model: Model,
     online: dict[str, torch.Tensor],
-    target: dict[str, torch.Tensor],
+    target: dict[str, torch.Tensor] | None,
     batch: tuple[torch.Tensor, ...],
     gamma: float,
 ) -> torch.Tensor:
     """Per-agent MSE between y = r + gamma max_a' Q_target(s', a') (1 - done) and Q_online(s, a): (A,).
 
-    batch = (s (A,B,d), a (A,B) long, r (A,B), s' (A,B,d), done (A,B) float).
-    Agents' losses are independent, so the gradient of their sum is each agent's own gradient.
+    batch = (s (A,B,d), a (A,B) long, r (A,B), s' (A,B,d), done (A,B) float). ``target=None``
+    means the target network equals the online one (C = 1): then s and s' go through a single
+    forward of 2B samples, and y is detached. Agents' losses are independent, so the gradient of
+    their sum is each agent's own gradient.
     """
     s, a, r, s2, done = batch
-    with torch.no_grad():
-        y = r + gamma * model(target, s2).max(dim=-1).values * (1 - done)
-    q = model(online, s).gather(-1, a[..., None]).squeeze(-1)
+    if target is None:
+        both = model(online, torch.cat([s, s2], dim=1))
+        q_all, q_next = both[:, : s.shape[1]], both[:, s.shape[1] :].detach()
+    else:
+        with torch.no_grad():
+            q_next = model(target, s2)
+        q_all = model(online, s)
+    y = r + gamma * q_next.max(dim=-1).values * (1 - done)
+    q = q_all.gather(-1, a[..., None]).squeeze(-1)
     return ((y - q) ** 2).mean(dim=-1)
 
 
 def loss_and_grads(
     model: Model,
     online: dict[str, torch.Tensor],
-    target: dict[str, torch.Tensor],
+    target: dict[str, torch.Tensor] | None,
     batch: tuple[torch.Tensor, ...],
     gamma: float,
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -241,6 +249,7 @@ def train(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
     losses, norms = _Series(A), {k: _Series(A) for k in (*GROUPS, "total")}
     train_env_step = _Series(A)
     started, last_report, total_steps = time.perf_counter(), 0.0, 0
+    all_agents = torch.ones(A, dtype=torch.bool, device=device)
 
     while True:
         act = np.nonzero(episode < M)[0]
@@ -257,17 +266,14 @@ def train(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
         for j, k in enumerate(act):
             explore = rngs[k].random() < eps[k]
             actions[j] = rngs[k].integers(spec.actions) if explore else greedy[j]
-        next_obs = np.empty((len(act), spec.features))
-        rewards = np.empty(len(act))
-        dones = np.empty(len(act))
-        ended = np.zeros(len(act), dtype=bool)
+        raw, rewards, terms, truncs = [], np.empty(len(act)), np.empty(len(act), dtype=bool), np.empty(len(act), dtype=bool)
         for j, k in enumerate(act):
-            o, r, term, trunc, _ = envs[k].step(int(actions[j]))
-            next_obs[j] = preprocess(cfg.env, o, cfg.model.family)
-            rewards[j] = r
-            # The authors' gym treated the time limit as terminal; the switch bootstraps through it.
-            dones[j] = float(term or (trunc and not hp.bootstrap_truncation))
-            ended[j] = term or trunc
+            o, rewards[j], terms[j], truncs[j], _ = envs[k].step(int(actions[j]))
+            raw.append(o)
+        next_obs = preprocess(cfg.env, np.stack(raw), cfg.model.family)
+        # The authors' gym treated the time limit as terminal; the switch bootstraps through it.
+        dones = (terms | (truncs & (not hp.bootstrap_truncation))).astype(np.float64)
+        ended = terms | truncs
         tt = lambda a: torch.as_tensor(a, dtype=model.dtype, device=device)  # noqa: E731
         replay.add(act, tt(obs[act]), torch.as_tensor(actions, device=device), tt(rewards), tt(next_obs), tt(dones))
         ep_return[act] += rewards
@@ -280,22 +286,26 @@ def train(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
             positions = np.stack([rngs[k].integers(0, replay.size[k], hp.batch_size) for k in upd])
             batch = replay.sample(upd, positions)
             sub = lambda p: p if len(upd) == A else {k: v[upd] for k, v in p.items()}  # noqa: E731
-            loss, grads = loss_and_grads(model, sub(online), sub(target), batch, hp.gamma)
-            mask = torch.zeros(A, dtype=torch.bool, device=device)
-            mask[torch.as_tensor(upd, device=device)] = True
+            # With C = 1 the target copy made after every step equals the online network.
+            tgt = None if hp.target_every == 1 else sub(target)
+            loss, grads = loss_and_grads(model, sub(online), tgt, batch, hp.gamma)
             if len(upd) < A:
+                mask = torch.zeros(A, dtype=torch.bool, device=device)
+                mask[torch.as_tensor(upd, device=device)] = True
                 full = {k: torch.zeros_like(v) for k, v in online.items()}
                 for k in full:
                     full[k][torch.as_tensor(upd, device=device)] = grads[k]
                 opt.step(online, full, mask)
             else:
-                opt.step(online, grads, mask)
+                opt.step(online, grads, all_agents)
             losses.append(upd, loss.cpu().numpy())
-            for name, value in grad_norms(model, grads).items():
-                norms[name].append(upd, value.cpu().numpy())
+            per_group = grad_norms(model, grads)
+            values = torch.stack(list(per_group.values())).cpu().numpy()  # one device sync
+            for name, value in zip(per_group, values):
+                norms[name].append(upd, value)
             train_env_step.append(upd, steps[upd].astype(float))
         # Target copy every C steps of the agent's own counter.
-        sync = act[steps[act] % hp.target_every == 0]
+        sync = act[steps[act] % hp.target_every == 0] if hp.target_every > 1 else act[:0]
         if len(sync):
             sel = torch.zeros(A, dtype=torch.bool, device=device)
             sel[torch.as_tensor(sync, device=device)] = True
@@ -393,7 +403,7 @@ def tick_seconds(config: DQNRunConfig) -> float:
         mask = torch.ones(A, dtype=torch.bool, device=device)
 
         def update():
-            _, grads = loss_and_grads(model, online, target, batch, hp.gamma)
+            _, grads = loss_and_grads(model, online, None if hp.target_every == 1 else target, batch, hp.gamma)
             opt.step(online, grads, mask)
 
         def act():

@@ -46,7 +46,7 @@ def make_env(env_id: str) -> gym.Env:
     env_spec(env_id)
     with warnings.catch_warnings():  # CartPole-v0 is old but it is the paper's environment
         warnings.simplefilter("ignore", DeprecationWarning)
-        return gym.make(env_id)
+        return gym.make(env_id, disable_env_checker=True)  # the checker only inspects the first steps
 
 
 def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:
