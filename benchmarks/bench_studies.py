@@ -145,7 +145,7 @@ def bench_supervised(n: int = 12, models: int = 10, pl_steps: int = 2, pl_eval: 
         model = Model(mc)
         params = model.init_params([0])
         p = {k: v[0].clone().to(torch.float64).requires_grad_(True) for k, v in params.items()}
-        groups = [{"params": [p[k] for k in model.groups()[g]], "lr": cfg.learning_rates()[g]}
+        groups = [{"params": [p[k] for k in model.groups()[g]], "lr": getattr(cfg.lr, g)}
                   for g in model.trainable_groups()]
         opt = torch.optim.Adam(groups, amsgrad=True)
         circuit = pl_qnode(family, n, cfg.n_layers, mc.observables)

@@ -66,7 +66,7 @@ def test_each_agent_takes_one_random_step_of_its_own_seeded_cartpole():
     assert set(np.unique(tr["a"])) == {0, 1}  # epsilon = 1: both actions occur
     assert len(np.unique(tr["s"][:, 0])) == 60  # every agent resets its own environment
     env = make_env("CartPole-v0")
-    obs, _ = env.reset(seed=bp._seed(3, 0, 7))
+    obs, _ = env.reset(seed=bp.derive_seed(3, 0, 7))
     np.testing.assert_allclose(tr["s"][7], obs)  # UQC sees the raw observation (SPEC S3)
     obs2, *_ = env.step(int(tr["a"][7]))
     np.testing.assert_allclose(tr["s2"][7], obs2)

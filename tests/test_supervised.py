@@ -9,7 +9,7 @@ from study import supervised as sv
 from study.claims import FAILS, HOLDS, UNKNOWN
 from study.config import ConfigError, from_dict
 from study.models import Model
-from study.optim import StackedAMSGrad
+from study.optim import LearningRates, StackedAMSGrad, param_learning_rates
 
 
 def tiny(**kw) -> sv.SupervisedConfig:
@@ -24,7 +24,7 @@ def test_config_defaults_match_spec():
     c = sv.SupervisedConfig()
     assert c.qubits == (2, 4, 6, 8, 10, 12) and c.models == 10 and c.batch_size == 32 and c.n_samples == 500
     assert c.families == ("skolik_reuploading", "uqc_full") and c.n_layers == 5
-    assert c.learning_rates() == {"variational": 0.001, "input_scaling": 0.001, "output_scaling": 0.1}
+    assert (c.lr.variational, c.lr.input_scaling, c.lr.output_scaling) == (0.001, 0.001, 0.1)
 
 
 @pytest.mark.parametrize(
@@ -34,7 +34,7 @@ def test_config_defaults_match_spec():
         ({"qubits": [3]}, "qubits"),
         ({"families": ["skolik_baseline"]}, "families"),
         ({"validation_fraction": 1.0}, "validation_fraction"),
-        ({"lr_output_scaling": 0}, "lr_output_scaling"),
+        ({"lr": {"output_scaling": 0}}, "lr.output_scaling"),
         ({"models": 0}, "models"),
     ],
 )
@@ -92,14 +92,14 @@ def test_stacked_training_equals_training_each_model_alone():
     cfg = tiny(qubits=(4,), epochs=1)
     data = sv.make_dataset(4, cfg.n_samples, cfg.validation_fraction, cfg.seed)
     model = Model(sv.model_config(cfg, "uqc_full", 4))
-    seeds = [sv._seed(cfg.seed, 2, 1, 4, k) for k in range(cfg.models)]
-    shuffles = [sv._seed(cfg.seed, 3, 1, 4, k) for k in range(cfg.models)]
+    seeds = [sv.derive_seed(cfg.seed, 2, 1, 4, k) for k in range(cfg.models)]
+    shuffles = [sv.derive_seed(cfg.seed, 3, 1, 4, k) for k in range(cfg.models)]
     x = torch.as_tensor(data.x_train)
     y = torch.as_tensor(data.y_train)
 
     def run(ks):
         params = model.init_params([seeds[k] for k in ks])
-        lrs = {name: cfg.learning_rates()[g] for g in model.trainable_groups() for name in model.groups()[g]}
+        lrs = param_learning_rates(model, cfg.lr)
         opt = StackedAMSGrad(params, lrs)
         perm = torch.stack([torch.randperm(len(x), generator=torch.Generator().manual_seed(shuffles[k])) for k in ks])
         for i in range(0, len(x), cfg.batch_size):
@@ -141,7 +141,7 @@ def test_execute_keys_shapes_progress_and_determinism():
 
 def test_training_learns_an_easy_problem():
     cfg = sv.SupervisedConfig(qubits=(2,), models=2, epochs=15, n_samples=200, families=("uqc_full",),
-                              lr_variational=0.05, lr_input_scaling=0.05)
+                              lr=LearningRates(variational=0.05, input_scaling=0.05))
     m = sv.execute(cfg)
     assert m["uqc_full.mse"][0, -1].mean() < m["uqc_full.mse"][0, 0].mean()
     assert m["uqc_full.train_acc"][0, -1].mean() > 0.75

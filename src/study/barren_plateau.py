@@ -43,7 +43,7 @@ import numpy as np
 import torch
 
 from .claims import FAILS, HOLDS, UNKNOWN, Verdict
-from .config import field, from_dict, require
+from .config import derive_seed, field, from_dict, require, require_device, require_even_qubits
 from .dqn import grad_norms, loss_and_grads
 from .envs import make_env, preprocess
 from .models import Model, ModelConfig
@@ -71,11 +71,7 @@ class BarrenPlateauConfig:
     device: str = field("cpu", "torch device, e.g. cpu or cuda")
 
     def __post_init__(self):
-        require(len(self.qubits) >= 1, "qubits", self.qubits, "list at least one number of qubits")
-        for n in self.qubits:
-            require(isinstance(n, int) and n >= 2 and n % 2 == 0, "qubits", self.qubits,
-                    "every n must be an even integer >= 2 (the local cost splits the qubits in halves)")
-        require(len(set(self.qubits)) == len(self.qubits), "qubits", self.qubits, "lists an n twice")
+        require_even_qubits("qubits", self.qubits, "the local cost splits the qubits in halves")
         require(self.n_layers >= 1, "n_layers", self.n_layers, "must be >= 1")
         require(self.agents >= 2, "agents", self.agents, "need at least 2 agents for a variance")
         require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
@@ -84,8 +80,7 @@ class BarrenPlateauConfig:
         require(self.chunk >= 1, "chunk", self.chunk, "must be >= 1")
         require(self.precision in ("complex64", "complex128"), "precision", self.precision,
                 "must be 'complex64' or 'complex128'")
-        require(isinstance(self.device, str) and self.device.split(":")[0] in ("cpu", "cuda", "mps"),
-                "device", self.device, "must be a torch device such as 'cpu' or 'cuda'")
+        require_device("device", self.device)
 
 
 def _as_config(config: BarrenPlateauConfig | dict) -> BarrenPlateauConfig:
@@ -122,14 +117,9 @@ def model_config(config: BarrenPlateauConfig, n: int) -> ModelConfig:
     )
 
 
-def _seed(seed: int, *key: int) -> int:
-    """A 32-bit seed for one (purpose, ...) key, independent across keys."""
-    return int(np.random.SeedSequence(seed, spawn_key=tuple(key)).generate_state(1)[0])
-
-
 def param_seeds(seed: int, n: int, agents: int) -> list[int]:
     """Parameter seed of every agent at n (shared by both costs)."""
-    return [_seed(seed, 1, n, k) for k in range(agents)]
+    return [derive_seed(seed, 1, n, k) for k in range(agents)]
 
 
 def first_transitions(seed: int, agents: int) -> dict[str, np.ndarray]:
@@ -138,7 +128,7 @@ def first_transitions(seed: int, agents: int) -> dict[str, np.ndarray]:
     s, a, r, s2, done = [], [], [], [], []
     try:
         for k in range(agents):
-            env_seed = _seed(seed, 0, k)
+            env_seed = derive_seed(seed, 0, k)
             obs, _ = env.reset(seed=env_seed)
             action = int(np.random.default_rng(env_seed).integers(env.action_space.n))
             obs2, reward, terminated, truncated, _ = env.step(action)

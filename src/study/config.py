@@ -126,3 +126,24 @@ def require(condition: bool, key: str, value: Any, why: str) -> None:
     """Raise ConfigError ``key=value: why`` unless condition holds (for __post_init__ checks)."""
     if not condition:
         raise ConfigError(f"{key}={value!r}: {why}")
+
+
+def require_device(key: str, device: str) -> None:
+    """A torch device name: cpu, cuda or cuda:N (mps where torch has it)."""
+    require(isinstance(device, str) and device.split(":")[0] in ("cpu", "cuda", "mps"), key, device,
+            "must be a torch device such as 'cpu' or 'cuda'")
+
+
+def require_even_qubits(key: str, qubits, why: str) -> None:
+    """A non-empty list of distinct even qubit counts >= 2 (the two-half observables need even n)."""
+    require(len(qubits) >= 1, key, qubits, "list at least one number of qubits")
+    for n in qubits:
+        require(isinstance(n, int) and n >= 2 and n % 2 == 0, key, qubits, f"every n must be an even integer >= 2 ({why})")
+    require(len(set(qubits)) == len(qubits), key, qubits, "lists an n twice")
+
+
+def derive_seed(seed: int, *key: int) -> int:
+    """A 32-bit seed for one (purpose, ...) key of a master seed, independent across keys."""
+    import numpy as np
+
+    return int(np.random.SeedSequence(seed, spawn_key=tuple(key)).generate_state(1)[0])

@@ -16,10 +16,10 @@ from typing import Literal
 import numpy as np
 import torch
 
-from .config import ConfigError, field, require
+from .config import ConfigError, field, require, require_device
 from .envs import env_spec, make_env, preprocess
 from .models import GROUPS, Model, ModelConfig
-from .optim import StackedAMSGrad
+from .optim import LearningRates, StackedAMSGrad, param_learning_rates
 from .runs import Metrics, Progress
 
 
@@ -53,19 +53,6 @@ class DQNConfig:
 
 
 @dataclass(frozen=True)
-class LearningRates:
-    """AMSGrad learning rate of each parameter group (SPEC S2)."""
-
-    variational: float = field(0.001, "theta (Skolik) or phi (UQC)")
-    input_scaling: float = field(0.001, "lambda (Skolik) or w, b (UQC)")
-    output_scaling: float = field(0.1, "w_out")
-
-    def __post_init__(self):
-        for g in GROUPS:
-            require(getattr(self, g) > 0, f"lr.{g}", getattr(self, g), "must be positive")
-
-
-@dataclass(frozen=True)
 class DQNRunConfig:
     """One configuration of a DQN figure: ``agents`` agents of one model on one environment."""
 
@@ -83,7 +70,7 @@ class DQNRunConfig:
         require(self.agents >= 1, "agents", self.agents, "must be a positive integer")
         require(self.first_agent >= 0, "first_agent", self.first_agent, "must be >= 0")
         require(self.seed >= 0, "seed", self.seed, "must be >= 0")
-        require(self.device.split(":")[0] in ("cpu", "cuda"), "device", self.device, "must be cpu or cuda")
+        require_device("device", self.device)
         require(
             self.model.input_dim == spec.features,
             "model.input_dim",
@@ -228,9 +215,7 @@ def train(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
     seeds = [agent_seeds(cfg.seed, k) for k in agents]
     online = model.init_params([s[0] for s in seeds], device)
     target = {k: v.clone() for k, v in online.items()}
-    trainable = model.trainable_groups()
-    lrs = {name: getattr(cfg.lr, g) for g in trainable for name in model.groups()[g]}
-    opt = StackedAMSGrad(online, lrs)
+    opt = StackedAMSGrad(online, param_learning_rates(model, cfg.lr))
     rngs = [s[2] for s in seeds]
     envs = [make_env(cfg.env) for _ in agents]
     obs = np.stack([preprocess(cfg.env, e.reset(seed=s[1])[0], cfg.model.family) for e, s in zip(envs, seeds)])

@@ -9,9 +9,31 @@ not trainable get no state and never change.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping
 
 import torch
+
+from .config import field, require
+from .models import GROUPS
+
+
+@dataclass(frozen=True)
+class LearningRates:
+    """AMSGrad learning rate of each parameter group (SPEC S2)."""
+
+    variational: float = field(0.001, "theta (Skolik) or phi (UQC)")
+    input_scaling: float = field(0.001, "lambda (Skolik) or w, b (UQC)")
+    output_scaling: float = field(0.1, "w_out")
+
+    def __post_init__(self):
+        for g in GROUPS:
+            require(getattr(self, g) > 0, f"lr.{g}", getattr(self, g), "must be positive")
+
+
+def param_learning_rates(model, rates: LearningRates) -> dict[str, float]:
+    """Learning rate of every parameter of the model's trainable groups (fixed groups get none)."""
+    return {name: getattr(rates, g) for g in model.trainable_groups() for name in model.groups()[g]}
 
 
 class StackedAMSGrad:

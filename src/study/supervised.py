@@ -48,10 +48,10 @@ import numpy as np
 import torch
 
 from .claims import FAILS, HOLDS, UNKNOWN, Verdict
-from .config import field, from_dict, require
+from .config import derive_seed, field, from_dict, require, require_device, require_even_qubits
 from .dqn import grad_norms
 from .models import Model, ModelConfig
-from .optim import StackedAMSGrad
+from .optim import LearningRates, StackedAMSGrad, param_learning_rates
 from .runs import Metrics, Progress
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
@@ -74,19 +74,13 @@ class SupervisedConfig:
     families: tuple[SupervisedFamily, ...] = field(FAMILIES, "skolik_reuploading and/or uqc_full")
     informative: Literal["two", "all"] = field("two", "make_classification: 2 informative features (sklearn default) or all n")
     n_layers: int = field(5, "layers L")
-    lr_variational: float = field(0.001, "AMSGrad learning rate of theta / phi (SPEC S2)")
-    lr_input_scaling: float = field(0.001, "learning rate of lambda / UQC w and b (SPEC S2)")
-    lr_output_scaling: float = field(0.1, "learning rate of w_out (SPEC S2)")
+    lr: LearningRates = field(LearningRates(), "AMSGrad learning rate per parameter group (SPEC S2)")
     seed: int = field(0, "master seed: data, split, initialisation and shuffles derive from it")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
     device: str = field("cpu", "torch device, e.g. cpu or cuda")
 
     def __post_init__(self):
-        require(len(self.qubits) >= 1, "qubits", self.qubits, "list at least one number of qubits")
-        for n in self.qubits:
-            require(isinstance(n, int) and n >= 2 and n % 2 == 0, "qubits", self.qubits,
-                    "every n must be an even integer >= 2 (two half-product observables)")
-        require(len(set(self.qubits)) == len(self.qubits), "qubits", self.qubits, "lists an n twice")
+        require_even_qubits("qubits", self.qubits, "two half-product observables")
         require(self.models >= 1, "models", self.models, "must be >= 1")
         require(self.epochs >= 1, "epochs", self.epochs, "must be >= 1")
         require(self.batch_size >= 1, "batch_size", self.batch_size, "must be >= 1")
@@ -100,26 +94,14 @@ class SupervisedConfig:
         require(len(set(self.families)) == len(self.families), "families", self.families, "lists a family twice")
         require(self.informative in ("two", "all"), "informative", self.informative, "must be 'two' or 'all'")
         require(self.n_layers >= 1, "n_layers", self.n_layers, "must be >= 1")
-        for key in ("lr_variational", "lr_input_scaling", "lr_output_scaling"):
-            require(getattr(self, key) > 0, key, getattr(self, key), "must be > 0")
         require(self.precision in ("complex64", "complex128"), "precision", self.precision,
                 "must be 'complex64' or 'complex128'")
-        require(isinstance(self.device, str) and self.device.split(":")[0] in ("cpu", "cuda", "mps"),
-                "device", self.device, "must be a torch device such as 'cpu' or 'cuda'")
+        require_device("device", self.device)
 
-    def learning_rates(self) -> dict[str, float]:
-        """Learning rate of each S2 parameter group."""
-        return {"variational": self.lr_variational, "input_scaling": self.lr_input_scaling,
-                "output_scaling": self.lr_output_scaling}
 
 
 def _as_config(config: SupervisedConfig | dict) -> SupervisedConfig:
     return from_dict(SupervisedConfig, config) if isinstance(config, dict) else config
-
-
-def _seed(seed: int, *key: int) -> int:
-    """A 32-bit seed for one (purpose, ...) key, independent across keys."""
-    return int(np.random.SeedSequence(seed, spawn_key=tuple(key)).generate_state(1)[0])
 
 
 # --------------------------------------------------------------------------- data and models
@@ -145,10 +127,10 @@ def make_dataset(
     n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)
     x, y = make_classification(
         n_samples=n_samples, n_features=n, n_informative=n_inf, n_redundant=n_red, n_repeated=0,
-        n_classes=2, random_state=_seed(seed, 0, n),
+        n_classes=2, random_state=derive_seed(seed, 0, n),
     )
     x_tr, x_va, y_tr, y_va = train_test_split(
-        x, y, test_size=validation_fraction, stratify=y, random_state=_seed(seed, 1, n) % 2**31
+        x, y, test_size=validation_fraction, stratify=y, random_state=derive_seed(seed, 1, n) % 2**31
     )
     mean, std = x_tr.mean(0), x_tr.std(0)
     std = np.where(std > 0, std, 1.0)
@@ -198,15 +180,15 @@ def train(
     model = Model(model_config(config, family, n))
     fam = FAMILIES.index(family)
     A, E = config.models, config.epochs
-    params = model.init_params([_seed(config.seed, 2, fam, n, k) for k in range(A)], device)
-    lrs = {name: config.learning_rates()[g] for g in model.trainable_groups() for name in model.groups()[g]}
+    params = model.init_params([derive_seed(config.seed, 2, fam, n, k) for k in range(A)], device)
+    lrs = param_learning_rates(model, config.lr)
     opt = StackedAMSGrad(params, lrs)
     mask = torch.ones(A, dtype=torch.bool, device=device)
     x_tr = torch.as_tensor(data.x_train, dtype=model.dtype, device=device)
     y_tr = torch.as_tensor(data.y_train, device=device)
     x_va = torch.as_tensor(data.x_val, dtype=model.dtype, device=device)
     y_va = torch.as_tensor(data.y_val, device=device)
-    shufflers = [torch.Generator().manual_seed(_seed(config.seed, 3, fam, n, k)) for k in range(A)]
+    shufflers = [torch.Generator().manual_seed(derive_seed(config.seed, 3, fam, n, k)) for k in range(A)]
     N = len(x_tr)
     out = {k: np.zeros((E, A)) for k in METRICS}
     out["grad_norm_var"] = np.zeros(E)
