@@ -58,14 +58,18 @@ def test_input_scaling_and_reuploading_claims():
         run(flat(60), family="skolik_baseline", input_scaling=True),
         run(flat(40), family="skolik_baseline", input_scaling=False),
     ]
-    assert claims.claim_input_scaling(runs).outcome == HOLDS
-    assert claims.claim_reuploading(runs).outcome == HOLDS
+    assert claims.claim_input_scaling(runs, RANDOM).outcome == HOLDS
+    assert claims.claim_reuploading(runs, RANDOM).outcome == HOLDS
     swapped = [runs[0], run(flat(200), family="skolik_reuploading", input_scaling=False), runs[2], runs[3]]
-    assert claims.claim_input_scaling(swapped).outcome == FAILS
+    assert claims.claim_input_scaling(swapped, RANDOM).outcome == FAILS
     worse = [run(flat(10), family="skolik_reuploading", input_scaling=True),
              run(flat(10), family="skolik_reuploading", input_scaling=False), runs[2], runs[3]]
-    assert claims.claim_reuploading(worse).outcome == FAILS
-    assert claims.claim_reuploading(runs[:2]).outcome == UNKNOWN
+    assert claims.claim_reuploading(worse, RANDOM).outcome == FAILS
+    assert claims.claim_reuploading(runs[:2], RANDOM).outcome == UNKNOWN
+    # Pairs where neither run beats random play are uninformative.
+    flat_pairs = [run(flat(20), family="skolik_reuploading", input_scaling=True),
+                  run(flat(25), family="skolik_reuploading", input_scaling=False)]
+    assert claims.claim_input_scaling(flat_pairs, RANDOM).outcome == UNKNOWN
 
 
 def hump(T=2000, agents=4, rising=False, seed=0):

@@ -198,11 +198,14 @@ def test_acrobot_preprocessing_ranges():
     np.testing.assert_allclose(envs.preprocess("CartPole-v0", cart, "uqc_full"), cart)
 
 
-def test_gradient_stats_cut_at_first_solve():
+def test_gradient_stats_cut_where_the_first_agent_stops_training():
     norms = np.array([[1.0, 2.0, 3.0, np.nan], [3.0, 4.0, 5.0, 6.0]])
-    mean, var = metrics.gradient_stats(norms, np.array([7, -1]), window=1)
+    mean, var = metrics.gradient_stats(norms, window=1)
     np.testing.assert_allclose(mean, [2.0, 3.0, 4.0])
     np.testing.assert_allclose(var, [1.0, 1.0, 1.0])
-    mean_all, _ = metrics.gradient_stats(norms, np.array([-1, -1]), window=2)
-    np.testing.assert_allclose(mean_all, [2.0, 2.5, 3.5, 5.0])
+    # The first agent to stop (solved, or done with its episodes) sets the cut.
+    mean_2, _ = metrics.gradient_stats(norms, window=2)
+    np.testing.assert_allclose(mean_2, [2.0, 2.5, 3.5])
+    mean_nocut, _ = metrics.gradient_stats(norms, window=2, before_solve=False)
+    np.testing.assert_allclose(mean_nocut, [2.0, 2.5, 3.5, 5.0])
     np.testing.assert_allclose(metrics.rolling_mean(np.array([1.0, 2.0, 3.0, 4.0]), 2), [1, 1.5, 2.5, 3.5])

@@ -122,9 +122,7 @@ def claim_no_output_scaling(results, random_returns: dict | None = None) -> Verd
         return Verdict(claim, UNKNOWN, "no runs without output scaling, or too few episodes")
     rows, ok = [], True
     for r in runs:
-        base = (random_returns or {}).get(_env(r))
-        if base is None:
-            base = random_policy_return(_env(r))
+        base = _random(r, random_returns)
         # "No better": within 10% of the gap between random play and the solve threshold.
         margin = 0.1 * abs(env_spec(_env(r)).solve_threshold - base)
         value = final_return(r)
@@ -133,35 +131,59 @@ def claim_no_output_scaling(results, random_returns: dict | None = None) -> Verd
     return Verdict(claim, HOLDS if ok else FAILS, "; ".join(rows))
 
 
-def _better_in(pairs, fraction: float, claim: str, what: str) -> Verdict:
+def _random(r, random_returns: dict | None) -> float:
+    base = (random_returns or {}).get(_env(r))
+    return random_policy_return(_env(r)) if base is None else base
+
+
+def learned(r, random_returns: dict | None = None) -> bool:
+    """Final return above random play by at least 10% of the gap to the solve threshold."""
+    from .envs import env_spec
+
+    base = _random(r, random_returns)
+    return final_return(r) >= base + 0.1 * (env_spec(_env(r)).solve_threshold - base)
+
+
+def _better_in(pairs, fraction: float, claim: str, what: str, random_returns: dict | None = None) -> Verdict:
+    """Is the first run of each pair better (mean return over all episodes)?
+
+    Pairs where neither run learned anything say nothing about which setting is better and are left
+    out; with none left the verdict is "not enough data".
+    """
     if not pairs or not _enough_returns([r for p in pairs for r in p]):
         return Verdict(claim, UNKNOWN, f"no comparable pairs {what}, or too few episodes")
-    wins = [mean_return(a) > mean_return(b) for a, b in pairs]
-    rows = [f"{describe(a)}: {mean_return(a):.1f} vs {mean_return(b):.1f}" for a, b in pairs]
+    informative = [(a, b) for a, b in pairs if learned(a, random_returns) or learned(b, random_returns)]
+    skipped = len(pairs) - len(informative)
+    note = f" ({skipped} pairs left out: neither run beat random play)" if skipped else ""
+    if not informative:
+        return Verdict(claim, UNKNOWN, f"in no pair {what} did either run learn beyond random play")
+    wins = [mean_return(a) > mean_return(b) for a, b in informative]
+    rows = [f"{describe(a)}: {mean_return(a):.1f} vs {mean_return(b):.1f}" for a, b in informative]
     ok = sum(wins) >= fraction * len(wins) if fraction < 1 else all(wins)
-    evidence = f"{sum(wins)}/{len(wins)} pairs higher (mean return over all episodes): " + "; ".join(rows)
+    evidence = f"{sum(wins)}/{len(wins)} pairs higher (mean return over all episodes){note}: " + "; ".join(rows)
     return Verdict(claim, HOLDS if ok else FAILS, evidence, {"wins": sum(wins), "pairs": len(wins)})
 
 
-def claim_input_scaling(results) -> Verdict:
+def claim_input_scaling(results, random_returns: dict | None = None) -> Verdict:
     """S9.2: trainable input scaling gives higher returns, other settings equal (output scaling on)."""
     runs = [r for r in results if _m(r).output_scaling]
     pairs = _pairs(runs, "input_scaling", lambda r: (_env(r), _m(r).family))
-    return _better_in(pairs, 1.0, "Input scaling -> higher returns than without", "with output scaling on")
+    return _better_in(pairs, 1.0, "Input scaling -> higher returns than without", "with output scaling on", random_returns)
 
 
-def claim_reuploading(results) -> Verdict:
+def claim_reuploading(results, random_returns: dict | None = None) -> Verdict:
     """S9.3: data re-uploading gives higher returns in most settings."""
     key = lambda r: (_env(r), _m(r).input_scaling, _m(r).output_scaling)  # noqa: E731
     base = {key(r): r for r in results if _m(r).family == "skolik_baseline"}
     pairs = [(r, base[key(r)]) for r in results if _m(r).family == "skolik_reuploading" and key(r) in base]
-    return _better_in(pairs, 0.5 + 1e-9, "Data re-uploading -> higher returns in most settings", "baseline vs re-uploading")
+    return _better_in(pairs, 0.5 + 1e-9, "Data re-uploading -> higher returns in most settings", "baseline vs re-uploading",
+                      random_returns)
 
 
 def _grad_curves(r):
     from .metrics import gradient_stats
 
-    return gradient_stats(r.metrics["grad_norm_total"], r.metrics["solved_episode"])
+    return gradient_stats(r.metrics["grad_norm_total"])
 
 
 def claim_gradient_trend(results) -> Verdict:
@@ -279,7 +301,7 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
     uqc = [r for r in results if _m(r).family in ("uqc_full", "uqc_partial")]
     key = lambda r: (_env(r), _m(r).family, _m(r).n_qubits)  # noqa: E731
     partial = [p for p in _pairs(uqc, "entanglement", key) if _m(p[0]).family == "uqc_partial"]
-    out.append(_better_in(partial, 1.0, "Partial encoding needs entanglement", "partial encoding, CZ on vs off"))
+    out.append(_better_in(partial, 1.0, "Partial encoding needs entanglement", "partial encoding, CZ on vs off", random_returns))
 
     claim = "Full encoding learns without entanglement"
     full_off = [r for r in uqc if _m(r).family == "uqc_full" and not _m(r).entanglement]
@@ -288,8 +310,7 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
     else:
         rows, ok = [], True
         for r in full_off:
-            base = (random_returns or {}).get(_env(r))
-            base = random_policy_return(_env(r)) if base is None else base
+            base = _random(r, random_returns)
             # "Learns": closes at least half of the gap between random play and the solve threshold.
             goal = base + 0.5 * (env_spec(_env(r)).solve_threshold - base)
             ok &= final_return(r) >= goal

@@ -17,15 +17,15 @@ def return_stats(returns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.nanmean(returns, axis=0), np.nanstd(returns, axis=0)
 
 
-def first_solve_steps(series: np.ndarray, solved_episode: np.ndarray) -> int:
-    """Training steps before the first agent solved.
+def steps_before_first_stop(series: np.ndarray) -> int:
+    """Training steps before the first agent solved (or otherwise stopped training).
 
-    A solved agent stops training at once (SPEC S4), so its own series ends at its solve: the
-    first solver's number of recorded steps is the cut. With no solver, every recorded step counts.
+    A solved agent stops training at once (SPEC S4), so its own series ends at its solve; an agent
+    that played all its episodes stops too. The shortest series is therefore the cut, and every
+    step before it has a value from every agent.
     """
     counts = np.sum(~np.isnan(series), axis=1)
-    solved = solved_episode >= 0
-    return int(counts[solved].min()) if solved.any() else int(series.shape[1])
+    return int(counts.min()) if len(counts) else 0
 
 
 def rolling_mean(x: np.ndarray, window: int = 100) -> np.ndarray:
@@ -41,14 +41,12 @@ def rolling_mean(x: np.ndarray, window: int = 100) -> np.ndarray:
         return np.where(count > 0, (csum[hi] - csum[lo]) / np.maximum(count, 1), np.nan)
 
 
-def gradient_stats(
-    norms: np.ndarray, solved_episode: np.ndarray, window: int = 100, before_solve: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
+def gradient_stats(norms: np.ndarray, window: int = 100, before_solve: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Rolling mean over agents of the gradient norm and rolling variance over agents, per step.
 
     norms is (agents, steps), NaN-padded; the result is cut at the first solve when before_solve.
     """
-    T = first_solve_steps(norms, solved_episode) if before_solve else norms.shape[1]
+    T = steps_before_first_stop(norms) if before_solve else norms.shape[1]
     cut = norms[:, :T]
     if cut.shape[1] == 0:
         return np.array([]), np.array([])

@@ -72,7 +72,7 @@ def plot_gradients(results, label: Callable = describe, window: int = 100) -> pl
     fig, axes = _columns(groups, rows=2, height=3.2)
     for j, (env, runs) in enumerate(groups.items()):
         for r in runs:
-            mean, var = gradient_stats(r.metrics["grad_norm_total"], r.metrics["solved_episode"], window)
+            mean, var = gradient_stats(r.metrics["grad_norm_total"], window)
             axes[0, j].plot(mean, lw=1.1, label=label(r))
             axes[1, j].plot(var, lw=1.1, label=label(r))
         axes[0, j].set(title=env, ylabel="mean gradient norm")
