@@ -118,11 +118,14 @@ def _plain(cfg):
 
 
 def test_target_period_claims():
-    v = claims.claims_target_period(target_runs([150, 140, 100, 50], [9, 5, 3, 2]))
+    v = claims.claims_target_period(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM)
     assert [x.outcome for x in v] == [HOLDS, HOLDS, HOLDS]
-    v = claims.claims_target_period(target_runs([50, 100, 140, 150], [2, 3, 5, 9]))
+    v = claims.claims_target_period(target_runs([50, 100, 140, 150], [2, 3, 5, 9]), RANDOM)
     assert [x.outcome for x in v] == [FAILS, FAILS, FAILS]
-    assert all(x.outcome == UNKNOWN for x in claims.claims_target_period(target_runs([1, 2], [1, 2])))
+    assert all(x.outcome == UNKNOWN for x in claims.claims_target_period(target_runs([1, 2], [1, 2]), RANDOM))
+    # No C beat random play: the return claims cannot tell, the loss claim still can.
+    v = claims.claims_target_period(target_runs([20, 21, 22, 23], [9, 5, 3, 2]), RANDOM)
+    assert [x.outcome for x in v] == [UNKNOWN, UNKNOWN, HOLDS]
 
 
 def test_entanglement_claims():

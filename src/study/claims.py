@@ -247,8 +247,11 @@ def _spearman(x, y) -> float:
     return float(np.corrcoef(rx, ry)[0, 1])
 
 
-def claims_target_period(results) -> list[Verdict]:
-    """S9.6: larger C converges more slowly; C=1 as good as moderate C; the loss is calmer as C grows."""
+def claims_target_period(results, random_returns: dict | None = None) -> list[Verdict]:
+    """S9.6: larger C converges more slowly; C=1 as good as moderate C; the loss is calmer as C grows.
+
+    The two return claims read only environments where at least one C learned beyond random play.
+    """
     import numpy as np
 
     from .metrics import rolling_mean
@@ -267,6 +270,9 @@ def claims_target_period(results) -> list[Verdict]:
                 continue
             cs = [r.config.dqn.target_every for r in runs]
             auc = [mean_return(r) for r in runs]
+            if test != "loss" and not any(learned(r, random_returns) for r in runs):
+                rows.append(f"{env}: no C learned beyond random play, left out")
+                continue
             if test == "speed":
                 rho = _spearman(cs, auc)
                 votes.append(rho < 0)
@@ -283,7 +289,7 @@ def claims_target_period(results) -> list[Verdict]:
                 votes.append(rho < 0)
                 rows.append(f"{env}: Spearman(C, loss peak) = {rho:.2f}; " + ", ".join(f"C={c}: {p:.3g}" for c, p in zip(cs, peaks)))
         if not votes:
-            verdicts.append(Verdict(text, UNKNOWN, "need at least 3 values of C with enough episodes"))
+            verdicts.append(Verdict(text, UNKNOWN, "; ".join(rows) or "need at least 3 values of C with enough episodes"))
         else:
             verdicts.append(Verdict(text, HOLDS if all(votes) else FAILS, "; ".join(rows)))
     return verdicts
