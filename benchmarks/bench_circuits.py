@@ -89,42 +89,10 @@ def study_case(cfg: dict, A: int, B: int) -> tuple[Callable, Callable]:
 
 
 def _pl_circuit(cfg: dict):
-    """A default.qubit QNode for cfg (both benchmark families), broadcasting over a batch of inputs."""
-    import pennylane as qml
+    """The default.qubit QNode of cfg (study.pennylane_ref), broadcasting over a batch of inputs."""
+    from study.pennylane_ref import qnode
 
-    n, L = cfg["n_qubits"], cfg["n_layers"]
-    dev = qml.device("default.qubit", wires=n)
-    obs = [qml.prod(*[qml.PauliZ(int(q)) for q in lab[1:].split("Z")]) for lab in cfg["observables"]]
-
-    def ring():
-        for q in range(n - 1):
-            qml.CZ(wires=[q, q + 1])
-        if n > 2:
-            qml.CZ(wires=[n - 1, 0])
-
-    @qml.qnode(dev, interface="torch", diff_method="backprop")
-    def circuit(p, s):  # s: (B, d) or (d,)
-        if cfg["family"] == "skolik_reuploading":
-            for l in range(L):
-                for q in range(n):
-                    qml.RY(p["theta"][l, q, 0], wires=q)
-                    qml.RZ(p["theta"][l, q, 1], wires=q)
-                ring()
-                for q in range(n):
-                    qml.RX(torch.atan(p["lam"][l, q] * s[..., q]), wires=q)
-            for q in range(n):
-                qml.RY(p["theta"][L, q, 0], wires=q)
-                qml.RZ(p["theta"][L, q, 1], wires=q)
-        else:  # uqc_full
-            for l in range(L):
-                for q in range(n):
-                    qml.RZ(2 * (s @ p["w"][l, q] + p["b"][l, q]), wires=q)
-                    qml.RY(2 * p["phi"][l, q], wires=q)
-                if l < L - 1:
-                    ring()
-        return [qml.expval(o) for o in obs]
-
-    return circuit
+    return qnode(cfg["family"], cfg["n_qubits"], cfg["n_layers"], cfg.get("entanglement", True), tuple(cfg["observables"]))
 
 
 def pennylane_case(cfg: dict, A: int, B: int) -> tuple[Callable, Callable]:

@@ -15,11 +15,11 @@ from collections import deque
 import numpy as np
 import torch
 
-from benchmarks.bench_circuits import _pl_circuit
 from study.config import from_dict
 from study.dqn import DQNRunConfig, train
 from study.envs import env_spec, make_env, preprocess
 from study.models import build_model
+from study.pennylane_ref import qnode
 
 FIG4 = {
     "CartPole-v0": {
@@ -55,8 +55,8 @@ def pennylane_rate(env: str, steps: int) -> float:
     cfg = config(env, 1, 1)
     hp, spec = cfg.dqn, env_spec(env)
     model = build_model(cfg.model)
-    mcfg = {**cfg.model.__dict__, "observables": list(cfg.model.observables)}
-    circuit = _pl_circuit(mcfg)
+    m = cfg.model
+    circuit = qnode(m.family, m.n_qubits, m.n_layers, m.entanglement, tuple(m.observables))
     init = model.init_params([0])
     online = {k: v[0].clone().requires_grad_(True) for k, v in init.items()}
     target = {k: v.detach().clone() for k, v in online.items()}

@@ -30,50 +30,11 @@ from study.dqn import grad_norms
 from study.models import Model
 
 
-def _cz_ring(qml, n: int) -> None:
-    for q in range(n - 1):
-        qml.CZ(wires=[q, q + 1])
-    if n > 2:
-        qml.CZ(wires=[n - 1, 0])
-
-
 def pl_qnode(family: str, n: int, L: int, observables: tuple[str, ...]):
-    """default.qubit QNode of a SPEC S1 circuit; every angle may carry a leading broadcast dimension."""
-    import pennylane as qml
+    """default.qubit QNode of a SPEC S1 circuit (study.pennylane_ref); angles may carry a broadcast dim."""
+    from study.pennylane_ref import qnode
 
-    dev = qml.device("default.qubit", wires=n)
-    obs = [qml.prod(*[getattr(qml, f"Pauli{lab[i]}")(int(q)) for i, q in _terms(lab)]) for lab in observables]
-
-    @qml.qnode(dev, interface="torch", diff_method="backprop")
-    def circuit(p, s):  # p: one agent's tensors, or a broadcast stack; s: (..., d)
-        if family == "uqc_full":
-            for l in range(L):
-                for q in range(n):
-                    qml.RZ(2 * ((p["w"][..., l, q, :] * s).sum(-1) + p["b"][..., l, q]), wires=q)
-                    qml.RY(2 * p["phi"][..., l, q], wires=q)
-                if l < L - 1:
-                    _cz_ring(qml, n)
-        else:  # skolik_reuploading (SPEC S1.2)
-            for l in range(L):
-                for q in range(n):
-                    qml.RY(p["theta"][..., l, q, 0], wires=q)
-                    qml.RZ(p["theta"][..., l, q, 1], wires=q)
-                _cz_ring(qml, n)
-                for q in range(n):
-                    qml.RX(torch.atan(p["lam"][..., l, q] * s[..., q]), wires=q)
-            for q in range(n):
-                qml.RY(p["theta"][..., L, q, 0], wires=q)
-                qml.RZ(p["theta"][..., L, q, 1], wires=q)
-        return [qml.expval(o) for o in obs]
-
-    return circuit
-
-
-def _terms(label: str):
-    """(position of the Pauli letter, qubit) pairs of 'Z0Z1X2'."""
-    import re
-
-    return [(m.start(), m.group(2)) for m in re.finditer(r"([XYZ])(\d+)", label)]
+    return qnode(family, n, L, True, tuple(observables))
 
 
 def _q(circuit, p, s):

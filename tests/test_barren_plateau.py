@@ -5,7 +5,7 @@ import itertools
 import math
 
 import numpy as np
-import oracle
+from study import pennylane_ref as oracle
 import pytest
 import torch
 

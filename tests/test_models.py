@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 
-import oracle
+from study import pennylane_ref as oracle
 import pytest
 import torch
 

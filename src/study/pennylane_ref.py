@@ -1,9 +1,11 @@
 """PennyLane ``default.qubit`` reference circuits, written gate by gate from SPEC S1.1-S1.4.
 
-Independent of study.models/study.simulator: only the parameter dict layout
-(leading agent dimension, names of src/study/models.py) and the config fields
-are shared. One agent and one input per call; with torch tensors that require
-grad, PennyLane's torch backprop gives the reference gradients.
+The independent oracle of the tests and the peer of the benchmarks; nothing
+else in study imports it (PennyLane is a test/benchmark dependency). Only the
+parameter names and layout of study.models are shared. Every angle may carry
+leading broadcast dimensions (PennyLane parameter broadcasting), so one call
+can evaluate a batch of inputs; with tensors that require grad, PennyLane's
+torch backprop gives the reference gradients.
 """
 from __future__ import annotations
 
@@ -36,41 +38,37 @@ def cz_ring(n: int) -> None:
         qml.CZ(wires=[n - 1, 0])
 
 
+def _variational(theta_l: torch.Tensor, n: int) -> None:
+    for q in range(n):
+        qml.RY(theta_l[..., q, 0], wires=q)
+        qml.RZ(theta_l[..., q, 1], wires=q)
+
+
 def gates(family: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
-    """Queue the gates of one circuit for one agent's parameters p (no agent dim) and input s (d,)."""
+    """Queue the gates of one agent's circuit (parameters p without agent dim) on inputs s (..., d)."""
     if family == "skolik_baseline":  # S1.1
         for q in range(n):
-            qml.RX(torch.atan(p["lam"][q] * s[q]), wires=q)
+            qml.RX(torch.atan(p["lam"][..., q] * s[..., q]), wires=q)
         for l in range(L):
-            for q in range(n):
-                qml.RY(p["theta"][l, q, 0], wires=q)
-                qml.RZ(p["theta"][l, q, 1], wires=q)
+            _variational(p["theta"][..., l, :, :], n)
             if entanglement:
                 cz_ring(n)
     elif family == "skolik_reuploading":  # S1.2, variational layer first and last (authors' code)
         for l in range(L):
-            for q in range(n):
-                qml.RY(p["theta"][l, q, 0], wires=q)
-                qml.RZ(p["theta"][l, q, 1], wires=q)
+            _variational(p["theta"][..., l, :, :], n)
             if entanglement:
                 cz_ring(n)
             for q in range(n):
-                qml.RX(torch.atan(p["lam"][l, q] * s[q]), wires=q)
-        for q in range(n):
-            qml.RY(p["theta"][L, q, 0], wires=q)
-            qml.RZ(p["theta"][L, q, 1], wires=q)
+                qml.RX(torch.atan(p["lam"][..., l, q] * s[..., q]), wires=q)
+        _variational(p["theta"][..., L, :, :], n)
     elif family in ("uqc_single", "uqc_full", "uqc_partial"):  # S1.3
-        d = s.shape[0]
+        d = s.shape[-1]
         for l in range(L):
             for q in range(n):
-                if family == "uqc_partial":
-                    chunk = d // n
-                    x = s[q * chunk : (q + 1) * chunk]
-                else:
-                    x = s
-                w = p["w"][l] if family == "uqc_single" and p["w"].dim() == 2 else p["w"][l, q]
-                qml.RZ(2 * (torch.dot(w, x) + p["b"][l, q]), wires=q)
-                qml.RY(2 * p["phi"][l, q], wires=q)
+                chunk = d // n
+                x = s[..., q * chunk : (q + 1) * chunk] if family == "uqc_partial" else s
+                qml.RZ(2 * ((p["w"][..., l, q, :] * x).sum(-1) + p["b"][..., l, q]), wires=q)
+                qml.RY(2 * p["phi"][..., l, q], wires=q)
             if entanglement and l < L - 1:
                 cz_ring(n)
     else:
@@ -78,7 +76,8 @@ def gates(family: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch
 
 
 @lru_cache(maxsize=None)
-def _qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[str, ...]):
+def qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[str, ...]):
+    """A cached torch/backprop QNode ``circuit(p, s) -> [<O_a>]`` of one circuit family."""
     dev = qml.device("default.qubit", wires=n)
 
     @qml.qnode(dev, interface="torch", diff_method="backprop")
@@ -91,7 +90,7 @@ def _qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[s
 
 def expectations(config: Any, params: Mapping[str, torch.Tensor], k: int, s: torch.Tensor) -> torch.Tensor:
     """<O_a> (actions,) of agent k of the stacked params on one input s (d,)."""
-    qnode = _qnode(
+    circuit = qnode(
         _cfg(config, "family"),
         _cfg(config, "n_qubits"),
         _cfg(config, "n_layers"),
@@ -100,7 +99,7 @@ def expectations(config: Any, params: Mapping[str, torch.Tensor], k: int, s: tor
     )
     p = {name: t[k] for name, t in params.items()}
     dtype = p["w_out"].dtype
-    out = qnode(p, s.to(dtype))
+    out = circuit(p, s.to(dtype))
     return torch.stack([torch.as_tensor(o).to(dtype) for o in out])
 
 
