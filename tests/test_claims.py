@@ -130,23 +130,28 @@ def test_target_period_claims():
 
 def test_entanglement_claims():
     def uqc(value, fam, ent, n=2, env="CartPole-v0", solved=None):
-        return run(np.full((3, 120), float(value)), env=env, solved=solved, family=fam, entanglement=ent, n_qubits=n)
+        return run(np.full((3, 300), float(value)), env=env, solved=solved, family=fam, entanglement=ent, n_qubits=n)
 
     runs = [
         uqc(180, "uqc_partial", True), uqc(30, "uqc_partial", False),
         uqc(190, "uqc_full", True), uqc(170, "uqc_full", False),
-        run(np.full((3, 120), 195.0), solved=[110, 105, 119], family="uqc_single", n_qubits=1),
-        run(np.full((3, 120), -480.0), env="Acrobot-v1", family="uqc_single", n_qubits=1),
+        run(np.full((3, 300), 195.0), solved=[110, 105, 119], family="uqc_single", n_qubits=1),
+        run(np.full((3, 300), -480.0), env="Acrobot-v1", family="uqc_single", n_qubits=1),
         uqc(-150, "uqc_full", True, env="Acrobot-v1"),
     ]
     v = claims.claims_entanglement(runs, RANDOM)
     assert [x.outcome for x in v] == [HOLDS, HOLDS, HOLDS, HOLDS]
     runs[1] = uqc(185, "uqc_partial", False)
     runs[3] = uqc(25, "uqc_full", False)
-    runs[4] = run(np.full((3, 120), 30.0), family="uqc_single", n_qubits=1)
-    runs[5] = run(np.full((3, 120), -100.0), env="Acrobot-v1", solved=[110, 101, 100], family="uqc_single", n_qubits=1)
+    runs[4] = run(np.full((3, 300), 30.0), family="uqc_single", n_qubits=1)
+    runs[5] = run(np.full((3, 300), -100.0), env="Acrobot-v1", solved=[110, 101, 100], family="uqc_single", n_qubits=1)
     v = claims.claims_entanglement(runs, RANDOM)
     assert [x.outcome for x in v] == [FAILS, FAILS, FAILS, FAILS]
+    # Too short to tell: a 150-episode single-qubit run, and Acrobot where no multi-qubit UQC learned.
+    runs[4] = run(np.full((3, 150), 30.0), family="uqc_single", n_qubits=1)
+    runs[6] = uqc(-495, "uqc_full", True, env="Acrobot-v1")
+    v = claims.claims_entanglement(runs, RANDOM)
+    assert [x.outcome for x in v][2:] == [UNKNOWN, UNKNOWN]
 
 
 def test_qubit_scaling_claim():

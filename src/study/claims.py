@@ -39,6 +39,7 @@ def verdict_table(verdicts: list[Verdict]):
 
 MIN_EPISODES = 20  # fewer episodes per agent than this: returns say nothing
 MIN_TRAIN_STEPS = 300  # fewer training steps before the first solve: no gradient trend to read
+MIN_SOLVE_EPISODES = 300  # shorter runs are not expected to meet a 100-episode solve rule
 
 
 def _env(r) -> str:
@@ -311,8 +312,10 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
 
     claim = "Full encoding learns without entanglement"
     full_off = [r for r in uqc if _m(r).family == "uqc_full" and not _m(r).entanglement]
+    # Judged only where some UQC of the same environment learned: else the run is too short to tell.
+    full_off = [r for r in full_off if any(learned(u, random_returns) for u in uqc if _env(u) == _env(r))]
     if not _enough_returns(full_off):
-        out.append(Verdict(claim, UNKNOWN, "no full-encoding runs without entanglement, or too few episodes"))
+        out.append(Verdict(claim, UNKNOWN, "no full-encoding run without entanglement in an environment where some UQC learned"))
     else:
         rows, ok = [], True
         for r in full_off:
@@ -326,8 +329,8 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
     single = [r for r in results if _m(r).family == "uqc_single"]
     cart = [r for r in single if _env(r) == "CartPole-v0"]
     claim = "A single-qubit UQC solves CartPole-v0"
-    if not cart or cart[0].metrics["returns"].shape[1] < 100:
-        out.append(Verdict(claim, UNKNOWN, "needs a CartPole single-qubit run of at least 100 episodes"))
+    if not cart or cart[0].metrics["returns"].shape[1] < MIN_SOLVE_EPISODES:
+        out.append(Verdict(claim, UNKNOWN, f"needs a CartPole single-qubit run of at least {MIN_SOLVE_EPISODES} episodes"))
     else:
         frac = solved_fraction(cart[0].metrics["solved_episode"])
         out.append(Verdict(claim, HOLDS if frac >= 0.5 else FAILS, f"{frac:.0%} of agents solved", {"solved": frac}))
@@ -340,10 +343,12 @@ def claims_entanglement(results, random_returns: dict | None = None) -> list[Ver
     else:
         one = final_return(acro1[0])
         best = max(multi, key=final_return)
-        ok = final_return(best) > one and solved_fraction(acro1[0].metrics["solved_episode"]) < 0.5
-        out.append(
-            Verdict(claim, HOLDS if ok else FAILS, f"1 qubit: final {one:.1f}; best multi-qubit {describe(best)}: {final_return(best):.1f}")
-        )
+        evidence = f"1 qubit: final {one:.1f}; best multi-qubit {describe(best)}: {final_return(best):.1f}"
+        if not learned(best, random_returns):
+            out.append(Verdict(claim, UNKNOWN, evidence + " (no multi-qubit run learned: too short to tell)"))
+        else:
+            ok = final_return(best) > one and solved_fraction(acro1[0].metrics["solved_episode"]) < 0.5
+            out.append(Verdict(claim, HOLDS if ok else FAILS, evidence))
     return out
 
 
