@@ -16,6 +16,6 @@ groups:
 profiles:
   paper: {}
   quick:
-    defaults: {agents: 300, qubits: [2, 4, 6, 8, 10, 12]}
+    defaults: {agents: 500, qubits: [2, 4, 6, 8, 10, 12, 14]}
   smoke:
     defaults: {agents: 16, qubits: [2, 4, 6]}
