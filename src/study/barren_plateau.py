@@ -207,9 +207,9 @@ def work(config: BarrenPlateauConfig | dict) -> dict:
 
 @lru_cache(maxsize=None)
 def _calibrate(device: str, precision: str, chunk: int, rows: int) -> tuple[float, float]:
-    """Seconds per agent a + b 2^n, from one timed chunk at n = 8 and n = 12 (cached per process)."""
+    """Seconds per agent a + b 2^n, from one timed chunk at n = 10 and n = 14 (cached per process)."""
     times = {}
-    for n in (8, 12):
+    for n in (10, 14):
         cfg = BarrenPlateauConfig(qubits=(n,), agents=max(chunk, 2), chunk=chunk, precision=precision,
                                   device=device, dedupe=rows == 1, batch_size=rows)
         model = Model(model_config(cfg, n))
@@ -223,8 +223,8 @@ def _calibrate(device: str, precision: str, chunk: int, rows: int) -> tuple[floa
         t0 = time.perf_counter()
         first_step_gradients(model, params, batch, 0.99)
         times[n] = (time.perf_counter() - t0) / chunk
-    b = max((times[12] - times[8]) / (2**12 - 2**8), 0.0)
-    a = max(times[8] - b * 2**8, 0.0)
+    b = max((times[14] - times[10]) / (2**14 - 2**10), 0.0)
+    a = max(times[10] - b * 2**10, 0.0)
     return a, b
 
 
