@@ -30,6 +30,8 @@ def describe(result) -> str:
             parts.append(str(value))
         elif short == "qubits":
             parts.append(f"n={value}")
+        elif short == "target_every":
+            parts.append(f"C={value}")
         else:
             parts.append(f"{short}={value}")
     return ", ".join(parts)
@@ -94,7 +96,7 @@ def plot_loss(results, label: Callable = describe, window: int = 100) -> plt.Fig
             loss = r.metrics["loss"]
             if loss.size:
                 ax.plot(rolling_mean(np.nanmean(loss, axis=0), window), lw=1.1, label=label(r))
-        ax.set(title=env, xlabel="training step", ylabel="loss (MSE)")
+        ax.set(title=env, xlabel="training step", ylabel="loss (MSE)", yscale="log")
         ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return fig
