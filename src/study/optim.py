@@ -81,6 +81,3 @@ class StackedAMSGrad:
             denom = vmax.sqrt() / bc2_sqrt.to(p.dtype).view(shape) + self.eps
             p.copy_(torch.where(sel, p - step_size * m / denom, p))
             s["m"], s["v"], s["vmax"] = m, v, vmax
-
-    def state_dict(self) -> dict:
-        return {"steps": self.steps.clone(), "state": {k: {n: t.clone() for n, t in s.items()} for k, s in self.state.items()}}
