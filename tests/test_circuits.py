@@ -1,6 +1,7 @@
 """The circuit-family registry (docs/study.md#s1): fast paths against the reference engine, a toy family."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -112,3 +113,33 @@ def test_toy_family_runs_dqn(toy):
                                    "model": {**toy, "n_qubits": 4, "input_dim": 4, "observables": ["Z0Z1", "Z2Z3"]}})
     m = train(cfg)
     assert m["returns"].shape == (2, 2) and np.isfinite(np.nanmax(m["loss"]))
+
+
+@pytest.mark.parametrize("family,n", [("uqc_full", 2), ("uqc_partial", 4), ("uqc_single", 1)])
+def test_per_agent_entanglement_equals_each_agent_alone(family, n):
+    from study.models import Model, ModelConfig
+
+    cfg = ModelConfig(family=family, n_qubits=n, n_layers=3, input_dim=4, observables=("Z0",),
+                      precision="complex128")
+    mixed = Model(cfg, entangled=[True, False, True])
+    params = mixed.init_params([1, 2, 3])
+    params = {k: v + 0.3 * torch.rand_like(v) for k, v in params.items()}  # w away from 0: the ring matters
+    x = torch.randn(3, 5, 4, dtype=torch.float64)
+    got = mixed.state(params, x)
+    for a, ring in enumerate([True, False, True]):
+        alone = Model(dataclasses.replace(cfg, entanglement=ring))
+        want = alone.state({k: v[a : a + 1] for k, v in params.items()}, x[a : a + 1])
+        torch.testing.assert_close(got[a : a + 1], want, rtol=0, atol=1e-13)
+    sub = mixed.rows(np.array([1, 2]))
+    torch.testing.assert_close(sub.state({k: v[1:] for k, v in params.items()}, x[1:]), got[1:], rtol=0, atol=1e-13)
+    if n > 1:  # the ring changes the state, so the mask is not silently ignored
+        assert not torch.allclose(got[1], Model(cfg).state({k: v[1:2] for k, v in params.items()}, x[1:2])[0])
+
+
+def test_per_agent_entanglement_is_refused_where_the_fast_path_cannot_switch_it():
+    from study.models import Model, ModelConfig
+
+    with pytest.raises(ValueError, match="entanglement per agent"):
+        Model(ModelConfig(family="skolik_baseline"), entangled=[True, False])
+    with pytest.raises(ValueError, match="entanglement per agent"):
+        Model(ModelConfig(family="uqc_full", n_qubits=6, observables=("Z0",)), entangled=[True, False])

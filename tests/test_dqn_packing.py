@@ -61,3 +61,25 @@ def test_pack_config_round_trips_through_the_store(tmp_path):
     store = Store(tmp_path)
     r = store.put("dqn_pack", pack, {"x": np.zeros(2)})
     assert store.get("dqn_pack", to_dict(pack)).key == r.key
+
+
+UQC = {"family": "uqc_full", "n_qubits": 2, "n_layers": 3, "observables": ["Z0", "Z1"], "precision": "complex128"}
+
+
+def test_entanglement_packs_per_agent_where_the_family_switches_it():
+    on, off = cfg(model=UQC), cfg(seed=5, model={**UQC, "entanglement": False})
+    assert packing.structure_key(on) == packing.structure_key(off)
+    big = {**UQC, "n_qubits": 6}
+    assert packing.structure_key(cfg(model=big)) != packing.structure_key(cfg(model={**big, "entanglement": False}))
+    skolik = cfg(model={**MODEL, "entanglement": False})
+    assert packing.structure_key(skolik) != packing.structure_key(cfg())
+
+
+def test_packed_entanglement_on_and_off_equal_their_separate_runs():
+    pack = packing.PackConfig((cfg(seed=5, model={**UQC, "entanglement": False}), cfg(model=UQC)))
+    assert packing.settings(pack).entangled.tolist() == [False, False, True, True]
+    for member, got in zip(pack.members, packing.split(pack, packing.execute(pack)), strict=True):
+        alone = train(member)
+        for key in ("returns", "lengths", "solved_episode", "train_env_step"):
+            np.testing.assert_array_equal(got[key], alone[key], err_msg=key)
+        np.testing.assert_allclose(got["loss"], alone["loss"], rtol=1e-9, atol=1e-12)

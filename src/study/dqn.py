@@ -159,13 +159,15 @@ class AgentSettings:
     """What may differ between the agents of one stack (a packed stack holds several configurations).
 
     ``agents`` lists (seed, agent index) pairs; ``gamma`` is a number or one per agent; ``lrs`` maps
-    each parameter some agent trains to a learning rate, a number or one per agent (0: fixed there).
+    each parameter some agent trains to a learning rate, a number or one per agent (0: fixed there);
+    ``entangled`` is None (the config's entanglement) or, per agent, whether its CZ ring is on.
     """
 
     agents: list[tuple[int, int]]
     gamma: float | np.ndarray
     target_every: np.ndarray
     lrs: dict[str, float | np.ndarray]
+    entangled: np.ndarray | None = None
 
     @classmethod
     def of(cls, config: DQNRunConfig) -> AgentSettings:
@@ -219,8 +221,8 @@ class Stack:
     def __init__(self, config: DQNRunConfig, settings: AgentSettings | None = None):
         self.cfg, self.hp, self.spec = config, config.dqn, env_spec(config.env)
         self.device = available_device(config.device)
-        self.model = Model(config.model)
         self.settings = settings = settings or AgentSettings.of(config)
+        self.model = Model(config.model, settings.entangled)
         seeds = [agent_seeds(s, k) for s, k in settings.agents]
         self.A = len(seeds)
         self.online = self.model.init_params([s[0] for s in seeds], self.device)
@@ -259,7 +261,7 @@ class Stack:
         """Epsilon-greedy: every agent draws from its own stream, explore or not (docs/study.md#s4)."""
         with torch.no_grad():
             x = self._tensor(self.state.obs[act])[:, None, :]
-            greedy = self.model(self._rows(self.online, act), x)[:, 0].argmax(-1).cpu().numpy()
+            greedy = self.model.rows(act)(self._rows(self.online, act), x)[:, 0].argmax(-1).cpu().numpy()
         actions = np.empty(len(act), dtype=np.int64)
         for j, k in enumerate(act):
             explore = self.rngs[k].random() < self.state.eps[k]
@@ -297,7 +299,7 @@ class Stack:
         # With C = 1 the target copy made after every step equals the online network.
         target = self._rows(self.target, upd) if self.uses_target else None
         gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(upd)]
-        loss, grads = loss_and_grads(self.model, self._rows(self.online, upd), target, batch, gamma)
+        loss, grads = loss_and_grads(self.model.rows(upd), self._rows(self.online, upd), target, batch, gamma)
         rows = torch.as_tensor(upd, device=self.device)
         mask = torch.zeros(self.A, dtype=torch.bool, device=self.device)
         mask[rows] = True

@@ -22,6 +22,7 @@ and ``output_scaling``: w_out (A, actions) for every family.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 from typing import Literal, Sequence
 
@@ -78,14 +79,23 @@ class Model:
     """A stack of independent agents of one circuit model (docs/study.md#s1): a family plus observables,
     rescaling and output weights."""
 
-    def __init__(self, config: ModelConfig):
+    def __init__(self, config: ModelConfig, entangled: Sequence[bool] | None = None):
+        """``entangled``: per agent, whether its CZ ring is on (packed stacks); None: ``config.entanglement``."""
         self.config = config
-        self.family = circuits.get(config.family)(config)
+        self.family = circuits.get(config.family)(config, entangled)
         self.n = config.n_qubits
         self.L = config.n_layers
         self.observables = Observables(config.observables, config.n_qubits)
         self.cdtype = self.family.cdtype
         self.dtype = self.family.dtype
+
+    def rows(self, idx) -> Model:
+        """The model of agents ``idx`` of this stack: itself unless its agents differ in entanglement."""
+        if self.family.entangled is None:
+            return self
+        sub, sub.family = copy.copy(self), copy.copy(self.family)
+        sub.family.entangled = self.family.entangled[torch.as_tensor(idx)]
+        return sub
 
     # ------------------------------------------------------------------ parameters
 

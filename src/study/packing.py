@@ -4,10 +4,11 @@ Small (4-qubit) runs are overhead-bound: a stack of 40 agents costs about a thir
 stack of 10. A pack stacks the agents of several configurations of one sweep whose circuit
 structure is equal (family, n, L, entanglement, observables, rescaling, environment, every DQN
 setting but gamma and C, device); what may differ goes into per-agent settings (which groups
-train, target period C, learning rates, gamma, seed, agent index). Each member's metrics are then
-split back and stored under its own hash, as if it had run alone: agent k of a member draws from
-(seed, k) exactly as alone, and only the batched arithmetic around it changes shape (equal in
-complex128 to rounding, see tests/test_dqn_packing.py).
+train, target period C, learning rates, gamma, seed, agent index, and entanglement where the
+family's fast path can switch the CZ ring per agent: UQC up to study.simulator.DENSE_MAX qubits).
+Each member's metrics are then split back and stored under its own hash, as if it had run alone:
+agent k of a member draws from (seed, k) exactly as alone, and only the batched arithmetic around
+it changes shape (equal in complex128 to rounding, see tests/test_dqn_packing.py).
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import dqn
+from . import circuits, dqn
 from .config import field, require, to_dict
 from .dqn import AgentSettings, DQNRunConfig, Model, train
 from .optim import param_learning_rates
@@ -31,12 +32,18 @@ def is_series(name: str) -> bool:
     return name in ("loss", SERIES_CLOCK) or name.startswith("grad_norm_")
 
 
+def per_agent(config: DQNRunConfig) -> tuple[str, ...]:
+    """The config paths that may differ between members of one pack."""
+    switches = circuits.get(config.model.family).agent_switches(config.model)
+    return PER_AGENT + tuple(f"model.{s}" for s in switches)
+
+
 def structure_key(config: DQNRunConfig) -> str:
     """What members of one pack must share: the config without its per-agent settings."""
     from .store import canonical_json
 
     plain = to_dict(config)
-    for path in PER_AGENT:
+    for path in per_agent(config):
         *parents, leaf = path.split(".")
         d = plain
         for p in parents:
@@ -68,17 +75,21 @@ class PackConfig:
 def stack_config(pack: PackConfig) -> DQNRunConfig:
     """The one-configuration view of a pack: its structure, all its agents, every group's parameters."""
     first = pack.members[0]
-    model = replace(first.model, input_scaling=True, output_scaling=True)  # the forward ignores both flags
+    # The forward ignores both scaling flags; a ring on for any member is switched off per agent (settings).
+    ring = any(m.model.entanglement for m in pack.members)
+    model = replace(first.model, input_scaling=True, output_scaling=True, entanglement=ring)
     return replace(first, agents=pack.agents, first_agent=0, model=model)
 
 
 def settings(pack: PackConfig) -> AgentSettings:
-    """Per-agent seeds, indices, gamma, C and learning rates (0 where a member keeps a group fixed)."""
-    agents, gamma, target_every, lrs = [], [], [], {}
+    """Per-agent seeds, indices, gamma, C, learning rates (0 where a member keeps a group fixed) and, where
+    members differ in it, entanglement."""
+    agents, gamma, target_every, ring, lrs = [], [], [], [], {}
     for m in pack.members:
         agents += [(m.seed, k) for k in range(m.first_agent, m.first_agent + m.agents)]
         gamma += [m.dqn.gamma] * m.agents
         target_every += [m.dqn.target_every] * m.agents
+        ring += [m.model.entanglement] * m.agents
     offset = 0
     for m in pack.members:
         for name, lr in param_learning_rates(Model(m.model), m.lr).items():
@@ -86,7 +97,8 @@ def settings(pack: PackConfig) -> AgentSettings:
         offset += m.agents
     same = lambda xs: xs[0] if len(set(xs)) == 1 else np.asarray(xs)  # noqa: E731  (a number keeps the arithmetic)
     lrs = {k: same(list(v)) if (v > 0).all() else v for k, v in lrs.items()}
-    return AgentSettings(agents, same(gamma), np.asarray(target_every, dtype=np.int64), lrs)
+    entangled = np.asarray(ring) if len(set(ring)) > 1 else None
+    return AgentSettings(agents, same(gamma), np.asarray(target_every, dtype=np.int64), lrs, entangled)
 
 
 def split(pack: PackConfig, metrics: Metrics) -> list[Metrics]:

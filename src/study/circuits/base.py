@@ -7,7 +7,7 @@ with a hand-derived fast path, which tests/test_circuits.py checks against this 
 """
 from __future__ import annotations
 
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -28,11 +28,21 @@ class CircuitFamily:
     # The ModelConfig switches the study varies for this family (named when a run is described).
     switches: ClassVar[tuple[str, ...]] = ()
 
-    def __init__(self, config: Any):
+    def __init__(self, config: Any, entangled: Sequence[bool] | None = None):
+        """``entangled``: per agent, whether its CZ ring is on (a packed stack, see :meth:`agent_switches`);
+        None: every agent follows ``config.entanglement``."""
         self.config = config
         self.n, self.L, self.d = config.n_qubits, config.n_layers, config.input_dim
         self.cdtype = getattr(torch, config.precision)
         self.dtype = torch.float32 if config.precision == "complex64" else torch.float64
+        if entangled is not None and "entanglement" not in self.agent_switches(config):
+            raise ValueError(f"{self.name} with n_qubits={self.n} cannot switch entanglement per agent")
+        self.entangled = None if entangled is None else torch.as_tensor(np.asarray(entangled, dtype=bool))
+
+    @classmethod
+    def agent_switches(cls, config: Any) -> tuple[str, ...]:
+        """The ModelConfig switches that may differ between the agents of one stack (study.packing); none here."""
+        return ()
 
     @classmethod
     def check(cls, config: Any) -> None:
@@ -61,8 +71,12 @@ class CircuitFamily:
         return psi.expand(*x.shape[:2], psi.shape[-1])
 
     def samples_last(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
-        """Inputs (A, d, B) and the CZ-ring diagonal (None without entanglement), for samples-last fast paths."""
+        """Inputs (A, d, B) and the CZ-ring diagonal for samples-last fast paths: (2^n,), or (A, 2^n) with
+        ones for the agents whose ring is off (per-agent entanglement), or None without entanglement."""
         cz = sim.constant("cz", self.n, self.dtype, x.device) if self.config.entanglement else None
+        if cz is not None and self.entangled is not None:
+            on = self.entangled.to(x.device)[:, None]
+            cz = torch.where(on, cz, torch.ones_like(cz))  # ones: the identity, so those agents skip the ring
         return x.transpose(-1, -2), cz
 
 

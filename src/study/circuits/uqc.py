@@ -28,6 +28,11 @@ class _UQC(CircuitFamily):
         """How many features each qubit sees."""
         return self.d
 
+    @classmethod
+    def agent_switches(cls, config: Any) -> tuple[str, ...]:
+        """Up to DENSE_MAX qubits the CZ ring is one diagonal per layer, so it can be ones for some agents."""
+        return ("entanglement",) if config.n_qubits <= sim.DENSE_MAX else ()
+
     def encodings(self, w: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """w_lq . s_q for inputs x (A, B, d): (A, B, L, n)."""
         return torch.einsum("alqj,abj->ablq", w, x)
@@ -81,7 +86,7 @@ class _UQC(CircuitFamily):
         if L > 1:
             D = sim.rz_phases(2 * z[:, 1:], cd)  # (A, L-1, 2^n, B)
             if cz is not None:
-                D = D * cz[:, None]  # CZ ring before layers 1..L-1 (diagonal: commutes with the RZs)
+                D = D * cz[..., None, :, None]  # CZ ring before layers 1..L-1 (diagonal: commutes with the RZs)
             for d, r in zip(D.unbind(1), Rr.unbind(1), strict=True):
                 psi = sim.apply_shared(psi * d, r)
         return psi.transpose(-1, -2)
