@@ -20,7 +20,7 @@ help:  ## list the targets and variables
 	@echo "  PYTHON     interpreter that builds .venv (now: $(PYTHON); needs Python >= 3.11)"
 	@echo "  PROFILE    sweep profile: paper (the paper's settings, hours), quick (minutes), smoke (seconds); now: $(PROFILE)"
 	@echo "  NOTEBOOK   reproduce/run only these notebooks, space separated (now: $(or $(NOTEBOOK),all))"
-	@echo "  DEVICE     cpu or cuda (now: $(DEVICE))"
+	@echo "  DEVICE     cpu, cuda or auto (CUDA for the runs it measures faster; now: $(DEVICE))"
 	@echo "  SCHEDULER  Dask scheduler address such as tcp://127.0.0.1:8786 (now: $(or $(SCHEDULER),local processes))"
 
 $(VENV)/.done: environment.lock pyproject.toml

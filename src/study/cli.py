@@ -61,8 +61,8 @@ def sweep_arguments(p: argparse.ArgumentParser) -> None:
     """A sweep file, its profile and config overrides."""
     p.add_argument("sweep", help="sweep file, e.g. params/scaling_ablation.yaml")
     p.add_argument("--profile", default="paper", help="profile of the sweep file (default: paper)")
-    p.add_argument("--device", choices=["cpu", "cuda"], default=None,
-                   help="set every run's device (default: the sweep's)")
+    p.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None,
+                   help="set every run's device; auto: CUDA for the runs it measures faster (default: the sweep's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a (dotted) config key in every run, value parsed as YAML; repeatable")
 
@@ -106,7 +106,10 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 def load_sweep_from_args(args: argparse.Namespace):
     from .sweep import load_sweep
 
-    return load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device))
+    sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device))
+    if sweep.note:
+        print(sweep.note, file=sys.stderr)
+    return sweep
 
 
 def _kind_fn(kind: str, attr: str):
@@ -261,7 +264,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="paper", help="profile of every sweep file (default: paper)")
-    p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
+    p.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu",
+                   help="every run's device; auto: CUDA for the runs it measures faster")
     p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="send the sweeps to this Dask scheduler")
     p.add_argument("--reports", default="reports", metavar="DIR", help="output folder (default: reports)")

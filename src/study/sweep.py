@@ -75,6 +75,7 @@ class Sweep:
     groups: tuple[str, ...] = ()
     path: Path | None = None
     overrides: dict = field(default_factory=dict)
+    note: str = ""  # what loading decided for the user, e.g. where ``device: auto`` put the runs
 
     def __len__(self) -> int:
         return len(self.runs)
@@ -321,6 +322,10 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
 
     p, data = _read(path)
     kind_name = _kind_name(p, data)
+    requested = dict(overrides or {})
+    auto = requested.get("device") == "auto"  # resolved per run below (study.devices)
+    if auto:
+        overrides = {**requested, "device": "cpu"}
     defaults = expand_dotted(_mapping(data.get("defaults"), f"{p.name}: defaults"))
     groups = _mapping(data.get("groups"), f"{p.name}: groups")
     if not groups:
@@ -349,5 +354,10 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
             except ConfigError as e:
                 raise SweepError(f"{p.name} [profile {profile}] run {spec_label}: {e}") from None
             runs.append(RunSpec(kind_name, g, tags, typed))
+    note = ""
+    if auto:
+        from .devices import resolve
+
+        runs, note = resolve(runs)
     return Sweep(name=p.stem, kind=kind_name, description=str(data.get("description") or ""), profile=profile,
-                 runs=tuple(runs), groups=tuple(selected), path=p, overrides=dict(overrides or {}))
+                 runs=tuple(runs), groups=tuple(selected), path=p, overrides=requested, note=note)

@@ -1,0 +1,53 @@
+"""``--device auto``: CPU without CUDA; with CUDA the faster device by a margin, remembered per machine."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from study import devices, dqn
+from study.store import config_hash
+from study.sweep import load_sweep
+
+PARAMS = Path(__file__).resolve().parents[1] / "params"
+
+
+def test_auto_without_cuda_is_the_cpu_with_the_same_hashes():
+    auto = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "auto"})
+    if "no CUDA here" not in auto.note:
+        pytest.skip("this machine has CUDA")
+    cpu = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "cpu"})
+    assert [s.config for s in auto.runs] == [s.config for s in cpu.runs]
+    assert [config_hash(s.kind, s.config) for s in auto.runs] == [config_hash(s.kind, s.config) for s in cpu.runs]
+    assert auto.overrides["device"] == "auto"
+
+
+def fake_estimate(config):
+    """CUDA 3x faster from 8 qubits on, 10% faster below (within the margin: the CPU keeps those)."""
+    cpu = 2.0 ** config.model.n_qubits
+    if config.device == "cpu":
+        return cpu
+    return cpu / 3 if config.model.n_qubits >= 8 else cpu / 1.1
+
+
+def test_auto_with_cuda_picks_the_faster_device_per_run_and_remembers(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(devices, "_machine", lambda: "Test GPU torch 0")
+    monkeypatch.setattr(dqn, "estimate_seconds", fake_estimate)
+    sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "cpu"})
+    runs, note = devices.resolve(sweep.runs, cuda=True)
+    chosen = {(s.config.env, s.config.model.n_qubits): s.config.device for s in runs}
+    assert all(d == ("cuda" if n >= 8 else "cpu") for (_, n), d in chosen.items()), chosen
+    assert any(d == "cuda" for d in chosen.values()) and any(d == "cpu" for d in chosen.values())
+    on_cuda = sum(d == "cuda" for d in chosen.values())
+    assert f"{on_cuda} runs on CUDA" in note and "Test GPU" in note
+    saved = json.loads(devices.cache_path().read_text())["Test GPU torch 0"]
+    assert len(saved) == len(runs)
+
+    def no_timing(config):
+        raise AssertionError("a remembered choice is not measured again")
+
+    monkeypatch.setattr(dqn, "estimate_seconds", no_timing)
+    again, _ = devices.resolve(sweep.runs, cuda=True)
+    assert [s.config for s in again] == [s.config for s in runs]
