@@ -60,6 +60,15 @@ def test_plan_then_run_then_cached(tmp_path, sweep_file):
     assert sum(line.endswith("  cached") for line in plan.stdout.splitlines()) == 3
 
 
+def test_only_runs_the_named_axis_values_under_their_full_sweep_hashes(tmp_path, sweep_file):
+    run = cli(["run", sweep_file, "--workers", "0", "--only", "family=momentum", "--no-progress"], tmp_path)
+    assert run.returncode == 0 and "1 runs, 0 cached, 1 computed" in run.stdout, (run.stdout, run.stderr)
+    plan = cli(["plan", sweep_file], tmp_path)
+    assert "3 runs (1 cached)" in plan.stdout  # the selected run is the full sweep's own entry
+    only = cli(["plan", sweep_file, "--only", "group=Plane-v0"], tmp_path)
+    assert "1 runs (0 cached)" in only.stdout and "Line-v0" not in only.stdout
+
+
 def test_run_on_local_pool_with_results_dir_and_device(tmp_path, sweep_file):
     run = cli(["run", sweep_file, "--profile", "quick", "--device", "cuda", "--workers", "2",
                "--results", tmp_path / "elsewhere"], tmp_path)
@@ -97,6 +106,9 @@ def test_run_on_local_pool_with_results_dir_and_device(tmp_path, sweep_file):
         (["store", "check", "--results", "{f}"], ["store"]),
         (["plan", "{f}", "--workers", "-3"], ["--workers -3"]),
         (["run", "{f}.bin"], ["cannot be read as text"]),
+        (["run", "{f}", "--only", "famly=sgd"], ["--only famly", "its axes are family, group"]),
+        (["run", "{f}", "--only", "family=adam"], ["no run of toy_cli matches"]),
+        (["run", "{f}", "--only", "family"], ["expected AXIS=V1,V2"]),
     ],
 )
 def test_bad_input_fails_before_compute_with_one_line(tmp_path, sweep_file, args, expected):

@@ -65,6 +65,8 @@ def sweep_arguments(p: argparse.ArgumentParser) -> None:
                    help="set every run's device; auto: CUDA for the runs it measures faster (default: the sweep's)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a (dotted) config key in every run, value parsed as YAML; repeatable")
+    p.add_argument("--only", action="append", default=[], metavar="AXIS=V1,V2",
+                   help="only the runs whose axis (or group) has one of these labels, e.g. qubits=2,4; repeatable")
 
 
 def folder(path: str | os.PathLike) -> str:
@@ -106,10 +108,33 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 def load_sweep_from_args(args: argparse.Namespace):
     from .sweep import load_sweep
 
-    sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device))
+    sweep = select_runs(load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device)),
+                        getattr(args, "only", []))
     if sweep.note:
         print(sweep.note, file=sys.stderr)
     return sweep
+
+
+def select_runs(sweep, only: list[str]):
+    """The sweep restricted by ``--only AXIS=V1,V2`` items (axis short names as in run labels, or ``group``)."""
+    from dataclasses import replace
+
+    runs = list(sweep.runs)
+    for item in only:
+        key, sep, text = item.partition("=")
+        wanted = {v.strip() for v in text.split(",") if v.strip()}
+        if not sep or not key.strip() or not wanted:
+            raise UsageError(f"--only {item!r}: expected AXIS=V1,V2, e.g. qubits=2,4")
+        key = key.strip()
+        axes = {a.rsplit(".", 1)[-1] for s in sweep.runs for a in s.tags} | {"group"}
+        if key not in axes:
+            raise UsageError(f"--only {key}: not an axis of {sweep.name}; its axes are {', '.join(sorted(axes))}")
+        label = lambda s: s.group if key == "group" else next(  # noqa: E731
+            (str(v) for a, v in s.tags.items() if a.rsplit(".", 1)[-1] == key), None)
+        runs = [s for s in runs if label(s) in wanted]
+    if not runs:
+        raise UsageError(f"--only {' '.join(only)}: no run of {sweep.name} matches")
+    return replace(sweep, runs=tuple(runs))
 
 
 def _kind_fn(kind: str, attr: str):
