@@ -129,12 +129,17 @@ def select_runs(sweep, only: list[str]):
         axes = {a.rsplit(".", 1)[-1] for s in sweep.runs for a in s.tags} | {"group"}
         if key not in axes:
             raise UsageError(f"--only {key}: not an axis of {sweep.name}; its axes are {', '.join(sorted(axes))}")
-        label = lambda s: s.group if key == "group" else next(  # noqa: E731
-            (str(v) for a, v in s.tags.items() if a.rsplit(".", 1)[-1] == key), None)
-        runs = [s for s in runs if label(s) in wanted]
+        runs = [s for s in runs if _axis_label(s, key) in wanted]
     if not runs:
         raise UsageError(f"--only {' '.join(only)}: no run of {sweep.name} matches")
     return replace(sweep, runs=tuple(runs))
+
+
+def _axis_label(spec, key: str) -> str | None:
+    """The label of run ``spec`` on axis ``key`` (its short name) or its group."""
+    if key == "group":
+        return spec.group
+    return next((str(v) for a, v in spec.tags.items() if a.rsplit(".", 1)[-1] == key), None)
 
 
 def _kind_fn(kind: str, attr: str):
