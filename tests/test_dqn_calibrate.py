@@ -5,7 +5,7 @@ import pickle
 
 import pytest
 
-from study import calibrate, dqn
+from study import calibrate, dqn, envs
 from study.config import from_dict
 
 
@@ -38,4 +38,4 @@ def test_dqn_estimate_times_the_trainers_own_ticks():
     c = from_dict(dqn.DQNRunConfig, {"agents": 2, "dqn": {"episodes": 3}, "model": {"n_layers": 1}})
     est = dqn.estimate_seconds(c)
     assert isinstance(est, calibrate.Estimate) and est.low < est < est.high
-    assert est == pytest.approx(dqn.tick_seconds(c) * 3 * 200 * dqn.EPISODE_FRACTION)
+    assert est == pytest.approx(dqn.tick_seconds(c) * 3 * 200 * envs.env_spec("CartPole-v0").episode_fraction)

@@ -422,9 +422,6 @@ def work(config: DQNRunConfig) -> dict:
     return {"agents": config.agents, "episodes": config.dqn.episodes, "max_agent_steps": max_steps}
 
 
-EPISODE_FRACTION = 0.6  # mean episode length over the time limit assumed by the estimate
-
-
 def tick_seconds(config: DQNRunConfig) -> float:
     """Measured seconds of one lockstep tick of this configuration: the trainer's own phases, timed
     over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.calibrate`)."""
@@ -453,9 +450,9 @@ def _time_ticks(config: DQNRunConfig) -> calibrate.Timing:
 def estimate_seconds(config: DQNRunConfig) -> calibrate.Estimate:
     """Estimated wall time: measured seconds per tick x expected ticks.
 
-    The slowest agent sets the number of ticks; episodes are taken to last EPISODE_FRACTION of the
-    time limit on average (agents that learn CartPole play long episodes, Acrobot's early episodes
-    hit the limit), which is the main uncertainty of the band.
+    The slowest agent sets the number of ticks; its episodes are taken to last the environment's
+    ``episode_fraction`` of the time limit (measured on the reference runs: agents that learn CartPole
+    play long episodes, Acrobot's episodes mostly hit the limit), the main uncertainty of the band.
     """
     spec = env_spec(config.env)
-    return calibrate.Estimate(tick_seconds(config) * config.dqn.episodes * spec.max_steps * EPISODE_FRACTION)
+    return calibrate.Estimate(tick_seconds(config) * config.dqn.episodes * spec.max_steps * spec.episode_fraction)

@@ -36,6 +36,9 @@ class EnvSpec:
     max_steps: int
     solve_threshold: float  # mean return over the last 100 episodes that counts as solved
     unbounded: bool = False  # features are raw, unbounded observations (circuit families may squash them)
+    # Share of the time limit the slowest agent's episodes last on average, which sets a run's tick count in
+    # `study plan`; measured on the paper-profile reference runs (reports/paper/run_info.md).
+    episode_fraction: float = 0.6
     to_features: Callable[[np.ndarray], np.ndarray] = _raw  # observations (..., raw) -> features (..., features)
 
 
@@ -54,8 +57,9 @@ def _acrobot_features(obs: np.ndarray) -> np.ndarray:
 
 
 ENVS = {
-    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, unbounded=True),
-    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features),
+    # CartPole: 0.66 to 0.76 where agents learn (0.24 where they barely do); Acrobot: 0.96 to 1.0.
+    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, unbounded=True, episode_fraction=0.7),
+    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=1.0),
 }
 
 
