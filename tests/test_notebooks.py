@@ -113,3 +113,21 @@ def test_second_execution_is_served_from_the_store(smoke_reports):
         info = json.loads((base / "again" / "smoke" / "figures" / name / "run_info.json").read_text())
         infos = info if isinstance(info, list) else [info]
         assert sum(i["computed"] for i in infos) == 0, name
+
+
+def test_kernel_start_up_notices_stay_out_of_the_terminal(tmp_path, capfd):
+    import nbformat
+
+    from study.reproduce import execute_notebook
+
+    (tmp_path / "notebooks").mkdir()
+    cell = nbformat.v4.new_code_cell("x = 1", metadata={"tags": ["parameters"]})
+    meta = {"kernelspec": {"name": "python3", "language": "python", "display_name": "Python 3"},
+            "language_info": {"name": "python"}}
+    nbformat.write(nbformat.v4.new_notebook(cells=[cell, nbformat.v4.new_code_cell("print(x + 1)")], metadata=meta),
+                   tmp_path / "notebooks" / "tiny.ipynb")
+    execute_notebook(tmp_path, "tiny", tmp_path / "out", {"x": 2})
+    err = capfd.readouterr().err
+    assert "running over TCP" not in err and "IPKernelApp" not in err, err
+    out = nbformat.read(tmp_path / "out" / "tiny.ipynb", 4)
+    assert out.cells[-1].outputs[0]["text"] == "3\n"

@@ -87,8 +87,10 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
     target, partial = out_dir / f"{name}.ipynb", out_dir / f".{name}.partial.ipynb"
     t0 = time.perf_counter()
     try:
+        # The kernel logs errors only: its start-up notice about unencrypted local TCP is not the user's concern.
         pm.execute_notebook(str(root / "notebooks" / f"{name}.ipynb"), str(partial), parameters=parameters,
-                            cwd=str(cwd or root), kernel_name="python3", progress_bar=False)
+                            cwd=str(cwd or root), kernel_name="python3", progress_bar=False,
+                            extra_arguments=["--log-level=ERROR"])
     except Exception:
         if partial.exists():
             partial.replace(out_dir / f"{name}.failed.ipynb")
