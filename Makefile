@@ -11,7 +11,7 @@ STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
 
 .DEFAULT_GOAL := help
-.PHONY: help setup lock test lint bench validate reproduce report digests plan run ls lab clean
+.PHONY: sync help setup lock test lint bench validate reproduce report digests plan run ls lab clean
 
 help:  ## list the targets and variables
 	@echo "targets:"
@@ -74,6 +74,9 @@ ls: setup  ## what the results store holds and lacks for PROFILE (every sweep, o
 
 lab: setup  ## start JupyterLab on the notebooks
 	$(VENV)/bin/jupyter lab notebooks/
+
+sync: setup  ## bring each notebook and its .py twin (Jupytext percent format) in line, the newer one winning
+	$(VENV)/bin/jupytext --sync notebooks/*.ipynb
 
 clean:  ## remove reports and figures (keeps the results store and the digests in reports/*/digests)
 	rm -rf figures

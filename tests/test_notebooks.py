@@ -131,3 +131,13 @@ def test_kernel_start_up_notices_stay_out_of_the_terminal(tmp_path, capfd):
     assert "running over TCP" not in err and "IPKernelApp" not in err, err
     out = nbformat.read(tmp_path / "out" / "tiny.ipynb", 4)
     assert out.cells[-1].outputs[0]["text"] == "3\n"
+
+
+def test_percent_twins_hold_the_same_cells_as_their_notebooks():
+    import jupytext
+
+    for name in available_notebooks(ROOT):
+        nb, twin = (jupytext.read(ROOT / "notebooks" / f"{name}{ext}") for ext in (".ipynb", ".py"))
+        assert nb.metadata["jupytext"]["formats"] == "ipynb,py:percent", name
+        cells = lambda book: [(c.cell_type, c.source, c.metadata.get("tags", [])) for c in book.cells]  # noqa: E731
+        assert cells(twin) == cells(nb), f"notebooks/{name}.py differs from its .ipynb: run make sync"
