@@ -206,6 +206,19 @@ def test_summary_merges_every_reported_notebook_and_lists_failures(tmp_path):
     assert "1 ran, 1 failed" in text
 
 
+def test_summary_says_which_runs_a_partial_notebook_lacks(tmp_path):
+    out = tmp_path / "paper"
+    _report(out, "qubit_scaling", {"ok": True, "seconds": 3, "computed": 0, "cached": 8}, [])
+    _report(out, "target_period", {"ok": True, "seconds": 3, "computed": 0, "cached": 8}, [])
+    missing = ["CartPole-v0 qubits=10", "CartPole-v0 qubits=12"]
+    (out / "figures" / "qubit_scaling" / "run_info.json").write_text(json.dumps({"runs": 10, "missing": missing}))
+    text = summary_markdown("paper", out)
+    partial = [line for line in text.splitlines() if line.startswith("**Partial**")]
+    assert len(partial) == 1 and "2 of the sweep's runs" in partial[0] and "qubits=12" in partial[0]
+    section = text.split("## qubit_scaling", 1)[1].split("\n## ", 1)[0]
+    assert partial[0] in section
+
+
 def _tiny_notebook(path: Path, source: str) -> None:
     nb = nbformat.v4.new_notebook()
     nb.metadata["kernelspec"] = {"name": "python3", "language": "python", "display_name": "Python 3"}

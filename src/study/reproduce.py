@@ -242,6 +242,10 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
     body += [f"Notebook: [{name}.ipynb]({name}.ipynb) ([HTML]({name}.html)); run time "
              f"{'?' if seconds is None else f'{seconds:.0f}'} s; runs computed {status.get('computed', '?')}, "
              f"from the {'digests' if status.get('source') == 'digests' else 'store'} {status.get('cached', '?')}.", ""]
+    absent = (_read_json(folder / "run_info.json") or {}).get("missing") or []
+    if absent:  # drawn and judged from the runs there are; say which are not
+        body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({'; '.join(absent)}); the "
+                 "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
     return body + (_claims_rows(rows, counts) if rows else [])
