@@ -147,3 +147,17 @@ def test_dask_runs_shards_like_one_process(tmp_path, force_shards):
         (r,) = run_sweep([spec(c)], Store(tmp_path), scheduler=cluster.scheduler_address, progress=False)
     assert len(r.meta["shards"]) == 3
     assert_equal_runs(r.metrics, train(c))
+
+
+def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("distributed")
+    from study import executors
+
+    seen = []
+    monkeypatch.setattr(scheduling, "run", lambda specs, store, workers, compute: seen.append(workers))
+    with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert executors.cluster_threads(cluster.scheduler_address) == 3
+        with pytest.raises(executors.SweepRunError, match="not found"):  # the stub computed nothing
+            run_sweep([spec(cfg())], Store(tmp_path), scheduler=cluster.scheduler_address, workers=1, progress=False)
+    assert seen == [3]

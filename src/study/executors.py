@@ -249,14 +249,32 @@ def _run_pool(tasks: list[Task], workers: int, bars: _Bars, errors: dict) -> Non
             q.cancel_join_thread()
 
 
+def _client(scheduler: Any):
+    """(client, whether this call opened it) for a scheduler address or an existing distributed.Client."""
+    import distributed
+
+    if isinstance(scheduler, distributed.Client):
+        return scheduler, False
+    try:
+        return distributed.Client(scheduler, timeout="30s"), True
+    except (OSError, TimeoutError, ValueError) as e:
+        raise SweepRunError(f"cannot reach the Dask scheduler {scheduler!r}: {one_line(e)}") from None
+
+
+def cluster_threads(scheduler: Any) -> int:
+    """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores)."""
+    client, own = _client(scheduler)
+    try:
+        return max(1, sum(client.nthreads().values()))
+    finally:
+        if own:
+            client.close()
+
+
 def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> None:
     import distributed
 
-    own = not isinstance(scheduler, distributed.Client)
-    try:
-        client = distributed.Client(scheduler, timeout="30s") if own else scheduler
-    except (OSError, TimeoutError, ValueError) as e:
-        raise SweepRunError(f"cannot reach the Dask scheduler {scheduler!r}: {one_line(e)}") from None
+    client, own = _client(scheduler)
     q = None
     try:
         qname = f"study-progress-{uuid.uuid4().hex}" if bars.enabled else None
@@ -356,7 +374,8 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     results, missing = _lookup(specs, store)
     if missing:
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
-        scheduling.run([specs[i] for i in missing], store, workers, lambda todo: _compute(  # packs, shards
+        slots = workers if scheduler is None else cluster_threads(scheduler)  # what packs and shards divide
+        scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
             todo, list(range(len(todo))), store, scheduler, workers, progress, torch_threads, name))
     out = SweepResults()
     for i, spec in enumerate(specs):
