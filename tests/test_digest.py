@@ -144,7 +144,7 @@ def test_runs_without_per_step_series_keep_their_full_metrics():
         np.testing.assert_array_equal(d[key], value)
 
 
-def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path):
+def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys):
     from study.executors import run_sweep
     from study.notebook import load
     from study.report import export, report, results_from_digests
@@ -173,7 +173,10 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path):
     assert not results.exists()
     assert not any(p.is_dir() for p in (reports / "smoke" / "digests").iterdir())  # nothing stored there
     # A notebook with no digest at all is listed with what to run, not failed inside its notebook.
+    capsys.readouterr()
     summary = report("smoke", reports=reports, notebooks=["supervised"], progress=False).read_text()
+    said = capsys.readouterr().out
+    assert "supervised: not in this report yet: no digest in" in said and "FAILED" not in said
     assert "no digest in" in summary and "make run NOTEBOOK=supervised PROFILE=smoke" in summary
     assert "0 failed, 1 without digests (supervised)" in summary and "## Failed" not in summary
     from study.cli import EXIT_OK, main

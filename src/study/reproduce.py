@@ -158,8 +158,8 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
     except KeyboardInterrupt:
         raise
     except Exception as e:  # one notebook's failure must not stop the others
-        status["error"] = one_line(e)
         status["missing"] = isinstance(e, MissingDigests)  # a report of runs not made yet: listed, not failed
+        status["error"] = str(e) if status["missing"] else one_line(e)
     status["seconds"] = time.perf_counter() - t0
     folder = out / "figures" / name
     folder.mkdir(parents=True, exist_ok=True)
@@ -189,7 +189,8 @@ def reproduce(
     for i, name in enumerate(names, 1):
         print(f"[reproduce] {i}/{len(names)} {name} (profile {profile}): running its sweep", flush=True)
         s = reproduce_one(root, name, profile, out, results, device, scheduler, progress)
-        done = f"done in {s['seconds']:.0f} s" if s["ok"] else f"FAILED ({s['stage']}): {s['error']}"
+        done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
+                if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
     path = out / "summary.md"
     write_text(path, summary_markdown(profile, out))
