@@ -51,3 +51,13 @@ def test_auto_with_cuda_picks_the_faster_device_per_run_and_remembers(tmp_path, 
     monkeypatch.setattr(dqn, "estimate_seconds", no_timing)
     again, _ = devices.resolve(sweep.runs, cuda=True)
     assert [s.config for s in again] == [s.config for s in runs]
+
+
+def test_a_run_whose_cuda_calibration_fails_stays_on_the_cpu():
+    def estimate(config):
+        if config.device == "cuda":
+            raise RuntimeError("CUDA out of memory")
+        return 1.0
+
+    sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "cpu"})
+    assert devices.choose("dqn", sweep.runs[0].config, estimate, {}) == "cpu"

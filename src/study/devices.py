@@ -58,7 +58,11 @@ def choose(kind: str, config: Any, estimate: Callable[[Any], float] | None, choi
         if estimate is None:
             choices[key] = "cpu"
         else:
-            cpu, cuda = (float(estimate(replace(config, device=d))) for d in ("cpu", "cuda"))
+            cpu = float(estimate(replace(config, device="cpu")))
+            try:
+                cuda = float(estimate(replace(config, device="cuda")))
+            except RuntimeError:  # e.g. out of GPU memory for this run: the CPU takes it
+                cuda = float("inf")
             choices[key] = "cuda" if cuda * MARGIN < cpu else "cpu"
     return choices[key]
 
