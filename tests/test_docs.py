@@ -31,3 +31,13 @@ def test_every_docs_reference_resolves():
 def test_no_reference_to_a_spec_outside_the_repository():
     stale = [str(p.relative_to(ROOT)) for p in _files() if re.search(r"\bSPEC S\d", p.read_text())]
     assert not stale, stale
+
+
+def test_every_relative_link_of_the_readme_and_the_reference_resolves():
+    link = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
+    pages = [ROOT / "README.md", ROOT / "reports" / "paper" / "summary.md", ROOT / "reports" / "paper" / "run_info.md"]
+    targets = [(page, m.group(1)) for page in pages if page.exists() for m in link.finditer(page.read_text())]
+    assert targets, "no links found: the pattern is wrong"
+    broken = [f"{page.relative_to(ROOT)}: {t}" for page, t in targets
+              if "://" not in t and not t.startswith("mailto:") and not (page.parent / t).exists()]
+    assert not broken, broken
