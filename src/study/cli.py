@@ -126,7 +126,7 @@ def select_runs(sweep, only: list[str]):
         if not sep or not key.strip() or not wanted:
             raise UsageError(f"--only {item!r}: expected AXIS=V1,V2, e.g. qubits=2,4")
         key = key.strip()
-        axes = {a.rsplit(".", 1)[-1] for s in sweep.runs for a in s.tags} | {"group"}
+        axes = {a for s in sweep.runs for a in s.short_tags} | {"group"}
         if key not in axes:
             raise UsageError(f"--only {key}: not an axis of {sweep.name}; its axes are {', '.join(sorted(axes))}")
         runs = [s for s in runs if _axis_label(s, key) in wanted]
@@ -139,7 +139,8 @@ def _axis_label(spec, key: str) -> str | None:
     """The label of run ``spec`` on axis ``key`` (its short name) or its group."""
     if key == "group":
         return spec.group
-    return next((str(v) for a, v in spec.tags.items() if a.rsplit(".", 1)[-1] == key), None)
+    value = spec.short_tags.get(key)
+    return None if value is None else str(value)
 
 
 def _kind_fn(kind: str, attr: str):
@@ -239,7 +240,7 @@ def _plan_row(spec, store, work_fn, est_fn, failures: list[str], free: float | N
             failures.append(f"its calibration failed: {one_line(e)}")
     cached = store.contains(spec.kind, spec.config)
     agents = work.pop("agents", getattr(spec.config, "agents", "-"))
-    tags = " ".join(f"{a.rsplit('.', 1)[-1]}={v}" for a, v in spec.tags.items()) or "-"
+    tags = " ".join(f"{a}={v}" for a, v in spec.short_tags.items()) or "-"
     note = "cached" if cached else ("exceeds free memory" if memory and free and memory > free else "")
     row = (spec.group, tags, str(agents), " ".join(f"{k}={_num(v)}" for k, v in work.items()),
            fmt_bytes(memory), fmt_seconds(est), note)

@@ -57,10 +57,14 @@ class RunSpec:
     config: Any
 
     @property
+    def short_tags(self) -> dict[str, Any]:
+        """The axis tags with dotted axis names shortened to their last part, as labels and ``--only`` name them."""
+        return {axis.rsplit(".", 1)[-1]: value for axis, value in self.tags.items()}
+
+    @property
     def label(self) -> str:
         """``group axis=value ...`` with dotted axis names shortened to their last part."""
-        parts = [self.group] + [f"{axis.rsplit('.', 1)[-1]}={value}" for axis, value in self.tags.items()]
-        return " ".join(parts)
+        return " ".join([self.group] + [f"{axis}={value}" for axis, value in self.short_tags.items()])
 
 
 @dataclass(frozen=True)
