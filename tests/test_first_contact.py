@@ -206,6 +206,22 @@ def test_summary_merges_every_reported_notebook_and_lists_failures(tmp_path):
     assert "1 ran, 1 failed" in text
 
 
+@pytest.mark.parametrize("other, code", [({"ok": False, "missing": True, "error": "no digest in d"}, 0),
+                                         ({"ok": False, "stage": "notebook", "error": "cell 4: KeyError"}, 1)])
+def test_reproduce_exit_status_counts_failures_not_notebooks_without_digests(tmp_path, monkeypatch, other, code):
+    # A report folder keeps the status of notebooks not run this time (here: one left by `make report`).
+    out = tmp_path / "reports" / "smoke"
+    _report(out, "qubit_scaling", other)
+
+    def fake_reproduce(profile, **kw):
+        _report(out, "target_period", {"ok": True, "seconds": 1, "computed": 1, "cached": 0})
+        return out / "summary.md"
+
+    monkeypatch.setattr("study.reproduce.reproduce", fake_reproduce)
+    argv = ["reproduce", "--profile", "smoke", "--notebook", "target_period", "--reports", str(tmp_path / "reports")]
+    assert main(argv) == code
+
+
 def test_summary_says_which_runs_a_partial_notebook_lacks(tmp_path):
     out = tmp_path / "paper"
     _report(out, "qubit_scaling", {"ok": True, "seconds": 3, "computed": 0, "cached": 8}, [])

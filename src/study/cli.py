@@ -309,7 +309,7 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
             _reproduce_arguments)
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .notebook import project_root
-    from .reproduce import notebook_names, reproduce, statuses
+    from .reproduce import failed, notebook_names, reproduce, statuses
     from .sweep import sweep_profiles
 
     known = notebook_names()
@@ -324,7 +324,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             raise UsageError(f"--profile {args.profile!r}: not in {path.name} (profiles: {known})")
     summary = reproduce(args.profile, scheduler=args.scheduler, device=args.device, reports=folder(args.reports),
                         results=folder(args.results), notebooks=names, progress=not args.no_progress)
-    return EXIT_FAILED if any(not s.get("ok", True) for s in statuses(summary.parent)) else EXIT_OK
+    return EXIT_FAILED if failed(statuses(summary.parent)) else EXIT_OK
 
 
 def _ls_arguments(p: argparse.ArgumentParser) -> None:
@@ -447,16 +447,14 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
             _report_arguments)
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import report
-    from .reproduce import notebook_names, statuses
+    from .reproduce import failed, notebook_names, statuses
 
     for name in args.notebook or []:
         if name not in notebook_names():
             raise UsageError(f"--notebook {name!r}: unknown; choose from {', '.join(notebook_names())}")
     summary = report(args.profile, reports=folder(args.reports), export_from=args.export and folder(args.export),
                      notebooks=args.notebook)
-    # a notebook without digests is not in the reference yet: listed in summary.md, not an error
-    bad = [s for s in statuses(summary.parent) if not s.get("ok", True) and not s.get("missing")]
-    return EXIT_FAILED if bad else EXIT_OK
+    return EXIT_FAILED if failed(statuses(summary.parent)) else EXIT_OK
 
 
 # entry point --------------------------------------------------------------------------------

@@ -194,8 +194,8 @@ def reproduce(
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
     path = out / "summary.md"
     write_text(path, summary_markdown(profile, out))
-    failed = [s["notebook"] for s in statuses(out) if not s.get("ok", True) and not s.get("missing")]
-    print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(failed)}" if failed else ""), flush=True)
+    bad = [s["notebook"] for s in failed(statuses(out))]
+    print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
 
 
@@ -210,6 +210,11 @@ def reported_notebooks(out: Path) -> list[str]:
 def statuses(out: Path) -> list[dict]:
     """The reproduce.json of every reported notebook (a bare executed notebook counts as ok)."""
     return [_read_json(out / "figures" / n / STATUS) or {"notebook": n, "ok": True} for n in reported_notebooks(out)]
+
+
+def failed(stats: list[dict]) -> list[dict]:
+    """The statuses that failed; a notebook without digests is not in the report yet, not a failure."""
+    return [s for s in stats if not s.get("ok", True) and not s.get("missing")]
 
 
 def _versions() -> dict:
@@ -262,11 +267,11 @@ def summary_markdown(profile: str, out: Path) -> str:
     body: list[str] = []
     for s in stats:
         body += _section(out, s, counts)
-    failed = [s for s in stats if not s.get("ok", True) and not s.get("missing")]
+    bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
     total = sum(s.get("seconds") or 0 for s in stats)
     lines.append("Verdicts: " + ", ".join(f"{v} {k}" for k, v in counts.items())
-                 + f"; notebooks: {len(stats) - len(failed) - len(missing)} ran, {len(failed)} failed"
+                 + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "")
                  + f"; total run time {total:.0f} s.")
     lines.append("")
@@ -274,8 +279,8 @@ def summary_markdown(profile: str, out: Path) -> str:
 
     note = settings_note(profile)
     lines += [f"**{note}**", ""] if note else []
-    if failed:
-        lines += ["## Failed", ""] + [f"- {s['notebook']} ({s.get('stage')}): {s.get('error')}" for s in failed]
+    if bad:
+        lines += ["## Failed", ""] + [f"- {s['notebook']} ({s.get('stage')}): {s.get('error')}" for s in bad]
         lines.append("")
     lines += body
     lines += ["## Versions", "", "```", json.dumps(_versions(), indent=2, default=str), "```", ""]
