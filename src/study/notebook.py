@@ -84,10 +84,11 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
 
     ``overrides`` maps dotted config keys to values, e.g. ``{"dqn.lr.weights": 0.01}``; naming a
     sweep axis (``{"dqn.target_every": [50, 100]}``) replaces that axis' values and labels."""
-    from . import plots
+    from . import envs, plots  # noqa: F401 (envs imports gymnasium, see below)
 
     # The notebook's text explains why CartPole-v0 is kept (README, "Environments"); the terminal still shows
-    # gymnasium's warning, but a report's cells carry no warning output.
+    # gymnasium's warning, but a report's cells carry no warning output. gymnasium puts its own "once" filter
+    # first when it is imported, so this one goes in after that import.
     warnings.filterwarnings("ignore", message=r".*CartPole-v0 is out of date", category=DeprecationWarning)
     clean = {k: v for k, v in (overrides or {}).items() if v is not None}
     sweep = load_sweep(project_root() / "params" / f"{name}.yaml", profile, clean)
