@@ -86,7 +86,7 @@ def test_fixed_groups_never_change():
 def test_solve_rule_freezes_agent_but_it_keeps_acting(monkeypatch):
     # A threshold every return reaches: agents solve after exactly `solve_window` episodes.
     spec = envs.ENVS["CartPole-v0"]
-    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0))
+    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0, spec.episode_fraction))
     m = train(cfg(agents=2, dqn={"episodes": 8, "solve_window": 3}))
     np.testing.assert_array_equal(m["solved_episode"], [2, 2])
     # No updates after the solve: the series stops at the steps taken in the first 3 episodes.
@@ -100,7 +100,7 @@ def test_solve_rule_freezes_agent_but_it_keeps_acting(monkeypatch):
 
 def test_no_solve_when_stop_when_solved_off(monkeypatch):
     spec = envs.ENVS["CartPole-v0"]
-    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0))
+    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0, spec.episode_fraction))
     m = train(cfg(agents=1, dqn={"episodes": 5, "solve_window": 2, "stop_when_solved": False}))
     assert m["solved_episode"][0] == -1
     assert int(np.sum(~np.isnan(m["loss"][0]))) == int(m["agent_steps"][0])
@@ -132,7 +132,7 @@ def test_truncation_is_terminal_by_default_and_bootstraps_with_switch(monkeypatc
 
 def test_epsilon_decays_per_episode_and_stops_at_solve(monkeypatch):
     spec = envs.ENVS["CartPole-v0"]
-    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0))
+    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0, spec.episode_fraction))
     m = train(cfg(agents=1, dqn={"episodes": 7, "solve_window": 4, "epsilon_decay": 0.5, "epsilon_min": 0.1}))
     # Episodes 0..3 are played with 1, 0.5, 0.25, 0.125; the solve after episode 3 stops the decay.
     np.testing.assert_allclose(m["epsilon"][0], [1, 0.5, 0.25, 0.125, 0.1, 0.1, 0.1])
@@ -141,7 +141,7 @@ def test_epsilon_decays_per_episode_and_stops_at_solve(monkeypatch):
 
 def test_epsilon_stops_decaying_at_solve_not_at_min(monkeypatch):
     spec = envs.ENVS["CartPole-v0"]
-    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0))
+    monkeypatch.setattr(dqn, "env_spec", lambda env_id: envs.EnvSpec(spec.id, 4, 2, 200, 1.0, spec.episode_fraction))
     m = train(cfg(agents=1, dqn={"episodes": 6, "solve_window": 2, "epsilon_decay": 0.5, "epsilon_min": 0.01}))
     np.testing.assert_allclose(m["epsilon"][0], [1, 0.5, 0.25, 0.25, 0.25, 0.25])
 

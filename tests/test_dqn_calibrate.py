@@ -1,12 +1,15 @@
 """Shared wall-time calibration: timed repeats, busy-machine notes, error bands, every kind's estimate."""
 from __future__ import annotations
 
+import json
 import pickle
 
+import numpy as np
 import pytest
 
 from study import calibrate, dqn, envs
 from study.config import from_dict
+from study.notebook import project_root
 
 
 def test_timing_best_median_and_cache():
@@ -39,3 +42,21 @@ def test_dqn_estimate_times_the_trainers_own_ticks():
     est = dqn.estimate_seconds(c)
     assert isinstance(est, calibrate.Estimate) and est.low < est < est.high
     assert est == pytest.approx(dqn.tick_seconds(c) * 3 * 200 * envs.env_spec("CartPole-v0").episode_fraction)
+
+
+def test_episode_fraction_is_what_the_reference_runs_measured():
+    """The share of the time limit a stack's slowest agent plays, per environment, is the mean over the committed
+    paper-profile stacks (one per pack, or per unpacked run) of max agent-steps / (episodes x time limit)."""
+    stacks: dict[tuple[str, str], float] = {}  # (env, stack) -> its slowest agent's share
+    for path in sorted((project_root() / "reports" / "paper" / "digests").glob("*.json")):
+        digest = json.loads(path.read_text())
+        if digest.get("kind") != "dqn":
+            continue
+        cfg = digest["config"]
+        steps = np.load(path.with_suffix(".npz"))["agent_steps"].max()
+        share = float(steps / (cfg["dqn"]["episodes"] * envs.env_spec(cfg["env"]).max_steps))
+        stack = (cfg["env"], digest["meta"].get("packed_in", digest["key"]))
+        stacks[stack] = max(stacks.get(stack, 0.0), share)
+    for env in envs.ENVS:
+        values = [share for (e, _), share in stacks.items() if e == env]
+        assert len(values) >= 5 and abs(np.mean(values) - envs.env_spec(env).episode_fraction) <= 0.05, (env, values)

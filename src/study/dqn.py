@@ -451,8 +451,8 @@ def estimate_seconds(config: DQNRunConfig) -> calibrate.Estimate:
     """Estimated wall time: measured seconds per tick x expected ticks.
 
     The slowest agent sets the number of ticks; its episodes are taken to last the environment's
-    ``episode_fraction`` of the time limit (measured on the reference runs: agents that learn CartPole
-    play long episodes, Acrobot's episodes mostly hit the limit), the main uncertainty of the band.
+    ``episode_fraction`` of the time limit (the mean over the reference runs' stacks), the main uncertainty
+    of the band.
     """
     spec = env_spec(config.env)
     return calibrate.Estimate(tick_seconds(config) * config.dqn.episodes * spec.max_steps * spec.episode_fraction)

@@ -35,10 +35,10 @@ class EnvSpec:
     actions: int
     max_steps: int
     solve_threshold: float  # mean return over the last 100 episodes that counts as solved
-    unbounded: bool = False  # features are raw, unbounded observations (circuit families may squash them)
     # Share of the time limit the slowest agent's episodes last on average, which sets a run's tick count in
-    # `study plan`; measured on the paper-profile reference runs (reports/paper/run_info.md).
-    episode_fraction: float = 0.6
+    # `study plan`; measured on the paper-profile reference runs (the per-agent lengths in reports/paper/digests).
+    episode_fraction: float
+    unbounded: bool = False  # features are raw, unbounded observations (circuit families may squash them)
     to_features: Callable[[np.ndarray], np.ndarray] = _raw  # observations (..., raw) -> features (..., features)
 
 
@@ -57,9 +57,10 @@ def _acrobot_features(obs: np.ndarray) -> np.ndarray:
 
 
 ENVS = {
-    # CartPole: 0.66 to 0.76 where agents learn (0.24 where they barely do); Acrobot: 0.96 to 1.0.
-    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, unbounded=True, episode_fraction=0.7),
-    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=1.0),
+    # episode_fraction, per stack of the reference runs: CartPole 0.76 to 0.95 (mean 0.89, 12 stacks); Acrobot 0.5
+    # (6 and 8 qubits, whose agents solve it) to 1.0 (mean 0.88, 10 stacks). tests/test_dqn_calibrate.py checks it.
+    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, episode_fraction=0.9, unbounded=True),
+    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=0.9),
 }
 
 
