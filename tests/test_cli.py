@@ -67,6 +67,8 @@ def test_only_runs_the_named_axis_values_under_their_full_sweep_hashes(tmp_path,
     assert "3 runs (1 cached)" in plan.stdout  # the selected run is the full sweep's own entry
     only = cli(["plan", sweep_file, "--only", "group=Plane-v0"], tmp_path)
     assert "1 runs (0 cached)" in only.stdout and "Line-v0" not in only.stdout
+    both = cli(["plan", sweep_file, "--only", "family=sgd", "--only", "family=momentum"], tmp_path)
+    assert "2 runs (1 cached)" in both.stdout and "Plane-v0" not in both.stdout  # one axis' values add up
 
 
 def test_run_on_local_pool_with_results_dir_and_device(tmp_path, sweep_file):
@@ -107,7 +109,9 @@ def test_run_on_local_pool_with_results_dir_and_device(tmp_path, sweep_file):
         (["plan", "{f}", "--workers", "-3"], ["--workers -3"]),
         (["run", "{f}.bin"], ["cannot be read as text"]),
         (["run", "{f}", "--only", "famly=sgd"], ["--only famly", "its axes are family, group"]),
-        (["run", "{f}", "--only", "family=adam"], ["no run of toy_cli matches"]),
+        (["run", "{f}", "--only", "family=sgd,adam"], ["--only family=adam", "no run of toy_cli has it",
+                                                      "family is one of sgd, momentum"]),
+        (["run", "{f}", "--only", "family=sgd", "--only", "group=Plane-v0"], ["no run of toy_cli matches"]),
         (["run", "{f}", "--only", "family"], ["expected AXIS=V1,V2"]),
     ],
 )

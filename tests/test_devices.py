@@ -61,3 +61,16 @@ def test_a_run_whose_cuda_calibration_fails_stays_on_the_cpu():
 
     sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "cpu"})
     assert devices.choose("dqn", sweep.runs[0].config, estimate, {}) == "cpu"
+
+
+def test_auto_times_only_the_runs_only_selects(tmp_path, monkeypatch):
+    import torch
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(devices, "_machine", lambda: "Test GPU torch 0")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    timed = []
+    monkeypatch.setattr(dqn, "estimate_seconds", lambda config: timed.append(config.model.n_qubits) or 1.0)
+    sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "auto"}, ["qubits=2"])
+    assert {s.config.model.n_qubits for s in sweep.runs} == {2} and set(timed) == {2}
+    assert f"0 runs on CUDA, {len(sweep.runs)} on the CPU" in sweep.note

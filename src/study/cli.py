@@ -66,7 +66,8 @@ def sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a (dotted) config key in every run, value parsed as YAML; repeatable")
     p.add_argument("--only", action="append", default=[], metavar="AXIS=V1,V2",
-                   help="only the runs whose axis (or group) has one of these labels, e.g. qubits=2,4; repeatable")
+                   help="only the runs whose axis (or group) has one of these labels, e.g. qubits=2,4; repeatable "
+                        "(values of one axis add up, different axes narrow down)")
 
 
 def folder(path: str | os.PathLike) -> str:
@@ -108,39 +109,10 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 def load_sweep_from_args(args: argparse.Namespace):
     from .sweep import load_sweep
 
-    sweep = select_runs(load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device)),
-                        getattr(args, "only", []))
+    sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device), args.only)
     if sweep.note:
         print(sweep.note, file=sys.stderr)
     return sweep
-
-
-def select_runs(sweep, only: list[str]):
-    """The sweep restricted by ``--only AXIS=V1,V2`` items (axis short names as in run labels, or ``group``)."""
-    from dataclasses import replace
-
-    runs = list(sweep.runs)
-    for item in only:
-        key, sep, text = item.partition("=")
-        wanted = {v.strip() for v in text.split(",") if v.strip()}
-        if not sep or not key.strip() or not wanted:
-            raise UsageError(f"--only {item!r}: expected AXIS=V1,V2, e.g. qubits=2,4")
-        key = key.strip()
-        axes = {a for s in sweep.runs for a in s.short_tags} | {"group"}
-        if key not in axes:
-            raise UsageError(f"--only {key}: not an axis of {sweep.name}; its axes are {', '.join(sorted(axes))}")
-        runs = [s for s in runs if _axis_label(s, key) in wanted]
-    if not runs:
-        raise UsageError(f"--only {' '.join(only)}: no run of {sweep.name} matches")
-    return replace(sweep, runs=tuple(runs))
-
-
-def _axis_label(spec, key: str) -> str | None:
-    """The label of run ``spec`` on axis ``key`` (its short name) or its group."""
-    if key == "group":
-        return spec.group
-    value = spec.short_tags.get(key)
-    return None if value is None else str(value)
 
 
 def _kind_fn(kind: str, attr: str):

@@ -30,7 +30,7 @@ import itertools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import yaml
 
@@ -65,6 +65,13 @@ class RunSpec:
     def label(self) -> str:
         """``group axis=value ...`` with dotted axis names shortened to their last part."""
         return " ".join([self.group] + [f"{axis}={value}" for axis, value in self.short_tags.items()])
+
+    def axis_label(self, key: str) -> str | None:
+        """This run's label on axis ``key`` (its short name), or its group for ``group``; None off that axis."""
+        if key == "group":
+            return self.group
+        value = self.short_tags.get(key)
+        return None if value is None else str(value)
 
 
 @dataclass(frozen=True)
@@ -320,8 +327,35 @@ def _group_axes(p: Path, g: str, grp: dict, pg: dict, where_p: str) -> tuple[dic
             expand_dotted(_mapping(pg.get("set"), f"{where_p}.groups.{g}.set")))
 
 
-def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
-    """Expand sweep file ``path`` under ``profile`` into typed runs; all validation happens here."""
+def select(runs: list[RunSpec], only: Sequence[str], name: str) -> list[RunSpec]:
+    """The runs kept by ``AXIS=V1,V2`` items (axis short names as in run labels, or ``group``): the values named
+    for one axis add up, also over repeated items; different axes narrow down. A value no run has is an error."""
+    wanted: dict[str, list[str]] = {}
+    for item in only:
+        key, sep, text = item.partition("=")
+        values = [v.strip() for v in text.split(",") if v.strip()]
+        if not sep or not key.strip() or not values:
+            raise SweepError(f"--only {item!r}: expected AXIS=V1,V2, e.g. qubits=2,4")
+        wanted.setdefault(key.strip(), []).extend(values)
+    axes = sorted({a for s in runs for a in s.short_tags} | {"group"})
+    for key, values in wanted.items():
+        if key not in axes:
+            raise SweepError(f"--only {key}: not an axis of {name}; its axes are {', '.join(axes)}")
+        labels = list(dict.fromkeys(s.axis_label(key) for s in runs if s.axis_label(key) is not None))
+        unknown = [v for v in values if v not in labels]
+        if unknown:
+            raise SweepError(f"--only {key}={','.join(unknown)}: no run of {name} has it; "
+                             f"{key} is one of {', '.join(labels)}")
+    kept = [s for s in runs if all(s.axis_label(k) in v for k, v in wanted.items())]
+    if not kept:
+        raise SweepError(f"--only {' '.join(only)}: no run of {name} matches")
+    return kept
+
+
+def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | None = None,
+               only: Sequence[str] = ()) -> Sweep:
+    """Expand sweep file ``path`` under ``profile`` into typed runs, or those ``only`` selects (:func:`select`);
+    all validation happens here."""
     from .runs import config_class
 
     p, data = _read(path)
@@ -334,11 +368,11 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     groups = _mapping(data.get("groups"), f"{p.name}: groups")
     if not groups:
         raise SweepError(f"{p.name}: groups: at least one group is needed")
-    prof_defaults, prof_groups, only = _profile(p, data, groups, profile)
+    prof_defaults, prof_groups, profile_only = _profile(p, data, groups, profile)
     _nested_overrides(overrides or {})  # every override key checked before any group
     cls = config_class(kind_name)
     runs: list[RunSpec] = []
-    selected = [g for g in groups if only is None or g in only]
+    selected = [g for g in groups if profile_only is None or g in profile_only]
     for g in selected:
         where_g, where_p = f"{p.name}: group {g}", f"{p.name}: profiles.{profile}"
         vary, group_set, profile_set = _group_axes(p, g, _mapping(groups[g], where_g),
@@ -358,8 +392,9 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
             except ConfigError as e:
                 raise SweepError(f"{p.name} [profile {profile}] run {spec_label}: {e}") from None
             runs.append(RunSpec(kind_name, g, tags, typed))
+    runs = select(runs, only, p.stem) if only else runs
     note = ""
-    if auto:
+    if auto:  # after the selection: only the runs that will run are timed
         from .devices import resolve
 
         runs, note = resolve(runs)
