@@ -115,10 +115,11 @@ def test_toy_family_runs_dqn(toy):
     assert m["returns"].shape == (2, 2) and np.isfinite(np.nanmax(m["loss"]))
 
 
-@pytest.mark.parametrize("family,n", [("uqc_full", 2), ("uqc_partial", 4), ("uqc_single", 1)])
+@pytest.mark.parametrize("family,n", [("uqc_full", 2), ("uqc_full", 4), ("uqc_partial", 4)])
 def test_per_agent_entanglement_equals_each_agent_alone(family, n):
     from study.models import Model, ModelConfig
 
+    torch.manual_seed(0)
     cfg = ModelConfig(family=family, n_qubits=n, n_layers=3, input_dim=4, observables=("Z0",),
                       precision="complex128")
     mixed = Model(cfg, entangled=[True, False, True])
@@ -132,8 +133,8 @@ def test_per_agent_entanglement_equals_each_agent_alone(family, n):
         torch.testing.assert_close(got[a : a + 1], want, rtol=0, atol=1e-13)
     sub = mixed.rows(np.array([1, 2]))
     torch.testing.assert_close(sub.state({k: v[1:] for k, v in params.items()}, x[1:]), got[1:], rtol=0, atol=1e-13)
-    if n > 1:  # the ring changes the state, so the mask is not silently ignored
-        assert not torch.allclose(got[1], Model(cfg).state({k: v[1:2] for k, v in params.items()}, x[1:2])[0])
+    # the ring changes the state, so the mask is not silently ignored
+    assert not torch.allclose(got[1], Model(cfg).state({k: v[1:2] for k, v in params.items()}, x[1:2])[0])
 
 
 def test_per_agent_entanglement_is_refused_where_the_fast_path_cannot_switch_it():
@@ -143,3 +144,8 @@ def test_per_agent_entanglement_is_refused_where_the_fast_path_cannot_switch_it(
         Model(ModelConfig(family="skolik_baseline"), entangled=[True, False])
     with pytest.raises(ValueError, match="entanglement per agent"):
         Model(ModelConfig(family="uqc_full", n_qubits=6, observables=("Z0",)), entangled=[True, False])
+    with pytest.raises(ValueError, match="needs config.entanglement"):
+        Model(ModelConfig(family="uqc_full", n_qubits=2, observables=("Z0",), entanglement=False), entangled=[True])
+    two = Model(ModelConfig(family="uqc_full", n_qubits=2, observables=("Z0",)), entangled=[True, False])
+    with pytest.raises(ValueError, match="mask for 2 agents, inputs for 3"):
+        two.state(Model(two.config).init_params([0, 1, 2]), torch.zeros(3, 1, 4))

@@ -74,3 +74,16 @@ def test_auto_times_only_the_runs_only_selects(tmp_path, monkeypatch):
     sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "auto"}, ["qubits=2"])
     assert {s.config.model.n_qubits for s in sweep.runs} == {2} and set(timed) == {2}
     assert f"0 runs on CUDA, {len(sweep.runs)} on the CPU" in sweep.note
+
+
+def test_auto_in_the_sweep_file_is_resolved_per_run_like_the_override(tmp_path):
+    import yaml
+
+    data = yaml.safe_load((PARAMS / "qubit_scaling.yaml").read_text())
+    data.setdefault("defaults", {})["device"] = "auto"
+    path = tmp_path / "qubit_scaling.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    from_file = load_sweep(path, "smoke")
+    from_override = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "auto"})
+    assert from_file.note.startswith("device auto:") and from_file.note == from_override.note
+    assert [s.config for s in from_file.runs] == [s.config for s in from_override.runs]

@@ -66,7 +66,7 @@ class BarrenPlateauConfig:
     chunk: int = field(16, "agents per batched gradient call (bounds memory: ~36 MB per agent at n = 16)")
     dedupe: bool = field(True, "compute on the unique stored transition (same gradient as batch_size copies)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
-    device: str = field("cpu", "torch device, e.g. cpu or cuda")
+    device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
 
     def __post_init__(self):
         require_even_qubits("qubits", self.qubits, "the local cost splits the qubits in halves")

@@ -139,7 +139,7 @@ def require(condition: bool, key: str, value: Any, why: str) -> None:
 def require_device(key: str, device: str) -> None:
     """A torch device name: cpu, cuda or cuda:N (mps where torch has it)."""
     require(isinstance(device, str) and device.split(":")[0] in ("cpu", "cuda", "mps"), key, device,
-            "must be a torch device such as 'cpu' or 'cuda'")
+            "must be a torch device such as 'cpu' or 'cuda' (or 'auto' in a sweep: the faster, per run)")
 
 
 def require_even_qubits(key: str, qubits, why: str) -> None:

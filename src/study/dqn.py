@@ -64,7 +64,7 @@ class DQNRunConfig:
     agents: int = field(10, "independent agents trained together")
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
-    device: str = field("cpu", "torch device: cpu or cuda")
+    device: str = field("cpu", "torch device: cpu or cuda; auto in a sweep picks the faster per run")
     dqn: DQNConfig = field(DQNConfig(), "DQN hyperparameters")
     model: ModelConfig = field(ModelConfig(), "the circuit model")
     lr: LearningRates = field(LearningRates(), "learning rate per parameter group")

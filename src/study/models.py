@@ -91,10 +91,10 @@ class Model:
 
     def rows(self, idx) -> Model:
         """The model of agents ``idx`` of this stack: itself unless its agents differ in entanglement."""
-        if self.family.entangled is None:
+        if self.family.entangled is None or len(idx) == len(self.family.entangled):  # all agents, in order
             return self
         sub, sub.family = copy.copy(self), copy.copy(self.family)
-        sub.family.entangled = self.family.entangled[torch.as_tensor(idx)]
+        sub.family.entangled = self.family.entangled[torch.as_tensor(idx, device=self.family.entangled.device)]
         return sub
 
     # ------------------------------------------------------------------ parameters

@@ -78,7 +78,7 @@ class SupervisedConfig:
     lr: LearningRates = field(LearningRates(), "AMSGrad learning rate per parameter group (docs/study.md#s2)")
     seed: int = field(0, "master seed: data, split, initialisation and shuffles derive from it")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
-    device: str = field("cpu", "torch device, e.g. cpu or cuda")
+    device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
 
     def __post_init__(self):
         require_even_qubits("qubits", self.qubits, "two half-product observables")

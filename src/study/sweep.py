@@ -361,9 +361,6 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     p, data = _read(path)
     kind_name = _kind_name(p, data)
     requested = dict(overrides or {})
-    auto = requested.get("device") == "auto"  # resolved per run below (study.devices)
-    if auto:
-        overrides = {**requested, "device": "cpu"}
     defaults = expand_dotted(_mapping(data.get("defaults"), f"{p.name}: defaults"))
     groups = _mapping(data.get("groups"), f"{p.name}: groups")
     if not groups:
@@ -372,6 +369,7 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     _nested_overrides(overrides or {})  # every override key checked before any group
     cls = config_class(kind_name)
     runs: list[RunSpec] = []
+    on_auto: list[bool] = []  # per run: device auto, resolved by study.devices once the runs are known
     selected = [g for g in groups if profile_only is None or g in profile_only]
     for g in selected:
         where_g, where_p = f"{p.name}: group {g}", f"{p.name}: profiles.{profile}"
@@ -386,17 +384,24 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
                 cfg = deep_merge(cfg, part)
                 tags[axis] = tag
             cfg = deep_merge(cfg, over)
+            auto = cfg.get("device") == "auto"  # from the file or an override: chosen per run below
+            cfg = {**cfg, "device": "cpu"} if auto else cfg
             spec_label = RunSpec(kind_name, g, tags, None).label
             try:
                 typed = from_dict(cls, cfg)
             except ConfigError as e:
                 raise SweepError(f"{p.name} [profile {profile}] run {spec_label}: {e}") from None
             runs.append(RunSpec(kind_name, g, tags, typed))
-    runs = select(runs, only, p.stem) if only else runs
+            on_auto.append(auto)
+    if only:
+        kept = {id(s) for s in select(runs, only, p.stem)}
+        runs, on_auto = zip(*[(s, a) for s, a in zip(runs, on_auto, strict=True) if id(s) in kept])
     note = ""
-    if auto:  # after the selection: only the runs that will run are timed
+    if any(on_auto):  # after the selection: only the runs that will run are timed
         from .devices import resolve
 
-        runs, note = resolve(runs)
+        chosen, note = resolve([s for s, a in zip(runs, on_auto, strict=True) if a])
+        picks = iter(chosen)
+        runs = [next(picks) if a else s for s, a in zip(runs, on_auto, strict=True)]
     return Sweep(name=p.stem, kind=kind_name, description=str(data.get("description") or ""), profile=profile,
                  runs=tuple(runs), groups=tuple(selected), path=p, overrides=requested, note=note)

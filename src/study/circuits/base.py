@@ -29,14 +29,17 @@ class CircuitFamily:
     switches: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: Any, entangled: Sequence[bool] | None = None):
-        """``entangled``: per agent, whether its CZ ring is on (a packed stack, see :meth:`agent_switches`);
-        None: every agent follows ``config.entanglement``."""
+        """``entangled``: per agent (A,), whether its CZ ring is on (a packed stack, see :meth:`agent_switches`);
+        it needs ``config.entanglement`` (the ring) and a samples-last fast path. None: every agent follows
+        ``config.entanglement``."""
         self.config = config
         self.n, self.L, self.d = config.n_qubits, config.n_layers, config.input_dim
         self.cdtype = getattr(torch, config.precision)
         self.dtype = torch.float32 if config.precision == "complex64" else torch.float64
         if entangled is not None and "entanglement" not in self.agent_switches(config):
             raise ValueError(f"{self.name} with n_qubits={self.n} cannot switch entanglement per agent")
+        if entangled is not None and not config.entanglement:
+            raise ValueError("a per-agent entanglement mask needs config.entanglement (the ring it switches)")
         self.entangled = None if entangled is None else torch.as_tensor(np.asarray(entangled, dtype=bool))
 
     @classmethod
@@ -75,8 +78,10 @@ class CircuitFamily:
         ones for the agents whose ring is off (per-agent entanglement), or None without entanglement."""
         cz = sim.constant("cz", self.n, self.dtype, x.device) if self.config.entanglement else None
         if cz is not None and self.entangled is not None:
-            on = self.entangled.to(x.device)[:, None]
-            cz = torch.where(on, cz, torch.ones_like(cz))  # ones: the identity, so those agents skip the ring
+            if len(self.entangled) != x.shape[0]:
+                raise ValueError(f"entanglement mask for {len(self.entangled)} agents, inputs for {x.shape[0]}")
+            self.entangled = self.entangled.to(x.device)  # once: a no-op after the first call
+            cz = torch.where(self.entangled[:, None], cz, torch.ones_like(cz))  # ones: those agents skip the ring
         return x.transpose(-1, -2), cz
 
 
