@@ -87,3 +87,10 @@ def test_auto_in_the_sweep_file_is_resolved_per_run_like_the_override(tmp_path):
     from_override = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "auto"})
     assert from_file.note.startswith("device auto:") and from_file.note == from_override.note
     assert [s.config for s in from_file.runs] == [s.config for s in from_override.runs]
+
+
+def test_notebooks_say_where_device_auto_put_the_runs(capsys):
+    from study.notebook import load
+
+    sweep = load("target_period", "smoke", {"device": "auto"})
+    assert sweep.note and sweep.note in capsys.readouterr().out

@@ -183,3 +183,15 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
 
     assert main(["report", "--profile", "smoke", "--reports", str(reports), "--notebook", "supervised"]) == EXIT_OK
     assert not (reports / "smoke" / "supervised.failed.ipynb").exists()
+
+
+def test_missing_digests_name_the_folder_from_the_checkout_whatever_the_cwd(monkeypatch):
+    from study.notebook import project_root
+    from study.report import digest_counts
+    from study.sweep import load_sweep
+
+    root = project_root()
+    monkeypatch.chdir(root / "notebooks")  # where Jupyter runs the notebooks
+    sweep = load_sweep(root / "params" / "target_period.yaml", "smoke")
+    with pytest.raises(digest.MissingDigests, match=r"no digest in reports/nothing-here/digests for any of"):
+        digest_counts(sweep, root / "reports" / "nothing-here" / "digests")

@@ -73,6 +73,16 @@ def work_root() -> Path:
     return _checkout() or Path.cwd()
 
 
+def shown_path(path: str | os.PathLike, root: Path | None = None) -> str:
+    """``path`` relative to ``root`` (default :func:`work_root`) when inside it, else absolute: what notebooks
+    and reports print, so that they carry no machine paths."""
+    path, root = Path(path).resolve(), (root or work_root()).resolve()
+    try:
+        return str(path.relative_to(root))
+    except ValueError:
+        return str(path)
+
+
 def resolve_dir(path: str | os.PathLike) -> Path:
     """``path`` as given when absolute, else under :func:`work_root` (the same from notebooks/ or the root)."""
     p = Path(path).expanduser()
@@ -92,6 +102,8 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
     warnings.filterwarnings("ignore", message=r".*CartPole-v0 is out of date", category=DeprecationWarning)
     clean = {k: v for k, v in (overrides or {}).items() if v is not None}
     sweep = load_sweep(project_root() / "params" / f"{name}.yaml", profile, clean)
+    if sweep.note:  # where device auto put the runs, in the notebook's output
+        print(sweep.note)
     plots.set_context(profile)  # every figure's footer names the profile
     return sweep
 

@@ -136,14 +136,14 @@ def _digest_path(folder: Path, spec) -> Path:
 
 
 def digest_counts(sweep, folder: str | os.PathLike) -> dict:
-    """Run counts of a sweep served from digests, as reproduce records them (nothing computed)."""
-    from .reproduce import _param
+    """Run counts of a sweep served from digests, as reproduce records them (nothing computed); MissingDigests,
+    naming what to run, where no run has one."""
+    from .notebook import shown_path
 
     have = sum(_digest_path(Path(folder), spec).exists() for spec in sweep.runs)
-    shown = _param(Path(folder).resolve(), Path.cwd().resolve())  # reports carry no machine paths
     if not have:  # nothing to draw: say what to run instead of failing inside the notebook
         raise digest.MissingDigests(
-            f"no digest in {shown} for any of the {len(sweep.runs)} runs of {sweep.name} at profile "
+            f"no digest in {shown_path(folder)} for any of the {len(sweep.runs)} runs of {sweep.name} at profile "
             f"{sweep.profile!r}: compute them (make run NOTEBOOK={sweep.name} PROFILE={sweep.profile}), "
             f"then make digests PROFILE={sweep.profile}")
     return {"runs": len(sweep.runs), "computed": 0, "cached": have, "source": "digests"}

@@ -49,14 +49,6 @@ def available_notebooks(root: Path) -> list[str]:
     return [n for n in notebook_names() if (root / "notebooks" / f"{n}.ipynb").exists()]
 
 
-def _param(path: Path, root: Path) -> str:
-    """``path`` relative to the work root when inside it (no machine paths in the notebook), else absolute."""
-    try:
-        return str(path.relative_to(root))
-    except ValueError:
-        return str(path)
-
-
 def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler: str | None,
                     results: Path, progress: bool) -> dict:
     """Run the notebook's sweep into the store here, with terminal progress; its run counts."""
@@ -69,6 +61,8 @@ def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler:
     if not path.exists():
         return {"runs": 0, "computed": 0, "cached": 0}
     sweep = load_sweep(path, profile, {"device": device})  # the notebook's own overrides: same hashes
+    if sweep.note:  # where device auto put the runs
+        print(f"[reproduce] {name}: {sweep.note}", flush=True)
     if is_digest_folder(results):  # study report: every run comes from its digest, nothing is computed
         from .report import digest_counts
 
@@ -105,11 +99,13 @@ def _relative_paths(executed: Path, target: Path, base: Path) -> None:
     """papermill's input and output paths in the executed notebook, relative to ``base``: no machine paths."""
     import nbformat
 
+    from .notebook import shown_path
+
     nb = nbformat.read(str(executed), as_version=4)
     meta = nb.metadata.get("papermill")
     if meta is not None:
-        meta["input_path"] = _param(Path(meta.get("input_path", "")), base)
-        meta["output_path"] = _param(target, base)
+        meta["input_path"] = shown_path(meta.get("input_path", ""), base)
+        meta["output_path"] = shown_path(target, base)
         nbformat.write(nb, str(executed))
 
 
@@ -140,7 +136,7 @@ def stderr_outputs(notebook: Path) -> list[str]:
 def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path, device: str = "cpu",
                   scheduler: str | None = None, progress: bool = True) -> dict:
     """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure)."""
-    from .notebook import work_root
+    from .notebook import shown_path, work_root
 
     status: dict = {"notebook": name, "profile": profile, "ok": False, "stage": "sweep"}
     t0 = time.perf_counter()
@@ -152,7 +148,7 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
         params = {"profile": profile, "device": device, "scheduler": scheduler,
-                  "results_dir": _param(results, base), "figures_dir": _param(out / "figures", base)}
+                  "results_dir": shown_path(results, base), "figures_dir": shown_path(out / "figures", base)}
         execute_notebook(root, name, out, params, cwd=base)
         status["ok"] = True
     except KeyboardInterrupt:
