@@ -94,3 +94,14 @@ def test_notebooks_say_where_device_auto_put_the_runs(capsys):
 
     sweep = load("target_period", "smoke", {"device": "auto"})
     assert sweep.note and sweep.note in capsys.readouterr().out
+
+
+def test_a_choice_that_cannot_be_remembered_says_so(tmp_path, monkeypatch):
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))  # the cache's folder cannot be made, even as root
+    monkeypatch.setattr(devices, "_machine", lambda: "Test GPU torch 0")
+    monkeypatch.setattr(dqn, "estimate_seconds", fake_estimate)
+    sweep = load_sweep(PARAMS / "qubit_scaling.yaml", "smoke", {"device": "cpu"})
+    _, note = devices.resolve(sweep.runs[:1], cuda=True)
+    assert "not remembered" in note and str(blocker) in note

@@ -38,22 +38,23 @@ def _load() -> dict:
         return {}
 
 
-def _save(choices: dict) -> None:
+def _save(choices: dict) -> bool:
+    """Write the choices; False where the cache cannot be written (they are measured again next time)."""
     from .fileio import write_json
 
     try:
         cache_path().parent.mkdir(parents=True, exist_ok=True)
         write_json(cache_path(), choices, indent=1, sort_keys=True)
-    except OSError:  # a read-only home: the choice is measured again next time
-        pass
+    except OSError:
+        return False
+    return True
 
 
 def choose(kind: str, config: Any, estimate: Callable[[Any], float] | None, choices: dict) -> str:
     """``cuda`` or ``cpu`` for one run: the remembered choice, else the faster by MARGIN of two calibrations."""
-    from .config import to_dict
-    from .store import canonical_json
+    from .store import config_hash
 
-    key = f"{kind} {canonical_json({k: v for k, v in to_dict(config).items() if k != 'device'})}"
+    key = config_hash(kind, replace(config, device="cpu"))  # the run itself, whatever device it is given
     if key not in choices:
         if estimate is None:
             choices[key] = "cpu"
@@ -85,7 +86,9 @@ def resolve(runs: Sequence, cuda: bool | None = None) -> tuple[list, str]:
         except (ImportError, AttributeError):
             estimate = None
         out.append(replace(spec, config=replace(spec.config, device=choose(spec.kind, spec.config, estimate, choices))))
-    _save(machines)
+    kept = _save(machines)
     on_cuda = sum(s.config.device == "cuda" for s in out)
     return out, (f"device auto: {on_cuda} runs on CUDA, {len(out) - on_cuda} on the CPU (measured on "
-                 f"{_machine()}; CUDA where at least {MARGIN}x faster)")
+                 f"{_machine()}; CUDA where at least {MARGIN}x faster)"
+                 + ("" if kept else f"; not remembered: {cache_path()} cannot be written, so a notebook measures "
+                    "again and may choose otherwise near the margin"))
