@@ -153,11 +153,20 @@ def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, mo
     distributed = pytest.importorskip("distributed")
     from study import executors
 
-    seen = []
-    monkeypatch.setattr(scheduling, "run", lambda specs, store, workers, compute: seen.append(workers))
+    seen, opened, plan_run = [], [], scheduling.run
+    monkeypatch.setattr(scheduling, "run", lambda specs, store, workers, compute: (
+        seen.append(workers), plan_run(specs, store, workers, compute))[1])
     with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         assert executors.cluster_threads(cluster.scheduler_address) == 3
-        with pytest.raises(executors.SweepRunError, match="not found"):  # the stub computed nothing
-            run_sweep([spec(cfg())], Store(tmp_path), scheduler=cluster.scheduler_address, workers=1, progress=False)
-    assert seen == [3]
+
+        class Counted(distributed.Client):
+            def __init__(self, *args, **kwargs):
+                opened.append(args)
+                super().__init__(*args, **kwargs)
+
+        monkeypatch.setattr(distributed, "Client", Counted)
+        (r,) = run_sweep([spec(cfg())], Store(tmp_path), scheduler=cluster.scheduler_address, workers=1,
+                         progress=False)
+    assert seen == [3] and r.metrics["returns"].shape[0] == cfg().agents
+    assert len(opened) == 1, "one client sizes and runs the sweep"

@@ -261,6 +261,20 @@ def _client(scheduler: Any):
         raise SweepRunError(f"cannot reach the Dask scheduler {scheduler!r}: {one_line(e)}") from None
 
 
+@contextlib.contextmanager
+def _connected(scheduler: Any):
+    """One Dask client for a whole sweep (None stays None): sizing and running share it."""
+    if scheduler is None:
+        yield None
+        return
+    client, own = _client(scheduler)
+    try:
+        yield client
+    finally:
+        if own:
+            client.close()
+
+
 def cluster_threads(scheduler: Any) -> int:
     """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores)."""
     client, own = _client(scheduler)
@@ -374,9 +388,10 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     results, missing = _lookup(specs, store)
     if missing:
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
-        slots = workers if scheduler is None else cluster_threads(scheduler)  # what packs and shards divide
-        scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
-            todo, list(range(len(todo))), store, scheduler, workers, progress, torch_threads, name))
+        with _connected(scheduler) as client:
+            slots = workers if client is None else cluster_threads(client)  # what packs and shards divide
+            scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
+                todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
     out = SweepResults()
     for i, spec in enumerate(specs):
         r = results[i]
