@@ -33,11 +33,28 @@ def test_no_reference_to_a_spec_outside_the_repository():
     assert not stale, stale
 
 
-def test_every_relative_link_of_the_readme_and_the_reference_resolves():
-    link = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
-    pages = [ROOT / "README.md", ROOT / "reports" / "paper" / "summary.md", ROOT / "reports" / "paper" / "run_info.md"]
-    targets = [(page, m.group(1)) for page in pages if page.exists() for m in link.finditer(page.read_text())]
-    assert targets, "no links found: the pattern is wrong"
-    broken = [f"{page.relative_to(ROOT)}: {t}" for page, t in targets
-              if "://" not in t and not t.startswith("mailto:") and not (page.parent / t).exists()]
+def _anchors(page: Path) -> set[str]:
+    """The anchors of a Markdown page: explicit ids and GitHub's heading slugs."""
+    text = page.read_text()
+    slugs = {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-")
+             for h in re.findall(r"^#+ (.+)$", text, flags=re.M)}
+    return slugs | set(re.findall(r'id="([^"]+)"', text))
+
+
+def test_every_relative_link_of_the_readme_the_docs_and_the_reference_resolves():
+    link = re.compile(r"\]\(([^)\s#]*)(#[^)\s]*)?\)")
+    pages = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+             ROOT / "reports" / "paper" / "summary.md", ROOT / "reports" / "paper" / "run_info.md"]
+    assert all(page.exists() for page in pages)
+    links = [(page, m.group(1), m.group(2)) for page in pages for m in link.finditer(page.read_text())]
+    assert any(anchor for _, _, anchor in links), "no anchored links found: the pattern is wrong"
+    broken = []
+    for page, target, anchor in links:
+        if "://" in target or target.startswith("mailto:"):
+            continue
+        path = (page.parent / target) if target else page
+        if not path.exists():
+            broken.append(f"{page.relative_to(ROOT)}: {target}")
+        elif anchor and path.suffix == ".md" and anchor[1:] not in _anchors(path):
+            broken.append(f"{page.relative_to(ROOT)}: {target}{anchor}")
     assert not broken, broken
