@@ -7,6 +7,7 @@ PROFILE ?= paper
 SCHEDULER ?=
 DEVICE ?= cpu
 NOTEBOOK ?=
+REPORTS ?= reports
 STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
 
@@ -22,6 +23,7 @@ help:  ## list the targets and variables
 	@echo "  NOTEBOOK   reproduce/run only these notebooks, space separated (now: $(or $(NOTEBOOK),all))"
 	@echo "  DEVICE     cpu, cuda or auto (CUDA for the runs it measures faster; now: $(DEVICE))"
 	@echo "  SCHEDULER  Dask scheduler address such as tcp://127.0.0.1:8786 (now: $(or $(SCHEDULER),local processes))"
+	@echo "  REPORTS    where reproduce writes PROFILE/ (now: $(REPORTS); reports/paper/ holds the committed reference)"
 
 $(VENV)/.done: environment.lock pyproject.toml
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "make: $(PYTHON) not found; install Python 3.11 or name one: make setup PYTHON=/path/to/python3.11" >&2; exit 1; }
@@ -60,8 +62,8 @@ run: setup  ## run one sweep: make run NOTEBOOK=scaling_ablation PROFILE=quick
 	@test -n "$(NOTEBOOK)" || { echo "make run: name the sweep, e.g. make run NOTEBOOK=scaling_ablation PROFILE=quick" >&2; exit 2; }
 	@for n in $(NOTEBOOK); do $(PY) -m study run params/$$n.yaml --profile $(PROFILE) $(STUDY_ARGS) || exit $$?; done
 
-reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into reports/PROFILE/ with summary.md
-	$(PY) -m study reproduce --profile $(PROFILE) $(STUDY_ARGS) $(NOTEBOOK_ARGS)
+reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into REPORTS/PROFILE/ with summary.md
+	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS)
 
 report: setup  ## redraw reports/PROFILE/ from its committed digests in about a minute, no training
 	$(PY) -m study report --profile $(PROFILE) $(NOTEBOOK_ARGS)
@@ -78,6 +80,6 @@ lab: setup  ## start JupyterLab on the notebooks
 sync: setup  ## bring each notebook and its .py twin (Jupytext percent format) in line, the newer one winning
 	$(VENV)/bin/jupytext --sync notebooks/*.ipynb
 
-clean:  ## remove reports and figures (keeps the results store and the digests in reports/*/digests)
+clean:  ## remove figures/ and every report but the committed reports/paper/ (keeps the results store)
 	rm -rf figures
-	[ ! -d reports ] || find reports -mindepth 2 -maxdepth 2 ! -name digests -exec rm -rf {} +
+	[ ! -d reports ] || find reports -mindepth 1 -maxdepth 1 ! -name paper -exec rm -rf {} +

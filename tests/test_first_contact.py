@@ -81,7 +81,7 @@ def _make(*args: str) -> subprocess.CompletedProcess:
 
 def test_make_help_lists_variables_and_the_default_profile():
     out = _make("help").stdout
-    for var in ("PYTHON", "PROFILE", "NOTEBOOK", "DEVICE", "SCHEDULER"):
+    for var in ("PYTHON", "PROFILE", "NOTEBOOK", "DEVICE", "SCHEDULER", "REPORTS"):
         assert f"  {var}" in out
     assert "now: paper" in out and "lint" in out and "ls " in out
 
@@ -89,6 +89,10 @@ def test_make_help_lists_variables_and_the_default_profile():
 def test_make_passes_notebook_and_python_overrides():
     dry = _make("-n", "reproduce", "NOTEBOOK=supervised target_period", "PROFILE=smoke", "-o", ".venv/.done").stdout
     assert "--notebook supervised --notebook target_period" in dry and "--profile smoke" in dry
+    elsewhere = _make("-n", "reproduce", "REPORTS=/tmp/mine", "-o", ".venv/.done").stdout
+    assert "--reports /tmp/mine" in elsewhere
+    clean = _make("-n", "clean").stdout
+    assert "! -name paper" in clean, "make clean keeps the committed reference"
     missing = _make("setup", "PYTHON=no-such-python3.11", "VENV=/nonexistent/venv")
     assert missing.returncode != 0 and "no-such-python3.11 not found" in missing.stderr
 
@@ -273,6 +277,27 @@ def test_reproduce_goes_on_past_a_failing_notebook(tmp_path):
     again = reproduce("smoke", reports=tmp_path / "reports", results=tmp_path / "results",
                       notebooks=["good"], root=root, progress=False).read_text()
     assert "## bad" in again and "## good" in again, "a partial reproduce keeps the other notebooks"
+
+
+@pytest.mark.parametrize("stop, kept", [(KeyboardInterrupt, True), (RuntimeError("worker died"), False)])
+def test_a_sweep_stopped_with_ctrl_c_leaves_the_previous_report(tmp_path, monkeypatch, stop, kept):
+    from study import reproduce as R
+
+    out = tmp_path / "reports" / "paper"
+    out.mkdir(parents=True)
+    for old in ("target_period.ipynb", "target_period.html"):
+        (out / old).write_text("the committed reference")
+
+    def stopped(*args, **kwargs):
+        raise stop
+
+    monkeypatch.setattr(R, "run_sweep_first", stopped)
+    if kept:
+        with pytest.raises(KeyboardInterrupt):
+            R.reproduce_one(tmp_path, "target_period", "paper", out, tmp_path / "results", progress=False)
+    else:  # a failed sweep: its status says so, and no notebook of an earlier run stands beside it
+        assert not R.reproduce_one(tmp_path, "target_period", "paper", out, tmp_path / "results")["ok"]
+    assert (out / "target_period.ipynb").exists() == kept and (out / "target_period.html").exists() == kept
 
 
 # --------------------------------------------------------------------------- notebooks' helpers

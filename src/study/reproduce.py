@@ -140,11 +140,12 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
 
     status: dict = {"notebook": name, "profile": profile, "ok": False, "stage": "sweep"}
     t0 = time.perf_counter()
-    for stale in (out / f"{name}.ipynb", out / f"{name}.html", out / f"{name}.failed.ipynb"):
-        stale.unlink(missing_ok=True)
+    stale = (out / f"{name}.ipynb", out / f"{name}.html", out / f"{name}.failed.ipynb")
     try:
         status.update(run_sweep_first(root, name, profile, device, scheduler, results, progress))
         status["stage"] = "notebook"
+        for path in stale:  # only now: a sweep stopped with Ctrl-C leaves the previous report as it was
+            path.unlink(missing_ok=True)
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
         params = {"profile": profile, "device": device, "scheduler": scheduler,
@@ -154,6 +155,9 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
     except KeyboardInterrupt:
         raise
     except Exception as e:  # one notebook's failure must not stop the others
+        if status["stage"] == "sweep":  # its old notebook would no longer match the status written below
+            for path in stale:
+                path.unlink(missing_ok=True)
         status["missing"] = isinstance(e, MissingDigests)  # a report of runs not made yet: listed, not failed
         status["error"] = str(e) if status["missing"] else one_line(e)
     status["seconds"] = time.perf_counter() - t0
