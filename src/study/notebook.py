@@ -92,7 +92,7 @@ def resolve_dir(path: str | os.PathLike) -> Path:
 def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
     """The sweep params/<name>.yaml under ``profile``; None-valued overrides are ignored.
 
-    ``overrides`` maps dotted config keys to values, e.g. ``{"dqn.lr.weights": 0.01}``; naming a
+    ``overrides`` maps dotted config keys to values, e.g. ``{"lr.variational": 0.01}``; naming a
     sweep axis (``{"dqn.target_every": [50, 100]}``) replaces that axis' values and labels."""
     from . import envs, plots  # noqa: F401 (envs imports gymnasium, see below)
 
