@@ -59,4 +59,5 @@ def test_episode_fraction_is_what_the_reference_runs_measured():
         stacks[stack] = max(stacks.get(stack, 0.0), share)
     for env in envs.ENVS:
         values = [share for (e, _), share in stacks.items() if e == env]
+        # 0.05: a share well inside the estimate's +-30% band, which new reference stacks may still move a little
         assert len(values) >= 5 and abs(np.mean(values) - envs.env_spec(env).episode_fraction) <= 0.05, (env, values)
