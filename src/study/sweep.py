@@ -369,7 +369,7 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     _nested_overrides(overrides or {})  # every override key checked before any group
     cls = config_class(kind_name)
     runs: list[RunSpec] = []
-    on_auto: list[bool] = []  # per run: device auto, resolved by study.devices once the runs are known
+    on_auto: set[int] = set()  # the runs (by id) with device auto, resolved by study.devices once they are known
     selected = [g for g in groups if profile_only is None or g in profile_only]
     for g in selected:
         where_g, where_p = f"{p.name}: group {g}", f"{p.name}: profiles.{profile}"
@@ -392,16 +392,16 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
             except ConfigError as e:
                 raise SweepError(f"{p.name} [profile {profile}] run {spec_label}: {e}") from None
             runs.append(RunSpec(kind_name, g, tags, typed))
-            on_auto.append(auto)
-    if only:
-        kept = {id(s) for s in select(runs, only, p.stem)}
-        runs, on_auto = zip(*[(s, a) for s, a in zip(runs, on_auto, strict=True) if id(s) in kept])
+            if auto:
+                on_auto.add(id(runs[-1]))
+    runs = select(runs, only, p.stem) if only else runs
+    pending = [s for s in runs if id(s) in on_auto]
     note = ""
-    if any(on_auto):  # after the selection: only the runs that will run are timed
+    if pending:  # after the selection: only the runs that will run are timed
         from .devices import resolve
 
-        chosen, note = resolve([s for s, a in zip(runs, on_auto, strict=True) if a])
-        picks = iter(chosen)
-        runs = [next(picks) if a else s for s, a in zip(runs, on_auto, strict=True)]
+        chosen, note = resolve(pending)
+        resolved = dict(zip(map(id, pending), chosen, strict=True))
+        runs = [resolved.get(id(s), s) for s in runs]
     return Sweep(name=p.stem, kind=kind_name, description=str(data.get("description") or ""), profile=profile,
                  runs=tuple(runs), groups=tuple(selected), path=p, overrides=requested, note=note)
