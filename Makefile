@@ -12,11 +12,11 @@ STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
 
 .DEFAULT_GOAL := help
-.PHONY: sync help setup lock test lint bench validate reproduce report digests plan run ls lab clean
+.PHONY: sync help setup lock test lint bench gpu-check validate reproduce report digests plan run ls lab clean
 
 help:  ## list the targets and variables
 	@echo "targets:"
-	@grep -E '^[a-z]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 12 | sed 's/^/  /'
+	@grep -E '^[a-z-]+:.*## ' $(MAKEFILE_LIST) | sed 's/:.*## /\t/' | expand -t 12 | sed 's/^/  /'
 	@echo "variables (make TARGET VAR=value):"
 	@echo "  PYTHON     interpreter that builds .venv (now: $(PYTHON); needs Python >= 3.11)"
 	@echo "  PROFILE    sweep profile: paper (the paper's settings, hours), quick (minutes), smoke (seconds); now: $(PROFILE)"
@@ -51,6 +51,11 @@ lint: setup  ## ruff check of src/, tests/ and benchmarks/ (settings in pyprojec
 
 bench: setup  ## speed benchmarks against PennyLane; writes the untracked benchmarks/latest.json (python -m benchmarks --record: results.json)
 	$(PY) -m benchmarks
+
+gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA into benchmarks/results.json (a few minutes)
+	$(PY) -c 'import sys, torch; sys.exit(not torch.cuda.is_available())' || { echo "make gpu-check: torch sees no CUDA here" >&2; exit 1; }
+	$(PY) -m pytest tests/test_cuda.py tests/test_models.py -k cuda
+	$(PY) -m benchmarks gpu --record
 
 validate: setup  ## learning check: 10 agents, Fig. 4 CartPole re-uploading model, 300 episodes
 	$(PY) -m study validate

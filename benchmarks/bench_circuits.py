@@ -4,9 +4,9 @@ Models: the Fig. 4 CartPole model (skolik_reuploading, n=4, L=5, batch 16,
 Z0Z1/Z2Z3, skolik rescaling, both scalings trainable) for A = 1 and 10 agents,
 the 12-qubit full-encoding UQC (batch 32, two half-Z observables, d = 4)
 for A = 1, and the qubit-scaling study's 12-qubit Acrobot model (three Z
-groups) for A = 10, with that step's time over its own matmul time (issue 10
-item 5: within 1.5x). A training step is target forward on s' (no grad) +
-online forward + MSE backward + AMSGrad step (docs/study.md#s2, S4). PennyLane runs one QNode per
+groups) for A = 10, with that step's time over its own matmul time (the target is
+within 1.5x). A training step is target forward on s' (no grad) +
+online forward + MSE backward + AMSGrad step (docs/study.md#s2, docs/study.md#s4). PennyLane runs one QNode per
 agent with parameter broadcasting over the batch, backprop, and
 torch.optim.Adam(amsgrad=True). Times are medians after warm-up, reported per
 agent-step. Both libraries run on torch, so one thread setting covers both:
@@ -44,20 +44,23 @@ MATMULS = ("aten::bmm", "aten::mm", "aten::addmm", "aten::baddbmm")
 
 
 def median_ms(fn: Callable[[], object], warmup: int = 3, min_repeats: int = 7, min_seconds: float = 1.5,
-              max_repeats: int = 500) -> float:
-    """Median wall time of fn in milliseconds, after warm-up calls."""
+              max_repeats: int = 500, cuda: bool = False) -> float:
+    """Median wall time of fn in milliseconds, after warm-up calls (``cuda``: each call waits for the GPU)."""
+    sync = torch.cuda.synchronize if cuda else (lambda: None)
     for _ in range(warmup):
         fn()
+    sync()
     times: list[float] = []
     start = time.perf_counter()
     while len(times) < max_repeats and (len(times) < min_repeats or time.perf_counter() - start < min_seconds):
         t0 = time.perf_counter()
         fn()
+        sync()
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
 
 
-def make_batch(cfg: dict, A: int, B: int, seed: int = 0):
+def make_batch(cfg: dict, A: int, B: int, seed: int = 0, device: str = "cpu"):
     """A replay batch (s, a, r, s', done) per agent, observations like preprocessed CartPole states."""
     g = torch.Generator().manual_seed(seed)
     d, k = cfg["input_dim"], len(cfg["observables"])
@@ -66,20 +69,20 @@ def make_batch(cfg: dict, A: int, B: int, seed: int = 0):
     a = torch.randint(0, k, (A, B), generator=g)
     r = torch.ones((A, B))
     done = (torch.rand((A, B), generator=g) < 0.1).float()
-    return s, a, r, s2, done
+    return tuple(t.to(device) for t in (s, a, r, s2, done))
 
 
 # --------------------------------------------------------------------------- study
 
 
-def study_case(cfg: dict, A: int, B: int) -> tuple[Callable, Callable]:
+def study_case(cfg: dict, A: int, B: int, device: str = "cpu") -> tuple[Callable, Callable]:
     model = build_model(cfg)
-    online = model.init_params(range(A))
+    online = model.init_params(range(A), device)
     target = {k: v.clone() for k, v in online.items()}
     lrs = {name: LR[g] for g in model.trainable_groups() for name in model.groups()[g]}
     opt = StackedAMSGrad(online, lrs)
-    batch = make_batch(cfg, A, B)
-    mask = torch.ones(A, dtype=torch.bool)
+    batch = make_batch(cfg, A, B, device=device)
+    mask = torch.ones(A, dtype=torch.bool, device=device)
     state = batch[0][:, :1]  # one state per agent
 
     def step():

@@ -28,7 +28,7 @@ from .store import Store
 from .sweep import RunSpec
 
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
-MAX_PACK_AGENTS = 80  # past about 40 agents a 4-qubit stack gains little per agent (issue 10)
+MAX_PACK_AGENTS = 80  # past about 40 agents a 4-qubit stack gains little per agent (README, Performance)
 SHARD_SHARE = 0.25  # no task above this share of total / workers
 
 
