@@ -57,8 +57,9 @@ def _acrobot_features(obs: np.ndarray) -> np.ndarray:
 
 
 ENVS = {
-    # episode_fraction, per stack of the reference runs: CartPole 0.76 to 0.95 (mean 0.89, 13 stacks); Acrobot 0.4
-    # (6 to 10 qubits, whose agents solve it) to 1.0 (mean 0.85, 11 stacks). tests/test_dqn_calibrate.py checks it.
+    # episode_fraction, per stack of the reference runs: CartPole 0.76 to 0.95 (mean 0.88, 14 stacks); Acrobot 0.5
+    # (6 to 12 qubits, whose agents learn the swing-up, which ends episodes early) to 1.0 (mean 0.82, 12 stacks).
+    # tests/test_dqn_calibrate.py checks that these rounded values stay within 0.05 of the means.
     "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, episode_fraction=0.9, unbounded=True),
     "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=0.85),
 }
