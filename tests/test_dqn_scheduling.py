@@ -2,6 +2,8 @@
 a killed sweep resumes at shard granularity, and the plan balances the workers."""
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -68,7 +70,20 @@ def test_sharded_sweep_stores_the_unsplit_result_and_resumes_by_shard(tmp_path, 
     scheduling.run([spec(c)], store, 2, lambda todo: (done.append(len(todo)), serial(store)(todo)))
     assert done == [3]  # the stored shard is not recomputed
     assert_equal_runs(store.get("dqn", c).metrics, train(c))
-    assert list(store.results("dqn_shard")) == [] and store.get("dqn", c).meta["shards"]
+    meta = store.get("dqn", c).meta
+    assert list(store.results("dqn_shard")) == [] and len(meta["shards"]) == len(meta["shard_seconds"]) == 4
+    assert sum(meta["shard_seconds"]) == pytest.approx(float(store.get("dqn", c).metrics["wall_seconds"]))
+
+
+def test_a_sharded_run_spans_all_its_shards():
+    """Shards run in any order and across restarts: the run starts with the earliest and ends with the latest."""
+    part = lambda key, started, ended, s: SimpleNamespace(  # noqa: E731
+        key=key, meta={"started": started, "ended": ended, "executor": "local"}, metrics={"wall_seconds": s})
+    meta = scheduling._shards_meta([part("a", "2026-01-02T10:00", "2026-01-02T11:00", 3600.0),
+                                    part("b", "2026-01-01T09:00", "2026-01-01T09:30", 1800.0),
+                                    part("c", "2026-01-02T10:05", "2026-01-02T12:00", 6900.0)])
+    assert (meta["started"], meta["ended"]) == ("2026-01-01T09:00", "2026-01-02T12:00")
+    assert meta["shards"] == ["a", "b", "c"] and meta["shard_seconds"] == [3600.0, 1800.0, 6900.0]
 
 
 def test_packed_sweep_stores_each_member_as_if_alone(tmp_path, monkeypatch):

@@ -59,7 +59,7 @@ class Plan:
                 continue
             if store.get("dqn", spec.config) is None:
                 merged = merge_agents([p.metrics for p in parts])
-                store.put("dqn", spec.config, merged, {**_meta(parts[0].meta), "shards": [p.key for p in parts]})
+                store.put("dqn", spec.config, merged, _shards_meta(parts))
             for p in parts:
                 remove(p.path)
             remove(_slices_file(store, spec.config).parent)
@@ -67,6 +67,17 @@ class Plan:
 
 def _meta(meta: dict) -> dict:
     return {k: meta[k] for k in ("executor", "worker", "torch_threads", "started", "ended") if k in meta}
+
+
+def _shards_meta(parts: Sequence[Any]) -> dict:
+    """A sharded run's meta: from its first shard's start to its last shard's end, with each shard's key and
+    compute seconds (the trainer's own clock, which a resumed shard carries across restarts)."""
+    meta = _meta(parts[0].meta)
+    for key, pick in (("started", min), ("ended", max)):
+        if all(key in p.meta for p in parts):
+            meta[key] = pick(p.meta[key] for p in parts)
+    return {**meta, "shards": [p.key for p in parts],
+            "shard_seconds": [float(p.metrics["wall_seconds"]) for p in parts]}
 
 
 def merge_agents(parts: Sequence[Metrics]) -> Metrics:
