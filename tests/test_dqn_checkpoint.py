@@ -80,6 +80,22 @@ def test_executor_checkpoint_lives_in_the_store_and_goes_when_the_run_is_done(tm
     assert list(Store(tmp_path).results()) == []  # never read as a result
 
 
+def test_a_resumed_run_says_so_in_its_meta(tmp_path):
+    """Its meta's start and wall time are the last process's part only, so the meta marks it as resumed."""
+    from study.executors import Task, run_task
+    from study.runs import KINDS
+
+    c = cfg(agents=1, dqn={"episodes": 3})
+    task = lambda root: Task(0, "dqn", KINDS["dqn"], c, str(root), "one agent", 1, "local")  # noqa: E731
+    path = checkpoint.path_for(tmp_path / "killed", "dqn", c)
+    with pytest.raises(Killed):
+        checkpoint.run(tmp_path / "killed", "dqn", c, lambda config, progress: train(config, checkpoint=DiesAfter(
+            path, 5)))
+    for root, resumed in ((tmp_path / "killed", True), (tmp_path / "fresh", False)):
+        run_task(task(root))
+        assert Store(root).get("dqn", c).meta.get("resumed", False) is resumed
+
+
 @pytest.mark.parametrize("kind", ["supervised", "barren_plateau"])
 def test_item_loops_resume_after_their_last_saved_item(tmp_path, monkeypatch, kind):
     from study import barren_plateau, supervised

@@ -132,6 +132,15 @@ def test_ls_lists_stored_and_missing_runs_with_labels(tmp_path, capsys):
     key = store.key(first.kind, first.config)[:12]
     assert re.search(rf"stored +{key} +CartPole-v0 target_every=1 ", out)
     assert out.count("missing  ") == 7 and "1 of 8 stored, 7 missing" in out
+    # A run merged from agent shards shows its shards' compute; a resumed one, that its wall time is a part.
+    second, third = sweep.runs[1:3]
+    store.put(second.kind, second.config, {"returns": np.zeros((2, 3))}, {"shards": ["a", "b"],
+                                                                          "shard_seconds": [60.0, 120.0]})
+    store.put(third.kind, third.config, {"returns": np.zeros((2, 3))}, {"wall_seconds": 30.0, "resumed": True})
+    main(["ls", str(ROOT / "params" / "target_period.yaml"), "--profile", "smoke",
+          "--results", str(tmp_path / "results")])
+    out = capsys.readouterr().out
+    assert "(2 shards, 3 min of compute" in out and "30 s after resuming" in out
 
 
 # --------------------------------------------------------------------------- figures

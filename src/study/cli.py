@@ -319,6 +319,10 @@ def _ls_sweep(sweep, store) -> int:
         meta = result.meta or {}
         when = str(meta.get("ended", ""))[:16].replace("T", " ")
         wall = fmt_seconds(meta.get("wall_seconds")) if meta.get("wall_seconds") is not None else ""
+        if meta.get("resumed"):
+            wall = f"{wall} after resuming".strip()
+        elif meta.get("shard_seconds"):
+            wall = f"{len(meta['shard_seconds'])} shards, {fmt_seconds(sum(meta['shard_seconds']))} of compute"
         print(f"  stored   {key}  {spec.label}  ({', '.join(x for x in (wall, when) if x)})")
     n = len(sweep.runs)
     rel = os.path.relpath(sweep.path)

@@ -106,10 +106,13 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         done = store.get(task.kind, task.config)
         if done is None:
             started, t0 = _now(), time.perf_counter()
+            resumed = checkpoint.path_for(task.root, task.kind, task.config).is_file()
             metrics = checkpoint.run(task.root, task.kind, task.config, execute, progress)  # resumes a killed run
             wall = time.perf_counter() - t0
             meta = {"started": started, "ended": _now(), "wall_seconds": wall, "executor": task.backend,
                     "worker": f"{socket.gethostname()}:{os.getpid()}", "torch_threads": task.torch_threads}
+            if resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
+                meta["resumed"] = True
             store.put(task.kind, task.config, metrics, meta)
     if sink is not None:
         sink(("end", task.run_id, 0, 0, {}))
