@@ -49,9 +49,9 @@ def run() -> dict:
         rows.append(dict(case=name, op="train_step", agents=A, batch=B, cpu_ms=round(ms["cpu"], 4),
                          cuda_ms=round(ms["cuda"], 4) if "cuda" in ms else None,
                          cuda_speedup=round(ms["cpu"] / ms["cuda"], 2) if "cuda" in ms else None))
-    rate = {d: slice_rate(d) for d in _devices()}
+    rate, sliced = {d: slice_rate(d) for d in _devices()}, qubit_scaling_slice()
     rows.append(dict(case="qubit_scaling CartPole n=12 slice", op=f"DQN loop, {SLICE_EPISODES} episodes",
-                     agents=qubit_scaling_slice().agents, batch=qubit_scaling_slice().dqn.batch_size,
+                     agents=sliced.agents, batch=sliced.dqn.batch_size,
                      cpu_agent_steps_per_s=round(rate["cpu"], 1),
                      cuda_agent_steps_per_s=round(rate["cuda"], 1) if "cuda" in rate else None))
     return {"unit": "ms per agent-step (median) / agent-steps per second", "rows": rows,
