@@ -172,7 +172,9 @@ def test_ordered_axes_avoid_viridis_yellow_and_ticks_are_integers():
     fig = plots.plot_returns(runs)
     ax = fig.axes[0]
     assert all(float(t).is_integer() for t in ax.get_xticks())
-    assert ax.get_legend() is None and fig.legends, "the legend sits outside the axes"
+    fig.canvas.draw()
+    legend = ax.get_legend().get_window_extent()
+    assert legend.x0 > ax.get_window_extent().x1, "the legend sits outside the axes, to their right"
     plt.close(fig)
     one = _fake_runs([{"qubits": "2"}])
     one[0].metrics["returns"] = one[0].metrics["returns"][:, :1]  # a single episode (smoke Acrobot)

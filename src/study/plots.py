@@ -1,27 +1,32 @@
 """The paper's RL and supervised panels, drawn from stored results (no training here).
 
 Every RL function takes results (objects with ``.config``, ``.metrics`` and the
-sweep ``.tags``) and returns a matplotlib Figure with one column per
-environment; :func:`save` writes it as PNG and PDF. Figures follow the paper's
-wording: legends in words (``Skolik re-uploading, input + output scaling``),
-outside the data; where runs differ in two factors, line style tells the first
-apart and colour the rest; every figure carries a footer with the profile, the
-number of agents and what the shading or smoothing is.
+sweep ``.tags``) and returns a matplotlib Figure with one block of panels per
+environment, split into the paper's panels (:func:`plot_runs`); :func:`save`
+writes it as PNG and PDF, without dates. Figures follow the paper's wording:
+legends in words (``Skolik re-uploading, input + output scaling``), one per
+block, outside the data; where runs differ in two factors, line style tells the
+first apart and colour the rest; every figure carries a footer with the profile,
+the number of agents, what the shading or smoothing is, and what it leaves out of
+or adds to the paper's figure.
 """
 from __future__ import annotations
 
+import textwrap
 from pathlib import Path
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from . import circuits
 from .fileio import atomic_path
 from .metrics import gradient_stats, loss_curve, return_stats, rolling_mean
 
 STYLES = ("-", "--", ":", "-.")
+NO_DATES = {"png": {}, "pdf": {"CreationDate": None, "ModDate": None}}  # savefig metadata: matplotlib dates PDFs only
+FOOTER_WIDTH = 190  # characters per footer line
 CONTEXT: dict = {"profile": None}  # set by study.notebook.load, shown in every footer
 
 
@@ -59,9 +64,10 @@ def _tag_words(short: str, value) -> str:
     return f"{short.replace('_', ' ')} = {value}"
 
 
-def describe(result) -> str:
-    """A legend label in the paper's words: what distinguishes a run within its figure."""
-    tags = getattr(result, "tags", None)
+def describe(result, skip: Sequence[str] = ()) -> str:
+    """A legend label in the paper's words: what distinguishes a run within its panel (tags whose short
+    name is in ``skip`` are named by the panel title instead)."""
+    tags = {k: v for k, v in (getattr(result, "tags", None) or {}).items() if k.split(".")[-1] not in skip}
     if not tags:
         m = result.config.model
         return f"{family_name(m.family)}, n = {m.n_qubits}"
@@ -85,9 +91,22 @@ def by_env(results: Iterable) -> dict[str, list]:
     return out
 
 
-def _factors(results) -> tuple[list, list]:
+def _factor_tags(result, skip: Sequence[str]) -> dict:
+    """A run's tags as plotting factors: input and output scaling are one factor (four settings, four
+    colours, as the paper draws them); tags in ``skip`` are left out."""
+    tags = {k: v for k, v in (getattr(result, "tags", None) or {}).items() if k.split(".")[-1] not in skip}
+    scaling, out = _scaling(tags), {}
+    for key, value in tags.items():
+        if key.split(".")[-1] in ("input_scaling", "output_scaling"):
+            out.setdefault("scaling", scaling)
+        else:
+            out[key] = value
+    return out
+
+
+def _factors(results, skip: Sequence[str] = ()) -> tuple[list, list]:
     """(style key, colour key) per run: the first varying tag sets the line style when two or more vary."""
-    tags = [dict(getattr(r, "tags", None) or {}) for r in results]
+    tags = [_factor_tags(r, skip) for r in results]
     varying = [k for k in dict.fromkeys(k for t in tags for k in t) if len({repr(t.get(k)) for t in tags}) > 1]
     first, rest = (varying[0], varying[1:]) if len(varying) >= 2 else (None, varying)
     style = [repr(t.get(first)) if first else None for t in tags]
@@ -104,9 +123,10 @@ def _numeric(keys: list[tuple]) -> bool:
     return all(len(k) == 1 and number(k[0]) for k in keys)
 
 
-def styles(results) -> list[dict]:
-    """matplotlib line properties per run: colour per colour key, line style per style key."""
-    style_keys, colour_keys = _factors(results)
+def styles(results, skip: Sequence[str] = ()) -> list[dict]:
+    """matplotlib line properties per run: colour per colour key, line style per style key (tags in
+    ``skip``, which the panels split on, set neither)."""
+    style_keys, colour_keys = _factors(results, skip)
     colours = list(dict.fromkeys(repr(c) for c in colour_keys))
     sequential = len(colours) > 1 and _numeric(colour_keys)
     cmap = plt.get_cmap("viridis")
@@ -127,23 +147,28 @@ def _agents(results) -> str:
 
 
 def footer(fig: plt.Figure, text: str) -> None:
-    """A one-line footer below the axes: profile, then ``text`` (agents, shading, smoothing)."""
+    """A footer below the axes: profile, then ``text`` (agents, shading, smoothing; a second line, after a
+    newline, says what the figure leaves out of or adds to the paper's)."""
     profile = CONTEXT.get("profile")
     line = "; ".join(x for x in (f"profile {profile}" if profile else "", text) if x)
-    fig.text(0.01, 0.0, line, ha="left", va="top", fontsize=7, color="0.35")
+    line = "\n".join(textwrap.fill(part, FOOTER_WIDTH) for part in line.split("\n"))
+    fig.text(0.01, 0.0, line, ha="left", va="top", fontsize=7, color="0.35", linespacing=1.5)
 
 
-def _columns(groups: dict, rows: int = 1, height: float = 3.4):
-    fig, axes = plt.subplots(rows, len(groups), figsize=(5.2 * len(groups) + 2.6, height * rows), squeeze=False,
-                             layout="constrained")
-    return fig, axes
-
-
-def _legend(fig: plt.Figure, ax) -> None:
-    """One legend for the figure, to the right of every axes (never over the curves)."""
-    handles, labels = ax.get_legend_handles_labels()
-    if handles:
-        fig.legend(handles, labels, loc="outside right upper", fontsize=7, frameon=False)
+def _block_legend(fig: plt.Figure, axes: list) -> None:
+    """One legend per block of panels (an environment, a model family), right of the block's top-right
+    panel and outside the curves: the labels of every line drawn in the block, each once."""
+    found: dict[str, Any] = {}
+    for ax in axes:
+        handles, labels = ax.get_legend_handles_labels()
+        for h, lab in zip(handles, labels):
+            found.setdefault(lab, h)
+    if found:
+        top = min(ax.get_subplotspec().rowspan.start for ax in axes)
+        right = max((ax for ax in axes if ax.get_subplotspec().rowspan.start == top),
+                    key=lambda ax: ax.get_subplotspec().colspan.stop)
+        right.legend(list(found.values()), list(found), loc="upper left", bbox_to_anchor=(1.02, 1.0),
+                     fontsize=7, frameon=False, borderaxespad=0.0)
 
 
 def _integer_x(*axes) -> None:
@@ -152,83 +177,151 @@ def _integer_x(*axes) -> None:
         ax.xaxis.set_major_locator(MaxNLocator(integer=True, min_n_ticks=1))
 
 
-def plot_returns(results, label: Callable = describe, window: int = 1) -> plt.Figure:
-    """Mean return +- std over agents per episode (paper Fig. 4, 6, 8, 10 top)."""
+def _thousands(value: float, _pos=None) -> str:
+    """Training-step tick labels: 12000 -> 12k, short enough never to touch their neighbours."""
+    return f"{value / 1000:g}k" if abs(value) >= 1000 else f"{value:g}"
+
+
+# what each metric of an RL run draws: x label, y label, log scale when positive
+METRICS = {
+    "returns": ("episode", "return", False),
+    "norm": ("training step", "mean gradient norm", True),
+    "var": ("training step", "variance of the norm", True),
+    "loss": ("training step", "loss (MSE)", True),
+}
+
+
+def _curve(r, metric: str, window: int, steps_window: int, cache: dict):
+    """(y, band or None) of one run: returns with ± 1 std over agents, or a per-training-step statistic."""
+    if metric == "returns":
+        mean, std = return_stats(r.metrics["returns"])
+        return rolling_mean(mean, window), rolling_mean(std, window)
+    if metric == "loss":
+        return loss_curve(r.metrics, steps_window), None
+    if id(r) not in cache:
+        cache[id(r)] = gradient_stats(r.metrics, steps_window)
+    return cache[id(r)][metric == "var"], None
+
+
+def _panel(ax, runs, line_styles, metric: str, label: Callable, window: int, steps_window: int, cache: dict):
+    xlabel, ylabel, log = METRICS[metric]
+    for r, st in zip(runs, line_styles):
+        y, band = _curve(r, metric, window, steps_window, cache)
+        if not y.size:
+            continue
+        x = np.arange(1, len(y) + 1)
+        ax.plot(x, y, lw=1.2 if band is not None else 1.1, marker="o" if len(x) == 1 else None, label=label(r), **st)
+        if band is not None:
+            ax.fill_between(x, y - band, y + band, color=st["color"], alpha=0.12, lw=0)
+    if not ax.get_lines():
+        ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center", color="0.5")
+    ax.set(xlabel=xlabel, ylabel=ylabel)
+    if log and any(line.get_ydata().size and np.nanmin(line.get_ydata()) > 0 for line in ax.get_lines()):
+        ax.set_yscale("log")
+    _integer_x(ax)
+    if xlabel == "training step":  # steps 1, 2, 5 x 10^k only (no 2.5k, 7.5k): short labels that never touch
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=6, steps=[1, 2, 5, 10], integer=True, min_n_ticks=1))
+        ax.xaxis.set_major_formatter(FuncFormatter(_thousands))
+
+
+def _panel_keys(results, split: Callable | None) -> list[str]:
+    """The panel titles a split gives, in first-seen order (one untitled panel without a split)."""
+    if split is None:
+        return [""]
+    return list(dict.fromkeys(k for r in results for k in _keys(split(r))))
+
+
+def _keys(value) -> tuple:
+    return (value,) if isinstance(value, str) else tuple(value)
+
+
+def plot_runs(results, metrics: Sequence[str] = ("returns",), split: Callable | None = None,
+              skip: Sequence[str] = (), metrics_down: bool = False, envs_across: bool = False,
+              label: Callable | None = None, window: int = 1, steps_window: int = 100, note: str = "") -> plt.Figure:
+    """One block of panels per environment (stacked, or side by side with ``envs_across``): the
+    ``metrics`` (a row each with ``metrics_down``, else a column each) times the panels of ``split``
+    (run -> panel title, or several titles for a run drawn in more than one panel). ``skip``: tags the
+    split names, left out of labels and styles. Legends: one per block (:func:`_block_legend`).
+    ``note``, in the footer, says what the figure leaves out of or adds to the paper's."""
     groups = by_env(results)
-    fig, axes = _columns(groups)
-    for ax, (env, runs) in zip(axes[0], groups.items()):
-        for r, st in zip(runs, styles(runs)):
-            mean, std = return_stats(r.metrics["returns"])
-            mean, std = rolling_mean(mean, window), rolling_mean(std, window)
-            x = np.arange(1, len(mean) + 1)
-            ax.plot(x, mean, lw=1.2, marker="o" if len(x) == 1 else None, label=label(r), **st)
-            ax.fill_between(x, mean - std, mean + std, color=st["color"], alpha=0.12, lw=0)
-        ax.set(title=env, xlabel="episode", ylabel="return")
-        _integer_x(ax)
-    _legend(fig, axes[0, 0])
-    smooth = f", rolling mean over {window} episodes" if window > 1 else ""
-    footer(fig, f"{_agents(results)} agents per line; line: mean over agents, shading: ± 1 std over agents{smooth}")
+    keys = _panel_keys(results, split)
+    rows_b = len(metrics) if metrics_down else 1
+    cols_b = len(keys) * (1 if metrics_down else len(metrics))
+    n_env = len(groups)
+    rows, cols = (rows_b, cols_b * n_env) if envs_across else (rows_b * n_env, cols_b)
+    width = 3.6 if cols_b * (n_env if envs_across else 1) > 2 else 4.6
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols + 2.8, 2.9 * rows), squeeze=False,
+                             layout="constrained")
+    label = label or (lambda r: describe(r, skip))
+    cache: dict = {}
+    for b, (env, runs) in enumerate(groups.items()):
+        r0, c0 = (0, b * cols_b) if envs_across else (b * rows_b, 0)
+        line_styles = dict(zip(map(id, runs), styles(runs, skip)))
+        block = []
+        for i, metric in enumerate(metrics):
+            for j, key in enumerate(keys):
+                row, col = (r0 + i, c0 + j) if metrics_down else (r0, c0 + i * len(keys) + j)
+                ax = axes[row, col]
+                shown = [r for r in runs if split is None or key in _keys(split(r))]
+                _panel(ax, shown, [line_styles[id(r)] for r in shown], metric, label, window, steps_window, cache)
+                ax.set_title(", ".join(x for x in (env, key) if x), fontsize=10)
+                block.append(ax)
+        _block_legend(fig, block)
+    footer(fig, _footer_text(results, metrics, window, steps_window) + (f"\n{note}" if note else ""))
     return fig
 
 
-def plot_gradients(results, label: Callable = describe, window: int = 100) -> plt.Figure:
-    """Rolling mean over agents of the gradient norm (top) and its variance over agents (bottom),
-    per training step, before the first agent solved (docs/study.md#s5; paper Fig. 5, 6, 10 bottom)."""
-    groups = by_env(results)
-    fig, axes = _columns(groups, rows=2, height=3.0)
-    for j, (env, runs) in enumerate(groups.items()):
-        for r, st in zip(runs, styles(runs)):
-            mean, var = gradient_stats(r.metrics, window)
-            axes[0, j].plot(np.arange(1, len(mean) + 1), mean, lw=1.1, label=label(r), **st)
-            axes[1, j].plot(np.arange(1, len(var) + 1), var, lw=1.1, label=label(r), **st)
-        axes[0, j].set(title=env, ylabel="mean gradient norm")
-        axes[1, j].set(xlabel="training step", ylabel="variance of the norm")
-        for ax in axes[:, j]:
-            if any(line.get_ydata().size and np.nanmin(line.get_ydata()) > 0 for line in ax.get_lines()):
-                ax.set_yscale("log")
-            _integer_x(ax)
-    _legend(fig, axes[0, 0])
-    footer(fig, f"{_agents(results)} agents per line; mean and variance over agents, rolling mean over {window} "
-                "training steps, up to the step where the first agent stopped training (no shading)")
-    return fig
+def _footer_text(results, metrics, window: int, steps_window: int) -> str:
+    parts = [f"{_agents(results)} agents per line"]
+    if "returns" in metrics:
+        smooth = f", rolling mean over {window} episodes" if window > 1 else ""
+        parts.append(f"returns: mean over agents, shading ± 1 std over agents{smooth}")
+    if {"norm", "var"} & set(metrics):
+        parts.append(f"gradients: mean and variance over agents of the gradient norm, rolling mean over "
+                     f"{steps_window} training steps, up to the step where the first agent stopped training")
+    if "loss" in metrics:
+        parts.append(f"loss: mean over agents, rolling mean over {steps_window} training steps")
+    return "; ".join(parts)
 
 
-def plot_loss(results, label: Callable = describe, window: int = 100) -> plt.Figure:
-    """Mean loss over agents per training step, rolling mean (paper Fig. 7)."""
-    groups = by_env(results)
-    fig, axes = _columns(groups)
-    for ax, (env, runs) in zip(axes[0], groups.items()):
-        for r, st in zip(runs, styles(runs)):
-            loss = loss_curve(r.metrics, window)
-            if loss.size:
-                ax.plot(np.arange(1, len(loss) + 1), loss, lw=1.1, label=label(r), **st)
-        ax.set(title=env, xlabel="training step", ylabel="loss (MSE)", yscale="log")
-        _integer_x(ax)
-    _legend(fig, axes[0, 0])
-    footer(fig, f"{_agents(results)} agents per line; mean over agents, rolling mean over {window} training steps "
-                "(no shading)")
-    return fig
+def plot_returns(results, label: Callable | None = None, window: int = 1, **layout) -> plt.Figure:
+    """Mean return +- std over agents per episode, a block per environment (plot_runs' ``layout``)."""
+    return plot_runs(results, ("returns",), label=label, window=window, **layout)
+
+
+def plot_gradients(results, label: Callable | None = None, window: int = 100, **layout) -> plt.Figure:
+    """Rolling mean over agents of the gradient norm and its variance over agents per training step,
+    before the first agent solved (docs/study.md#s5), a block per environment."""
+    return plot_runs(results, ("norm", "var"), label=label, steps_window=window, **layout)
+
+
+def plot_loss(results, label: Callable | None = None, window: int = 100, **layout) -> plt.Figure:
+    """Mean loss over agents per training step, rolling mean, a block per environment."""
+    return plot_runs(results, ("loss",), label=label, steps_window=window, **layout)
 
 
 def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
-    """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place); closes nothing."""
+    """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place); closes nothing.
+
+    No creation date or other time in either file: the same figure gives the same bytes (docs/study.md#reports)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
     for ext in ("png", "pdf"):
         final = folder / f"{name}.{ext}"
         with atomic_path(final) as tmp:
-            fig.savefig(tmp, dpi=130, bbox_inches="tight", format=ext)
+            fig.savefig(tmp, dpi=130, bbox_inches="tight", format=ext, metadata=NO_DATES[ext])
         paths.append(final)
     return paths
 
 
-# --------------------------------------------------------------------------- Fig. 9, 11, 12
+
+# --------------------------------------------------------------------------- Fig. 8, 10, 11
 
 
 def plot_variance_scaling(curves: dict[str, dict], samples: int | None = None) -> plt.Figure:
     """Var over agents of the first-step gradient norm vs n, log scale, with the exponential and
-    polynomial fits of each cost (paper Fig. 9). curves maps a cost name to barren_plateau.analyse()."""
+    polynomial fits of each cost (paper Fig. 8). curves maps a cost name to barren_plateau.analyse()."""
     fig, ax = plt.subplots(figsize=(7.8, 4.0), layout="constrained")
     for name, a in curves.items():
         q, var = np.asarray(a["qubits"], float), np.asarray(a["variance"], float)
@@ -242,7 +335,7 @@ def plot_variance_scaling(curves: dict[str, dict], samples: int | None = None) -
     ax.set(yscale="log", xlabel="qubits n", ylabel="variance of the gradient norm",
            title="First training step, CartPole-v0")
     _integer_x(ax)
-    _legend(fig, ax)
+    _block_legend(fig, [ax])
     what = f"{samples} uniformly sampled parameter sets per n" if samples else "variance over sampled parameter sets"
     footer(fig, f"{what}; dashed: exponential fit, dotted: polynomial fit")
     return fig
@@ -265,34 +358,40 @@ def _models(metrics: dict, family: str) -> str:
     return "?"
 
 
-def plot_supervised_performance(metrics: dict, families=("skolik_reuploading", "uqc_full")) -> plt.Figure:
-    """Training accuracy, validation accuracy and training MSE per epoch, one line per n (Fig. 11)."""
-    fams = [f for f in families if f"{f}.val_acc" in metrics]
-    fig, axes = plt.subplots(len(fams), 3, figsize=(15, 3.2 * len(fams)), squeeze=False, layout="constrained")
+def _supervised(metrics: dict, families, panels, setting: str, footer_text: str) -> plt.Figure:
+    """One row per model family (the paper's subfigures), one panel per (key, title, y label, reduce, log)
+    entry of ``panels``; the data setting is the figure's title, so the image says which data it shows."""
+    fams = [f for f in families if f"{f}.{panels[0][0]}" in metrics]
+    fig, axes = plt.subplots(len(fams), len(panels), figsize=(4.6 * len(panels) + 1.6, 3.0 * len(fams)),
+                             squeeze=False, layout="constrained")
     for row, family in zip(axes, fams):
-        for ax, (key, name) in zip(row, (("train_acc", "training accuracy"), ("val_acc", "validation accuracy"),
-                                         ("mse", "MSE"))):
-            _per_n(ax, metrics, family, key)
-            ax.set(title=f"{family_name(family)}: {name}", xlabel="epoch", ylabel=name)
-    if fams:
-        _legend(fig, axes[0, 0])
+        for ax, (key, title, ylabel, reduce, log) in zip(row, panels):
+            _per_n(ax, metrics, family, key, reduce)
+            ax.set(title=f"{family_name(family)}: {title}", xlabel="epoch", ylabel=ylabel)
+            if log:
+                ax.set_yscale("log")
+        _block_legend(fig, list(row))
+    if setting:
+        fig.suptitle(f"make_classification, {setting}", fontsize=11)
     models = "/".join(dict.fromkeys(_models(metrics, f) for f in fams))
-    footer(fig, f"{models} models per line; mean over models (no shading)")
+    footer(fig, f"{models} models per line; {footer_text} (no shading)")
     return fig
 
 
-def plot_supervised_gradients(metrics: dict, families=("skolik_reuploading", "uqc_full")) -> plt.Figure:
-    """Mean gradient norm over models and its variance over models per epoch, per n (Fig. 12)."""
-    fams = [f for f in families if f"{f}.grad_norm" in metrics]
-    fig, axes = plt.subplots(len(fams), 2, figsize=(11, 3.2 * len(fams)), squeeze=False, layout="constrained")
-    for row, family in zip(axes, fams):
-        _per_n(row[0], metrics, family, "grad_norm")
-        _per_n(row[1], metrics, family, "grad_norm_var", reduce=lambda v: v)
-        row[0].set(title=f"{family_name(family)}: gradient norm", xlabel="epoch", ylabel="mean norm", yscale="log")
-        row[1].set(title=f"{family_name(family)}: variance over models", xlabel="epoch", ylabel="variance",
-                   yscale="log")
-    if fams:
-        _legend(fig, axes[0, 0])
-    models = "/".join(dict.fromkeys(_models(metrics, f) for f in fams))
-    footer(fig, f"{models} models per line; mean and variance over models (no shading)")
-    return fig
+def plot_supervised_performance(metrics: dict, families=("skolik_reuploading", "uqc_full"),
+                                setting: str = "") -> plt.Figure:
+    """Training accuracy, validation accuracy and training MSE per epoch, one line per n (paper Fig. 10);
+    ``setting`` (the data it was trained on) is written above the panels."""
+    mean = lambda v: np.nanmean(v, axis=-1)  # noqa: E731
+    panels = (("train_acc", "training accuracy", "training accuracy", mean, False),
+              ("val_acc", "validation accuracy", "validation accuracy", mean, False),
+              ("mse", "MSE", "MSE", mean, False))
+    return _supervised(metrics, families, panels, setting, "mean over models")
+
+
+def plot_supervised_gradients(metrics: dict, families=("skolik_reuploading", "uqc_full"),
+                              setting: str = "") -> plt.Figure:
+    """Mean gradient norm over models and its variance over models per epoch, per n (paper Fig. 11)."""
+    panels = (("grad_norm", "gradient norm", "mean norm", lambda v: np.nanmean(v, axis=-1), True),
+              ("grad_norm_var", "variance over models", "variance", lambda v: v, True))
+    return _supervised(metrics, families, panels, setting, "mean and variance over models")

@@ -1,4 +1,4 @@
-"""Barren plateau at initialisation (paper Fig. 9): claim 8 of docs/study.md#s9, one row per part."""
+"""Barren plateau at initialisation (paper Fig. 8): claim 8 of docs/study.md#s9, one row per part."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,13 +12,13 @@ from ._panels import draw
 NAME = "barren_plateau"
 PARAMS = "params/barren_plateau.yaml"
 CLAIM = "8"
-PANELS = {"fig9_variance": lambda results: plots.plot_variance_scaling(curves(results),
-                                                                       samples=results[0].config.agents)}
+PANELS = {"fig8_first_step_variance": lambda results: plots.plot_variance_scaling(curves(results),
+                                                                                  samples=results[0].config.agents)}
 MIN_SLOPE_POINTS = 3  # comparing two decay rates with standard errors needs three n
 
 
 def panels(results, out, names=None):
-    """Save Fig. 9 (variance vs n with both fits), or only ``names``; returns the files written."""
+    """Save Fig. 8 (variance vs n with both fits), or only ``names``; returns the files written."""
     return draw(PANELS, results, out, names)
 
 

@@ -1,4 +1,4 @@
-"""Entanglement in the UQC (paper Fig. 8): claim 7 of docs/study.md#s9, one row per part and environment."""
+"""Entanglement in the UQC (paper Fig. 7): claim 7 of docs/study.md#s9, one row per part and environment."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,9 +12,23 @@ from ._rl import config_label, env_of, envs, model
 
 NAME = "entanglement"
 PARAMS = "params/entanglement.yaml"
-PANELS = {
-    "fig8_returns": lambda results: plots.plot_returns(results, window=10),
-    "fig8_gradients": lambda results: plots.plot_gradients(results),
+PANEL_TITLES = ("with entanglement", "no entanglement")
+SINGLE_NOTE = "The single-qubit UQC (no CZ ring to switch) is drawn in both panels."
+
+
+def _ring(r) -> tuple[str, ...]:
+    """The panels of a run: with entanglement (left), without (right); the single qubit in both."""
+    if model(r).family == "uqc_single":
+        return PANEL_TITLES
+    return PANEL_TITLES[:1] if model(r).entanglement else PANEL_TITLES[1:]
+
+
+PANELS = {  # the paper's Fig. 7: with entanglement (left), without (right); its gradients are not in the paper
+    "fig7_uqc_returns": lambda results: plots.plot_returns(results, window=10, split=_ring, skip=("entanglement",),
+                                                           note=SINGLE_NOTE),
+    "fig7_uqc_gradients": lambda results: plots.plot_gradients(
+        results, split=_ring, skip=("entanglement",), metrics_down=True,
+        note="Not a figure of the paper: the gradients of Fig. 7's runs, drawn as Fig. 4 draws them. " + SINGLE_NOTE),
 }
 MULTI = ("uqc_full", "uqc_partial")
 SOLVES_WITH_ONE_QUBIT = "CartPole-v0"  # the paper: "even a single-qubit UQC is capable of solving Cartpole-v0"
@@ -22,7 +36,7 @@ NEEDS_MORE_QUBITS = "Acrobot-v1"  # the paper: "Acrobot-v1 needs a VQC with high
 
 
 def panels(results, out, names=None):
-    """Save Fig. 8 (returns) and its gradients, or only ``names``; returns the files written."""
+    """Save Fig. 7 (returns) and its gradients, or only ``names``; returns the files written."""
     return draw(PANELS, results, out, names)
 
 

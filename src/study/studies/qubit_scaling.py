@@ -1,4 +1,4 @@
-"""Qubit scaling of the full-encoding UQC (paper Fig. 10): claim 9 of docs/study.md#s9, and claim 4's
+"""Qubit scaling of the full-encoding UQC (paper Fig. 9): claim 9 of docs/study.md#s9, and claim 4's
 gradient trend on these runs, one row per environment."""
 from __future__ import annotations
 
@@ -13,16 +13,15 @@ from ._rl import config_label, env_of, envs, model
 
 NAME = "qubit_scaling"
 PARAMS = "params/qubit_scaling.yaml"
-PANELS = {
-    "fig10_returns": lambda results: plots.plot_returns(results, window=10),
-    "fig10_gradients": lambda results: plots.plot_gradients(results),
+PANELS = {  # the paper's Fig. 9: per environment, returns (first graph), gradient norm and variance
+    "fig9_qubit_scaling": lambda results: plots.plot_runs(results, ("returns", "norm", "var"), window=10),
 }
 MIN_QUBIT_COUNTS = 3  # a slope with a confidence interval needs at least three n
 RATES = {"norm": V.BP_RATE_NORM, "var": V.BP_RATE_VARIANCE}
 
 
 def panels(results, out, names=None):
-    """Save Fig. 10 (returns and gradients), or only ``names``; returns the files written."""
+    """Save Fig. 9 (returns and gradients), or only ``names``; returns the files written."""
     return draw(PANELS, results, out, names)
 
 

@@ -1,4 +1,4 @@
-"""Scaling ablation (paper Fig. 4, 5): Skolik baseline and re-uploading, input and output scaling
+"""Scaling ablation (paper Fig. 3, 4): Skolik baseline and re-uploading, input and output scaling
 on/off; claims 1-5 of docs/study.md#s9, one row per part and environment."""
 from __future__ import annotations
 
@@ -13,14 +13,18 @@ from ._rl import config_label, env_of, envs, model
 
 NAME = "scaling_ablation"
 PARAMS = "params/scaling_ablation.yaml"
-PANELS = {
-    "fig4_returns": lambda results: plots.plot_returns(results, window=10),
-    "fig5_gradients": lambda results: plots.plot_gradients(results),
+PANELS = {  # the paper's panels: Fig. 3 baseline (left) and re-uploading (right); Fig. 4 norm and variance
+    "fig3_returns": lambda results: plots.plot_returns(
+        results, window=10, split=lambda r: plots.family_name(model(r).family), skip=("family",)),
+    "fig4_gradients": lambda results: plots.plot_gradients(
+        [r for r in results if model(r).output_scaling],
+        note="As in the paper, the models with trainable output scaling only: those without it do not learn "
+             "(Fig. 3). Claims 4 and 5 read the same runs."),
 }
 
 
 def panels(results, out, names=None):
-    """Save Fig. 4 (returns) and Fig. 5 (gradients), or only ``names``; returns the files written."""
+    """Save Fig. 3 (returns) and Fig. 4 (gradients), or only ``names``; returns the files written."""
     return draw(PANELS, results, out, names)
 
 

@@ -1,4 +1,4 @@
-"""Supervised make_classification (paper Fig. 11, 12): claim 10 of docs/study.md#s9 under both data
+"""Supervised make_classification (paper Fig. 10, 11): claim 10 of docs/study.md#s9 under both data
 settings, each its own rows: the paper does not say how make_classification was set up."""
 from __future__ import annotations
 
@@ -31,20 +31,24 @@ def _metrics(results, informative: str = "two") -> dict:
     return merge_metrics([r for r in results if r.config.informative == informative])
 
 
-PANELS = {
-    "fig11_performance": lambda results: plots.plot_supervised_performance(_metrics(results)),
-    "fig12_gradients": lambda results: plots.plot_supervised_gradients(_metrics(results)),
-    "fig11_performance_informative_all": lambda results: plots.plot_supervised_performance(_metrics(results, "all")),
-    "fig12_gradients_informative_all": lambda results: plots.plot_supervised_gradients(_metrics(results, "all")),
+def _figure(plot, setting: str):
+    return lambda results: plot(_metrics(results, setting), setting=SETTINGS[setting])
+
+
+PANELS = {  # the paper's Fig. 10 (performance) and Fig. 11 (gradients), once per data setting
+    f"fig{number}_{name}_{setting}": _figure(plot, setting)
+    for number, name, plot in ((10, "performance", plots.plot_supervised_performance),
+                               (11, "gradients", plots.plot_supervised_gradients))
+    for setting in SETTINGS
 }
 
 
 def _setting(panel: str) -> str:
-    return "all" if panel.endswith("_informative_all") else "two"
+    return panel.rsplit("_", 1)[-1]
 
 
 def panels(results, out, names=None):
-    """Save Fig. 11 and 12 for each data setting present (of ``names``, default all); returns the files written.
+    """Save Fig. 10 and 11 for each data setting present (of ``names``, default all); returns the files written.
     A panel whose data setting has no runs here is skipped (its claims rows say so)."""
     present = {r.config.informative for r in results}
     names = [n for n in names or PANELS if n not in PANELS or _setting(n) in present]

@@ -1,4 +1,4 @@
-"""Target-network period C (paper Fig. 6, 7): claim 6 of docs/study.md#s9, one row per part and environment."""
+"""Target-network period C (paper Fig. 5, 6): claim 6 of docs/study.md#s9, one row per part and environment."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,10 +12,10 @@ from ._rl import env_of, envs
 
 NAME = "target_period"
 PARAMS = "params/target_period.yaml"
-PANELS = {
-    "fig6_returns": lambda results: plots.plot_returns(results, window=10),
-    "fig6_gradients": lambda results: plots.plot_gradients(results),
-    "fig7_loss": lambda results: plots.plot_loss(results),
+PANELS = {  # the paper's panels: Fig. 5 returns above the loss, Fig. 6 norm above variance, per environment
+    "fig5_target_returns_loss": lambda results: plots.plot_runs(results, ("returns", "loss"), window=10,
+                                                                metrics_down=True, envs_across=True),
+    "fig6_target_gradients": lambda results: plots.plot_gradients(results, metrics_down=True, envs_across=True),
 }
 PARTS = {
     "speed": "Larger C -> slower convergence",
@@ -26,7 +26,7 @@ MIN_PERIODS = 3  # a monotone trend in C needs at least three values of C
 
 
 def panels(results, out, names=None):
-    """Save Fig. 6 (returns, gradients) and Fig. 7 (loss), or only ``names``; returns the files written."""
+    """Save Fig. 5 (returns and loss) and Fig. 6 (gradients), or only ``names``; returns the files written."""
     return draw(PANELS, results, out, names)
 
 
