@@ -17,6 +17,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from .sweep import RunSpec, Sweep, load_sweep
 from .verdict import Verdict, verdict_table
 
@@ -202,10 +204,29 @@ def output_folder(figures_dir: str | os.PathLike, notebook: str) -> Path:
     return folder
 
 
+FLOAT_DIGITS = 6  # significant digits of every float in claims.json and run_info.json
+
+
+def fixed_precision(obj, digits: int = FLOAT_DIGITS):
+    """obj with every float (numpy's too, and arrays' elements) rounded to ``digits`` significant digits:
+    the last digits of a sum differ between machines and library versions, the committed reference must not."""
+    if isinstance(obj, Mapping):
+        return {k: fixed_precision(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [fixed_precision(v, digits) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return fixed_precision(obj.tolist(), digits)
+    if isinstance(obj, (float, np.floating)):
+        return float(f"{float(obj):.{digits}g}")
+    if isinstance(obj, (np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
 def _write_json(path: Path, obj) -> None:
     from .fileio import write_json
 
-    write_json(path, obj, default=str)
+    write_json(path, fixed_precision(obj), default=str)
 
 
 def finish(folder: Path, verdicts: list[Verdict], info: Mapping | list[Mapping]):

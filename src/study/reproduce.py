@@ -4,8 +4,12 @@ For each notebook, reproduce first runs its sweep (``params/<name>.yaml``) into 
 results store *in the terminal*, with tqdm progress bars per run; the notebook then
 executes with papermill and finds every run stored, so the executed notebook holds
 figures and tables, not progress bars. Outputs: ``reports/<profile>/<name>.ipynb`` and
-``.html``; figures, ``claims.json``, ``run_info.json`` and ``reproduce.json`` (time,
-runs, outcome) in ``reports/<profile>/figures/<name>/``.
+``.html``; figures, ``claims.json``, ``run_info.json`` and ``reproduce.json`` (runs,
+outcome) in ``reports/<profile>/figures/<name>/``; ``index.html`` linking them all.
+
+The same digests give the same bytes (docs/study.md#reports): no time, host or cell id
+that changes between executions is written to a report; run times go to the untracked
+``reports/<profile>/run_times.json``.
 
 A failing sweep or notebook does not stop the others: it is reported in summary.md,
 one line each (notebook, cell, cause), and its partial notebook is kept as
@@ -15,7 +19,6 @@ folder, so ``reproduce --notebook X`` updates X and keeps the others.
 from __future__ import annotations
 
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -23,7 +26,10 @@ from .digest import MissingDigests
 from .errors import one_line
 from .fileio import write_text
 
-STATUS = "reproduce.json"  # per notebook, next to its figures: seconds, runs, ok / error
+STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
+INDEX = "index.html"  # per report folder: links the summary, every report and every figure
+RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
+INJECTED_ID = "injected-parameters"  # the id of papermill's parameters cell (papermill draws a random one)
 
 
 def notebook_names() -> list[str]:
@@ -89,14 +95,19 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
         if partial.exists():
             partial.replace(out_dir / f"{name}.failed.ipynb")
         raise
-    _relative_paths(partial, target, cwd or root)
+    _clean_notebook(partial, target, cwd or root)
     partial.replace(target)  # only a fully executed notebook gets the final name
     export_html(target)
     return time.perf_counter() - t0
 
 
-def _relative_paths(executed: Path, target: Path, base: Path) -> None:
-    """papermill's input and output paths in the executed notebook, relative to ``base``: no machine paths."""
+TIMES = ("start_time", "end_time", "duration")  # papermill's timings, per cell and per notebook
+
+
+def _clean_notebook(executed: Path, target: Path, base: Path) -> None:
+    """The executed notebook without what changes from one execution to the next: papermill's input and
+    output paths relative to ``base`` (no machine paths), no timings or execution timestamps, and a
+    fixed id for the injected-parameters cell."""
     import nbformat
 
     from .notebook import shown_path
@@ -106,7 +117,15 @@ def _relative_paths(executed: Path, target: Path, base: Path) -> None:
     if meta is not None:
         meta["input_path"] = shown_path(meta.get("input_path", ""), base)
         meta["output_path"] = shown_path(target, base)
-        nbformat.write(nb, str(executed))
+        for key in TIMES:
+            meta.pop(key, None)
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+        for key in TIMES:
+            cell.metadata.get("papermill", {}).pop(key, None)
+        if "injected-parameters" in cell.metadata.get("tags", []):
+            cell["id"] = INJECTED_ID
+    nbformat.write(nb, str(executed))
 
 
 def export_html(notebook: Path) -> Path:
@@ -160,11 +179,19 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
                 path.unlink(missing_ok=True)
         status["missing"] = isinstance(e, MissingDigests)  # a report of runs not made yet: listed, not failed
         status["error"] = str(e) if status["missing"] else one_line(e)
-    status["seconds"] = time.perf_counter() - t0
     folder = out / "figures" / name
     folder.mkdir(parents=True, exist_ok=True)
-    write_text(folder / STATUS, json.dumps(status, indent=2))
+    write_text(folder / STATUS, json.dumps(status, indent=2) + "\n")
+    status["seconds"] = time.perf_counter() - t0
+    _record_run_time(out, name, status["seconds"])
     return status
+
+
+def _record_run_time(out: Path, name: str, seconds: float) -> None:
+    """Add a notebook's run time to ``out/run_times.json`` (untracked: a time differs on every run)."""
+    times = _read_json(out / RUN_TIMES) or {}
+    times[name] = round(seconds, 1)
+    write_text(out / RUN_TIMES, json.dumps(times, indent=2, sort_keys=True) + "\n")
 
 
 def reproduce(
@@ -194,6 +221,7 @@ def reproduce(
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
     path = out / "summary.md"
     write_text(path, summary_markdown(profile, out))
+    write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
@@ -244,10 +272,9 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                    if (out / f"{name}.failed.ipynb").exists() else "")
         body += [f"**Failed** ({status.get('stage')}): {status.get('error')}.{partial}", ""]
         return body
-    seconds = status.get("seconds")
-    body += [f"Notebook: [{name}.ipynb]({name}.ipynb) ([HTML]({name}.html)); run time "
-             f"{'?' if seconds is None else f'{seconds:.0f}'} s; runs computed {status.get('computed', '?')}, "
-             f"from the {'digests' if status.get('source') == 'digests' else 'store'} {status.get('cached', '?')}.", ""]
+    body += [f"Notebook: [{name}.ipynb]({name}.ipynb) ([HTML]({name}.html)); runs computed "
+             f"{status.get('computed', '?')}, from the {'digests' if status.get('source') == 'digests' else 'store'} "
+             f"{status.get('cached', '?')}.", ""]
     absent = (_read_json(folder / "run_info.json") or {}).get("missing") or []
     if absent:  # drawn and judged from the runs there are; say which are not
         body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({'; '.join(absent)}); the "
@@ -259,21 +286,21 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
 
 def summary_markdown(profile: str, out: Path) -> str:
     """summary.md over every notebook reported in ``out``: failures first, one line each; then per notebook
-    its run time, store use, figures and claims table; then versions."""
+    its store use, figures and claims table; then versions. No date, host or run time: the same digests
+    give the same summary (run times: run_times.json, untracked)."""
     stats = statuses(out)
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
-             f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} on {platform.node()} ({platform.machine()}).", ""]
+             f"The notebooks' run times on the machine that wrote this are in `{RUN_TIMES}` (not tracked); "
+             "[index.html](index.html) links every report and figure.", ""]
     counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
     body: list[str] = []
     for s in stats:
         body += _section(out, s, counts)
     bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
-    total = sum(s.get("seconds") or 0 for s in stats)
     lines.append("Verdicts: " + ", ".join(f"{v} {k}" for k, v in counts.items())
                  + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
-                 + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "")
-                 + f"; total run time {total:.0f} s.")
+                 + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")
     from .verdict import settings_note
 
@@ -285,6 +312,54 @@ def summary_markdown(profile: str, out: Path) -> str:
     lines += body
     lines += ["## Versions", "", "```", json.dumps(_versions(), indent=2, default=str), "```", ""]
     return "\n".join(lines)
+
+
+INDEX_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;padding:0 1em;color:#222}"
+               "figure{display:inline-block;margin:0 1em 1em 0;vertical-align:top}"
+               "figure img{max-width:34em;border:1px solid #ddd}figcaption{font-size:90%}")
+
+
+def _figure_html(out: Path, png: Path) -> str:
+    import html
+
+    rel = png.relative_to(out).as_posix()
+    pdf = png.with_suffix(".pdf")
+    number = png.stem.split("_")[0].removeprefix("fig")
+    title = f"Fig. {number}: {png.stem}" if number.isdigit() else png.stem
+    also = f' (<a href="{html.escape(pdf.relative_to(out).as_posix())}">PDF</a>)' if pdf.exists() else ""
+    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}">'
+            f'</a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
+
+
+def index_html(profile: str, out: Path) -> str:
+    """index.html of a report folder: the verdict tally, summary.md, and per notebook its HTML report,
+    executed notebook, claims and figures; only files that exist are linked (no date: same bytes)."""
+    import html
+
+    counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
+    sections = []
+    for s in statuses(out):
+        name = s["notebook"]
+        folder = out / "figures" / name
+        for row in _read_json(folder / "claims.json") or []:
+            counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
+        links = [f'<a href="{f}">{label}</a>' for f, label in ((f"{name}.html", "report (HTML)"),
+                 (f"{name}.ipynb", "notebook"), (f"{name}.failed.ipynb", "partial notebook (failed)"),
+                 (f"figures/{name}/claims.json", "claims.json"), (f"figures/{name}/run_info.json", "run_info.json"))
+                 if (out / f).exists()]
+        state = ("" if s.get("ok", True) else
+                 f"<p><b>{'Not in this report yet' if s.get('missing') else 'Failed'}</b>: "
+                 f"{html.escape(str(s.get('error')))}</p>")
+        figures = "".join(_figure_html(out, png) for png in sorted(folder.glob("*.png")))
+        sections.append(f'<h2 id="{name}">{name}</h2>{state}<p>{" · ".join(links)}</p>{figures}')
+    tally = ", ".join(f"{v} {html.escape(k)}" for k, v in counts.items())
+    contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
+    summary = '<a href="summary.md">summary.md</a>' if (out / "summary.md").exists() else "summary.md (not written)"
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
+            f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
+            f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
+            + "".join(sections) + "</body></html>\n")
 
 
 def _read_json(path: Path):

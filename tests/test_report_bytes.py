@@ -1,0 +1,119 @@
+"""`study report` is byte-reproducible: redrawing from the same digests writes the same bytes (no dates in
+the notebooks, HTML, PDFs or summary; floats at a fixed precision; run times only in the untracked
+run_times.json), and every local link of the generated HTML (index.html, the notebook exports) resolves."""
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+import uuid
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+from study.notebook import fixed_precision
+from study.report import report
+from study.reproduce import INDEX, RUN_TIMES
+
+ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "reports" / "paper"
+NOTEBOOK = "barren_plateau"  # the quickest notebook to execute: two digests
+
+
+class _Links(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.links: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        self.links += [v for k, v in attrs if k in ("href", "src") and v]
+
+
+def local_links(page: Path) -> list[str]:
+    """The href and src targets of an HTML page that point at files (no scheme, data URI or bare anchor)."""
+    parser = _Links()
+    parser.feed(page.read_text())
+    return [link.split("#")[0] for link in parser.links
+            if not re.match(r"^[a-z][a-z0-9+.-]*:", link) and not link.startswith("#")]
+
+
+def broken_links(folder: Path) -> list[str]:
+    return [f"{page.name}: {link}" for page in sorted(folder.glob("*.html")) for link in local_links(page)
+            if not (page.parent / link).exists()]
+
+
+@pytest.fixture(scope="module")
+def twice():
+    """A paper report of one notebook from the committed digests, redrawn twice in the same folder:
+    (folder, bytes after the first, bytes after the second, modification times after each)."""
+    base = ROOT / "reports" / f".pytest-{uuid.uuid4().hex[:8]}"  # in the checkout: parameters as in make report
+    digests = base / "paper" / "digests"
+    digests.mkdir(parents=True)
+    index = json.loads((REFERENCE / "digests" / "index.json").read_text())
+    for key, entry in index["runs"].items():
+        if NOTEBOOK in entry["notebooks"]:
+            for ext in (".npz", ".json"):
+                shutil.copy(REFERENCE / "digests" / f"{key}{ext}", digests)
+    shutil.copy(REFERENCE / "digests" / "index.json", digests)
+    snapshots = []
+    for _ in range(2):
+        report("paper", reports=base, notebooks=[NOTEBOOK], progress=False)
+        files = sorted(p for p in (base / "paper").rglob("*") if p.is_file() and "digests" not in p.parts)
+        snapshots.append({p.relative_to(base): (p.read_bytes(), p.stat().st_mtime_ns) for p in files})
+    yield base / "paper", snapshots
+    shutil.rmtree(base, ignore_errors=True)
+
+
+def test_report_twice_writes_the_same_bytes(twice):
+    out, (first, second) = twice
+    assert set(first) == set(second)
+    written = [p for p in first if p.suffix in (".ipynb", ".html", ".pdf", ".png", ".json", ".md")]
+    assert len(written) >= 9, sorted(map(str, first))  # notebook, HTML, index, summary, figure, claims, ...
+    assert all(second[p][1] != first[p][1] for p in written if p.name != RUN_TIMES), "every file is rewritten"
+    differ = [str(p) for p in first if p.name != RUN_TIMES and first[p][0] != second[p][0]]
+    assert not differ, differ
+    assert set(json.loads((out / RUN_TIMES).read_text())) == {NOTEBOOK}, "the run time is kept, untracked"
+
+
+def test_nothing_dated_in_the_report(twice):
+    out, (first, _) = twice
+    dated = re.compile(rb"(20\d\d-\d\d-\d\dT\d\d:\d\d|CreationDate|ModDate|\"duration\"|start_time|end_time)")
+    found = [str(p) for p, (data, _) in first.items() if p.name != RUN_TIMES and dated.search(data)]
+    assert not found, found
+    nb = json.loads((out / f"{NOTEBOOK}.ipynb").read_text())
+    assert any(c.get("id") == "injected-parameters" for c in nb["cells"])
+
+
+def test_run_times_are_untracked():
+    ignored = subprocess.run(["git", "check-ignore", "-q", str(REFERENCE / RUN_TIMES)], cwd=ROOT)
+    assert ignored.returncode == 0, "reports/paper/run_times.json must be git-ignored"
+
+
+def test_floats_are_written_at_a_fixed_precision():
+    import numpy as np
+
+    got = fixed_precision({"a": [0.1 + 0.2, np.float32(1 / 3)], "b": np.array([2 / 3, 1e-20 / 3]), "n": np.int64(4),
+                           "s": "x", "t": np.bool_(True)})
+    assert got == {"a": [0.3, 0.333333], "b": [0.666667, 3.33333e-21], "n": 4, "s": "x", "t": True}
+    assert json.dumps(got) == json.dumps(fixed_precision(got)), "rounding twice changes nothing"
+
+
+def test_every_local_link_of_the_generated_html_resolves(twice):
+    out, _ = twice
+    index = (out / INDEX).read_text()
+    assert f'href="{NOTEBOOK}.html"' in index and "summary.md" in index and f"figures/{NOTEBOOK}/" in index
+    assert local_links(out / INDEX) and not broken_links(out)
+
+
+def test_every_local_link_of_the_committed_reference_resolves():
+    assert (REFERENCE / INDEX).exists(), "reports/paper/index.html: make report PROFILE=paper writes it"
+    pages = sorted(REFERENCE.glob("*.html"))
+    assert len(pages) >= 7 and not broken_links(REFERENCE), broken_links(REFERENCE)
+    linked = set(local_links(REFERENCE / INDEX))
+    for page in pages:
+        if page.name != INDEX:
+            assert page.name in linked, f"index.html does not link {page.name}"
+    figures = {p.relative_to(REFERENCE).as_posix() for p in (REFERENCE / "figures").rglob("*.png")}
+    assert figures and figures <= linked, figures - linked
