@@ -1,6 +1,6 @@
 """One DQN training step and one greedy action: study's batched simulator vs PennyLane default.qubit.
 
-Models: the Fig. 4 CartPole model (skolik_reuploading, n=4, L=5, batch 16,
+Models: the Fig. 3 CartPole model (skolik_reuploading, n=4, L=5, batch 16,
 Z0Z1/Z2Z3, skolik rescaling, both scalings trainable) for A = 1 and 10 agents,
 the 12-qubit full-encoding UQC (batch 32, two half-Z observables, d = 4)
 for A = 1, and the qubit-scaling study's 12-qubit Acrobot model (three Z
@@ -25,12 +25,12 @@ from study.config import to_dict
 from study.gradients import loss_and_grads
 from study.models import build_model
 from study.optim import StackedAMSGrad
-from study.validate import fig4_config
+from study.validate import fig3_config
 
 GAMMA = 0.99
 LR = {"variational": 1e-3, "input_scaling": 1e-3, "output_scaling": 1e-1}  # docs/study.md#s2
 
-CARTPOLE = to_dict(fig4_config("CartPole-v0").model)  # the Fig. 4 CartPole model, from params/
+CARTPOLE = to_dict(fig3_config("CartPole-v0").model)  # the Fig. 3 CartPole model, from params/
 UQC12 = dict(
     family="uqc_full", n_qubits=12, n_layers=5, input_dim=4,
     observables=["Z0Z1Z2Z3Z4Z5", "Z6Z7Z8Z9Z10Z11"], rescaling="skolik",

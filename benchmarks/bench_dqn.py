@@ -1,8 +1,8 @@
 """Whole DQN loop: agent-steps per second of study's trainer vs the same loop on PennyLane.
 
 One agent-step = epsilon-greedy action + environment step + store + the update when scheduled
-(docs/study.md#s4). study trains the Fig. 4 configurations (from params/scaling_ablation.yaml):
-one configuration of A = 10 agents in lockstep, and the packed Fig. 4 CartPole sweep (the four
+(docs/study.md#s4). study trains the Fig. 3 configurations (from params/scaling_ablation.yaml):
+one configuration of A = 10 agents in lockstep, and the packed Fig. 3 CartPole sweep (the four
 re-uploading scaling variants as one stack of 40 agents, study.packing). PennyLane runs the same
 loop for one agent with default.qubit (torch, backprop), which is what independent PennyLane
 agents cost per agent, however many there are. Both loops start from scratch, so the episodes
@@ -25,36 +25,36 @@ from study.models import build_model
 from study.notebook import project_root
 from study.pennylane_ref import qnode
 from study.sweep import load_sweep
-from study.validate import FIG4_PARAMS, fig4_config
+from study.validate import FIG3_PARAMS, fig3_config
 
 EPISODES = {"CartPole-v0": 12, "Acrobot-v1": 2}  # per timed study run
 PENNYLANE_STEPS = {"CartPole-v0": 150, "Acrobot-v1": 400}
 
 
 def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
-    return fig4_config(env, episodes=episodes, agents=agents)
+    return fig3_config(env, episodes=episodes, agents=agents)
 
 
 def study_rate(env: str, agents: int = 10) -> float:
-    """Agent-steps per second of study.dqn.train for the Fig. 4 configuration."""
+    """Agent-steps per second of study.dqn.train for the Fig. 3 configuration."""
     train(config(env, agents, 1))  # warm-up (first calls allocate and fill caches)
     t0 = time.perf_counter()
     m = train(config(env, agents, EPISODES[env]))
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0)
 
 
-def fig4_cartpole_pack(episodes: int) -> packing.PackConfig:
-    """The Fig. 4 CartPole sweep's re-uploading configurations (input/output scaling on/off) as one pack."""
-    sweep = load_sweep(project_root() / FIG4_PARAMS, "paper")
+def fig3_cartpole_pack(episodes: int) -> packing.PackConfig:
+    """The Fig. 3 CartPole sweep's re-uploading configurations (input/output scaling on/off) as one pack."""
+    sweep = load_sweep(project_root() / FIG3_PARAMS, "paper")
     members = [replace(r.config, dqn=replace(r.config.dqn, episodes=episodes)) for r in sweep.runs
                if r.config.env == "CartPole-v0" and r.config.model.family == "skolik_reuploading"]
     return packing.PackConfig(tuple(members))
 
 
 def packed_rate(episodes: int = EPISODES["CartPole-v0"]) -> tuple[float, int]:
-    """Agent-steps per second of the packed Fig. 4 CartPole sweep, and its number of agents."""
-    pack = fig4_cartpole_pack(episodes)
-    packing.execute(fig4_cartpole_pack(1))  # warm-up at the same stack size
+    """Agent-steps per second of the packed Fig. 3 CartPole sweep, and its number of agents."""
+    pack = fig3_cartpole_pack(episodes)
+    packing.execute(fig3_cartpole_pack(1))  # warm-up at the same stack size
     t0 = time.perf_counter()
     m = packing.execute(pack)
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0), pack.agents
@@ -126,7 +126,7 @@ def run(repeats: int = 3) -> dict:
         )
         if packed_runs:
             packed = float(np.median(packed_runs))
-            rows.append(dict(env=f"{env} Fig. 4 sweep packed", agents=fig4_cartpole_pack(1).agents,
+            rows.append(dict(env=f"{env} Fig. 3 sweep packed", agents=fig3_cartpole_pack(1).agents,
                              study_agent_steps_per_s=round(packed, 1), pennylane_agent_steps_per_s=round(theirs, 2),
                              speedup=round(packed / theirs, 1)))
     return {"unit": "agent-steps per second (action + env step + store + scheduled update)", "rows": rows}

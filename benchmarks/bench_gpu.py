@@ -1,6 +1,6 @@
 """The same work on the CPU (one thread) and on CUDA: a training step and the whole DQN loop.
 
-A training step of the Fig. 4 CartPole model (n=4, A=10, batch 16) and of the qubit-scaling study's
+A training step of the Fig. 3 CartPole model (n=4, A=10, batch 16) and of the qubit-scaling study's
 12-qubit Acrobot model (A=10, batch 32), as in bench_circuits; and the whole DQN loop of one
 qubit-scaling slice, 12-qubit CartPole with 10 agents for a few episodes (the runs that `--device auto`
 is for). On a machine without CUDA the CUDA columns are empty, so the record says which device, if

@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Barren plateau at initialisation (paper Fig. 9)
+# # Barren plateau at initialisation (paper Fig. 8)
 #
 # Variance over uniformly initialised agents (phi, w, b ~ U[0, 2pi]) of the norm of the DQN-loss gradient at the first training step of CartPole-v0, for the full-encoding UQC with n = 2, 4, ..., 16 qubits (L = 5, batch 16, C = 1), with a local cost (two half Z products) and a global cost (Z0...Z(n-1), X0...X(n-1)). Settings: `params/barren_plateau.yaml` (docs/study.md#s6). The first step samples 16 copies of the one stored transition; their MSE equals that of the single transition, which is what is computed (checked in the tests).
 
@@ -53,7 +53,7 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 9: variance vs number of qubits
+# ## Fig. 8: variance vs number of qubits
 #
 # **What the paper shows.** The variance, over 1000 uniformly sampled parameter sets spanning the whole Hilbert
 # space, of the norm of the gradient at the first training step, against the number of qubits n, for a global cost
@@ -61,7 +61,7 @@ draw.draw_circuits(sweep);
 # log n).
 #
 # **What to look for.** The global-cost variance decays exponentially with n (a barren plateau at initialisation);
-# the local-cost variance decays on the border between polynomial and exponential. Compare with Fig. 10, where the
+# the local-cost variance decays on the border between polynomial and exponential. Compare with Fig. 9, where the
 # gradients during training stay large.
 
 # %%

@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Entanglement in the UQC (paper Fig. 8)
+# # Entanglement in the UQC (paper Fig. 7)
 #
 # The universal quantum classifier with one qubit, and with 2 and 4 qubits in full and partial encoding, each with and without the CZ ring between layers (L = 5). Settings: `params/entanglement.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
@@ -54,24 +54,25 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 8: returns
+# ## Fig. 7: returns
 #
 # **What the paper shows.** The mean return of UQC models with a CZ ring between layers (entanglement) and without it,
 # for one qubit and for 2 and 4 qubits with full encoding (every qubit sees every feature) or partial encoding (each
-# qubit sees its own share of the features), on CartPole-v0 and Acrobot-v1.
+# qubit sees its own share of the features), on CartPole-v0 and Acrobot-v1: with entanglement on the left, without
+# on the right, the single-qubit UQC (no CZ ring to switch) in both.
 #
 # **What to look for.** Without entanglement, full encoding still learns (sub-)optimal policies but partial encoding
 # does not: its qubits then lack the other features. A single-qubit UQC can solve CartPole-v0, while Acrobot-v1
-# needs more qubits to learn a decent policy. Line style tells the first factor that varies apart, colour the others; the footer names the profile, the number of agents and what the shading is.
+# needs more qubits to learn a decent policy. Line style tells the encodings apart, colour the number of qubits; the footer names the profile, the number of agents and what the shading is.
 
 # %%
-st.panels(results, out, ["fig8_returns"]);
+st.panels(results, out, ["fig7_uqc_returns"]);
 
 # %% [markdown]
-# ### Gradients (not in the paper's Fig. 8, shown for completeness)
+# ### Gradients (not in the paper's Fig. 7, shown for completeness)
 
 # %%
-st.panels(results, out, ["fig8_gradients"]);
+st.panels(results, out, ["fig7_uqc_gradients"]);
 
 # %% [markdown]
 # ## The paper's claims, checked on this run

@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Qubit scaling of the full-encoding UQC (paper Fig. 10)
+# # Qubit scaling of the full-encoding UQC (paper Fig. 9)
 #
 # Full-encoding UQC with n = 2, 4, ..., 12 qubits; CartPole-v0 measures two half products, Acrobot-v1 three groups as in the authors' code. Settings: `params/qubit_scaling.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
@@ -54,28 +54,18 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 10: returns
+# ## Fig. 9: returns and gradients
 #
-# **What the paper shows.** The full-encoding UQC with n = 2, 4, ..., 12 qubits: the mean return over agents per
-# episode on CartPole-v0 and Acrobot-v1.
-#
-# **What to look for.** More qubits do not stop the agents from learning. Colour runs from dark (few qubits) to
-# light-green (most qubits).
-
-# %%
-st.panels(results, out, ["fig10_returns"]);
-
-# %% [markdown]
-# ## Fig. 10: gradients
-#
-# **What the paper shows.** For the same runs, the mean gradient norm and its variance over agents per training step
+# **What the paper shows.** The full-encoding UQC with n = 2, 4, ..., 12 qubits, per environment: the mean return
+# over agents per episode (first graph), then the mean gradient norm and its variance over agents per training step
 # before the first agent solved, rolling mean of 100 steps.
 #
-# **What to look for.** The gradients behave as in Fig. 5 and, although a barren plateau would make them vanish
-# exponentially in n, they remain large as the number of qubits grows.
+# **What to look for.** More qubits do not stop the agents from learning. The gradients behave as in Fig. 4 and,
+# although a barren plateau would make them vanish exponentially in n, they remain large as the number of qubits
+# grows. Colour runs from dark (few qubits) to light-green (most qubits).
 
 # %%
-st.panels(results, out, ["fig10_gradients"]);
+st.panels(results, out, ["fig9_qubit_scaling"]);
 
 # %% [markdown]
 # ## The paper's claims, checked on this run

@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Scaling ablation (paper Fig. 4 and 5)
+# # Scaling ablation (paper Fig. 3 and 4)
 #
 # Skolik baseline and data re-uploading models, with trainable input scaling on/off and trainable output scaling on/off, on CartPole-v0 and Acrobot-v1: 10 agents each in the paper profile.
 #
@@ -56,32 +56,34 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 4: returns
+# ## Fig. 3: returns
 #
 # **What the paper shows.** The mean return over 10 agents per episode of the Skolik baseline (the encoding once, at
 # the start) and the data re-uploading model (the encoding repeated in every layer), each with trainable input
-# scaling λ and trainable output scaling w_out switched on or off, on CartPole-v0 and Acrobot-v1.
+# scaling λ and trainable output scaling w_out switched on or off, on CartPole-v0 and Acrobot-v1: the baselines on the left, the re-uploading models on the
+# right.
 #
 # **What to look for.** The paper concludes that data re-uploading, input scaling and output scaling all raise the
 # agents' performance: the re-uploading models with both scalings reach CartPole-v0's maximum return of 200 in the
 # fewest episodes, and models without output scaling (Q-values confined to [0, 1]) learn least. The lines are the
-# mean over agents, rolling mean of 10 episodes, shaded ± one standard deviation. Line style tells the first factor that varies apart, colour the others; the footer names the profile, the number of agents and what the shading is.
+# mean over agents, rolling mean of 10 episodes, shaded ± one standard deviation. Colour tells the four scaling settings apart; the footer names the profile, the number of agents and what the shading is.
 
 # %%
-st.panels(results, out, ["fig4_returns"]);
+st.panels(results, out, ["fig3_returns"]);
 
 # %% [markdown]
-# ## Fig. 5: gradients
+# ## Fig. 4: gradients
 #
-# **What the paper shows.** For the models of Fig. 4, the mean over agents of the gradient norm (top) and the
-# variance of that norm over agents (bottom) at every training step, up to the step where the first agent solved
+# **What the paper shows.** For the models of Fig. 3 with trainable output scaling (the paper leaves out those
+# without it: they do not learn), the mean over agents of the gradient norm (left) and the variance of that norm
+# over agents (right) at every training step, up to the step where the first agent solved
 # the environment, smoothed by a rolling mean of 100 steps (docs/study.md#s5).
 #
 # **What to look for.** No barren plateau during training: the norm and its variance stay substantial, tend to grow
 # while the agents learn, and the data re-uploading models have larger gradients than the baselines.
 
 # %%
-st.panels(results, out, ["fig5_gradients"]);
+st.panels(results, out, ["fig4_gradients"]);
 
 # %% [markdown]
 # ## The paper's claims, checked on this run

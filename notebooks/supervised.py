@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Supervised make_classification (paper Fig. 11 and 12)
+# # Supervised make_classification (paper Fig. 10 and 11)
 #
 # Skolik re-uploading and full-encoding UQC models on n qubits (L = 5) trained on `make_classification` with n features, n = 2, 4, ..., 12: MSE against the one-hot label, batch 32, AMSGrad with the learning rates of the RL study. Settings: `params/supervised.yaml` (docs/study.md#s8); the data, split, feature scaling and output choices the paper leaves open are listed in `src/study/supervised.py` and docs/study.md#s8.
 
@@ -54,30 +54,31 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 11: accuracy and MSE
+# ## Fig. 10: accuracy and MSE
 #
 # **What the paper shows.** Training accuracy, validation accuracy and the MSE cost per epoch of the Skolik data
 # re-uploading model and the full-encoding multi-qubit UQC on a binary classification problem with n features on n
-# qubits, one line per n.
+# qubits, one line per n; once per data setting (`informative=two`, sklearn's default, and `informative=all`),
+# each named above its panels.
 #
 # **What to look for.** The UQC reaches higher accuracies than the Skolik model, and its accuracies do not fall as
 # the number of qubits grows. Colour runs from dark (few qubits) to light-green (most qubits).
 
 # %%
-st.panels(results, out, ["fig11_performance", "fig11_performance_informative_all"]);
+st.panels(results, out, ["fig10_performance_two", "fig10_performance_all"]);
 
 # %% [markdown]
-# ## Fig. 12: gradients
+# ## Fig. 11: gradients
 #
 # **What the paper shows.** The mean gradient norm over models and its variance over models per epoch, for the same
 # models and n.
 #
 # **What to look for.** Without moving targets the gradients do not grow during training as they do in Deep
-# Q-Learning (Fig. 5, 10): the paper concludes that the moving targets contribute to the large gradients found
+# Q-Learning (Fig. 4, 9): the paper concludes that the moving targets contribute to the large gradients found
 # while training the RL agents.
 
 # %%
-st.panels(results, out, ["fig12_gradients", "fig12_gradients_informative_all"]);
+st.panels(results, out, ["fig11_gradients_two", "fig11_gradients_all"]);
 
 # %% [markdown]
 # ## The paper's claims, checked on this run

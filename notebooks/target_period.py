@@ -14,7 +14,7 @@
 # ---
 
 # %% [markdown]
-# # Target-network period C (paper Fig. 6 and 7)
+# # Target-network period C (paper Fig. 5 and 6)
 #
 # The Skolik re-uploading model with both scalings trainable, for four target periods C per environment (CartPole-v0: 1, 500, 1000, 2500; Acrobot-v1: 100, 1000, 2500, 5000; 300 episodes). Settings: `params/target_period.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
@@ -54,30 +54,33 @@ from study import draw
 draw.draw_circuits(sweep);
 
 # %% [markdown]
-# ## Fig. 6: returns and gradients
+# ## Fig. 5: returns and loss
 #
 # **What the paper shows.** The data re-uploading model with both scalings trainable, trained with increasing
-# target-network update periods C (the target network copies the online one every C steps): the mean return per
-# episode (top figure) and the gradient norm and its variance per training step (second figure).
+# target-network update periods C (the target network copies the online one every C steps): per environment, the
+# mean return per episode (top) and the TD loss per training step (bottom; mean over agents, rolling mean over 100
+# training steps, log scale).
+#
+# **What to look for.** Larger C converges more slowly, while C = 1 (no target network) does as well as moderate
+# C. The loss peaks fall as C grows: the paper reads the instability of moving targets (small C) as what drives the
+# loss, and with it the gradients of Fig. 6, up. Colour runs from dark (small C) to light (large C); each
+# environment has its own values of C and its own legend.
+
+# %%
+st.panels(results, out, ["fig5_target_returns_loss"]);
+
+# %% [markdown]
+# ## Fig. 6: gradients
+#
+# **What the paper shows.** For the same runs, the mean gradient norm over agents (top) and its variance over agents
+# (bottom) per training step, before the first agent solved, rolling mean over 100 training steps.
 #
 # **What to look for.** Small C (targets that move at every step) gives the largest, most erratic gradient norms and
 # variances, yet those agents learn about as fast as with larger C; increasing C makes the gradients more
-# controlled. Colour runs from dark (small C) to light (large C).
+# controlled, as it does the loss.
 
 # %%
-st.panels(results, out, ["fig6_returns", "fig6_gradients"]);
-
-# %% [markdown]
-# ## Fig. 7: loss
-#
-# **What the paper shows.** The TD loss per training step for each C: mean over agents, rolling mean over 100 training
-# steps, log scale.
-#
-# **What to look for.** The loss peaks fall as C grows. The paper reads this as the cause of Fig. 5's large gradients:
-# the instability of moving targets (small C) drives the loss, and with it the gradients, up.
-
-# %%
-st.panels(results, out, ["fig7_loss"]);
+st.panels(results, out, ["fig6_target_gradients"]);
 
 # %% [markdown]
 # ## The paper's claims, checked on this run

@@ -1,7 +1,7 @@
-# Fig. 9 / Table 6: variance over 1000 uniformly initialised full-encoding UQC agents of the
+# Fig. 8 / Table 6: variance over 1000 uniformly initialised full-encoding UQC agents of the
 # gradient norm at the first CartPole-v0 training step, n = 2..16, local vs global cost (docs/study.md#s6).
 kind: barren_plateau
-description: "Barren plateau: first-step gradient variance vs n, local and global cost (Fig. 9)"
+description: "Barren plateau: first-step gradient variance vs n, local and global cost (Fig. 8)"
 defaults:
   agents: 1000
   seed: 0

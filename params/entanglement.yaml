@@ -1,7 +1,7 @@
-# Fig. 8: UQC with one qubit, and with 2 and 4 qubits in full and partial encoding,
+# Fig. 7: UQC with one qubit, and with 2 and 4 qubits in full and partial encoding,
 # each with and without the CZ ring (docs/study.md#s7, paper Table 4). L = 5 everywhere.
 kind: dqn
-description: "Entanglement: UQC 1, 2, 4 qubits, full and partial encoding, CZ ring on/off (Fig. 8)"
+description: "Entanglement: UQC 1, 2, 4 qubits, full and partial encoding, CZ ring on/off (Fig. 7)"
 defaults:
   agents: 10
   seed: 0

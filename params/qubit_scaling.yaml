@@ -1,7 +1,7 @@
-# Fig. 10: full-encoding UQC with n = 2, 4, ..., 12 qubits (docs/study.md#s7, paper Table 5).
-# CartPole: two half products; Acrobot: three groups as in the authors' code (n = 2, 4 as in Fig. 8).
+# Fig. 9: full-encoding UQC with n = 2, 4, ..., 12 qubits (docs/study.md#s7, paper Table 5).
+# CartPole: two half products; Acrobot: three groups as in the authors' code (n = 2, 4 as in Fig. 7).
 kind: dqn
-description: "Qubit scaling: full-encoding UQC, n = 2..12 (Fig. 10)"
+description: "Qubit scaling: full-encoding UQC, n = 2..12 (Fig. 9)"
 defaults:
   agents: 10
   seed: 0

@@ -1,7 +1,7 @@
-# Fig. 4 (returns) and Fig. 5 (gradients): Skolik baseline vs data re-uploading,
+# Fig. 3 (returns) and Fig. 4 (gradients): Skolik baseline vs data re-uploading,
 # trainable input scaling on/off, trainable output scaling on/off (docs/study.md#s7, paper Table 2).
 kind: dqn
-description: "Scaling ablation: Skolik baseline and re-uploading, input and output scaling on/off (Fig. 4, 5)"
+description: "Scaling ablation: Skolik baseline and re-uploading, input and output scaling on/off (Fig. 3, 4)"
 defaults:
   agents: 10
   seed: 0

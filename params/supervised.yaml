@@ -1,7 +1,7 @@
-# Fig. 11 and 12 / Table 7: make_classification with n features, Skolik re-uploading vs
+# Fig. 10 and 11 / Table 7: make_classification with n features, Skolik re-uploading vs
 # full-encoding UQC on n qubits, 10 models each, n = 2..12 (docs/study.md#s8), under both data settings.
 kind: supervised
-description: "Supervised make_classification: Skolik re-uploading vs full-encoding UQC, n = 2..12 (Fig. 11, 12)"
+description: "Supervised make_classification: Skolik re-uploading vs full-encoding UQC, n = 2..12 (Fig. 10, 11)"
 defaults:
   models: 10
   seed: 0

@@ -1,7 +1,7 @@
-# Fig. 6 (returns, gradients) and Fig. 7 (loss): the target-network period C
+# Fig. 5 (returns, loss) and Fig. 6 (gradients): the target-network period C
 # for the Skolik re-uploading model with both scalings (docs/study.md#s7, paper Table 3).
 kind: dqn
-description: "Target period C: Skolik re-uploading, both scalings trainable (Fig. 6, 7)"
+description: "Target period C: Skolik re-uploading, both scalings trainable (Fig. 5, 6)"
 defaults:
   agents: 10
   seed: 0

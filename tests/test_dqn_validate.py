@@ -1,4 +1,4 @@
-"""The learning check and the benchmarks take the Fig. 4 configurations from params/."""
+"""The learning check and the benchmarks take the Fig. 3 configurations from params/."""
 from __future__ import annotations
 
 import numpy as np
@@ -16,10 +16,10 @@ WRITTEN_OUT = {  # what validate.py used to spell out: the stored learning check
 }
 
 
-def test_fig4_config_comes_from_params_unchanged():
-    c = validate.fig4_config("CartPole-v0", validate.CHECK_EPISODES)
+def test_fig3_config_comes_from_params_unchanged():
+    c = validate.fig3_config("CartPole-v0", validate.CHECK_EPISODES)
     assert config_hash("dqn", c) == config_hash("dqn", from_dict(DQNRunConfig, WRITTEN_OUT))
-    acrobot = validate.fig4_config("Acrobot-v1", episodes=2, agents=3)
+    acrobot = validate.fig3_config("Acrobot-v1", episodes=2, agents=3)
     assert (acrobot.agents, acrobot.dqn.episodes, acrobot.dqn.target_every) == (3, 2, 250)
 
 

@@ -1,4 +1,4 @@
-"""Barren-plateau variance at the first DQN step (docs/study.md#s6, paper Fig. 9 / Table 6; claim 8 of S9).
+"""Barren-plateau variance at the first DQN step (docs/study.md#s6, paper Fig. 8 / Table 6; claim 8 of S9).
 
 For every n in ``qubits``: ``agents`` full-encoding UQCs (L layers, CZ ring,
 phi, w, b ~ U[0, 2 pi], w_out fixed at 1, ``skolik`` rescaling as on CartPole)
@@ -54,7 +54,7 @@ ENV_ID = "CartPole-v0"
 
 @dataclass(frozen=True)
 class BarrenPlateauConfig:
-    """One cost function of the Fig. 9 study (docs/study.md#s6)."""
+    """One cost function of the Fig. 8 study (docs/study.md#s6)."""
 
     qubits: tuple[int, ...] = field((2, 4, 6, 8, 10, 12, 14, 16), "numbers of qubits n (even, >= 2)")
     n_layers: int = field(5, "UQC layers L")
@@ -278,7 +278,7 @@ def _variance_curve(metrics: Mapping[str, np.ndarray]) -> tuple[np.ndarray, np.n
 
 
 def analyse(metrics: Mapping[str, np.ndarray]) -> dict:
-    """Var per n and both fits (None where fewer than 2 usable points), for a table or Fig. 9."""
+    """Var per n and both fits (None where fewer than 2 usable points), for a table or Fig. 8."""
     qubits, var = _variance_curve(metrics)
     ok = np.isfinite(var) & (var > 0)
     fits = {"exponential": None, "polynomial": None}

@@ -255,7 +255,7 @@ def _validate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--device", choices=["cpu", "cuda"], default="cpu")
 
 
-@subcommand("validate", "learning check: 10 agents of the Fig. 4 CartPole re-uploading model", _validate_arguments)
+@subcommand("validate", "learning check: 10 agents of the Fig. 3 CartPole re-uploading model", _validate_arguments)
 def cmd_validate(args: argparse.Namespace) -> int:
     from .validate import validate
 

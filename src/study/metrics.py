@@ -150,7 +150,7 @@ def gradient_stats(x, window: int = 100, before_solve: bool = True,
 
 
 def loss_curve(metrics: Mapping, window: int = 100) -> np.ndarray:
-    """Rolling mean over ``window`` training steps of the mean loss over agents (paper Fig. 7)."""
+    """Rolling mean over ``window`` training steps of the mean loss over agents (paper Fig. 5)."""
     steps = int(training_steps(metrics, "loss").max(initial=0))
     return _smoothed(metrics, "loss", "mean", steps, window, whole=False)
 

@@ -303,7 +303,8 @@ def plot_loss(results, label: Callable | None = None, window: int = 100, **layou
 def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
     """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place); closes nothing.
 
-    No creation date or other time in either file: the same figure gives the same bytes (docs/study.md#reports)."""
+    No creation date or other time in either file: the same figure gives the same bytes
+    (docs/study.md#s5-same-bytes)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []

@@ -7,7 +7,7 @@ figures and tables, not progress bars. Outputs: ``reports/<profile>/<name>.ipynb
 ``.html``; figures, ``claims.json``, ``run_info.json`` and ``reproduce.json`` (runs,
 outcome) in ``reports/<profile>/figures/<name>/``; ``index.html`` linking them all.
 
-The same digests give the same bytes (docs/study.md#reports): no time, host or cell id
+The same digests give the same bytes (docs/study.md#s5-same-bytes): no time, host or cell id
 that changes between executions is written to a report; run times go to the untracked
 ``reports/<profile>/run_times.json``.
 

@@ -1,4 +1,4 @@
-"""Supervised make_classification study (docs/study.md#s8, paper Fig. 11-12 / Table 7; claim 10 of S9).
+"""Supervised make_classification study (docs/study.md#s8, paper Fig. 10-11 / Table 7; claim 10 of S9).
 
 For every n in ``qubits`` and every family (Skolik re-uploading, full-encoding
 UQC; n qubits, L = 5, paper initialisation of S1.5) ``models`` independently
@@ -63,7 +63,7 @@ EVAL_CHUNK = 32  # samples per no-grad evaluation call (bounds memory; fastest o
 
 @dataclass(frozen=True)
 class SupervisedConfig:
-    """The Fig. 11-12 study: both families at every n (docs/study.md#s8)."""
+    """The Fig. 10-11 study: both families at every n (docs/study.md#s8)."""
 
     qubits: tuple[int, ...] = field((2, 4, 6, 8, 10, 12), "numbers of qubits n = features (even, >= 2)")
     models: int = field(10, "independently initialised models per (family, n)")

@@ -4,7 +4,7 @@ File format (top-level keys ``kind``, ``description``, ``defaults``, ``groups``,
 ``profiles``)::
 
     kind: dqn
-    description: Fig. 4 and 5
+    description: Fig. 3 and 4
     defaults: {agents: 10, model: {n_qubits: 4}}
     groups:                       # ordered; one group = one panel
       CartPole-v0:

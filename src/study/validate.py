@@ -1,6 +1,6 @@
 """Learning check (`make validate`): does the DQN learn CartPole as the authors' agents did?
 
-Ten agents of the Fig. 4 CartPole model (Skolik re-uploading, n = 4, L = 5, both scalings
+Ten agents of the Fig. 3 CartPole model (Skolik re-uploading, n = 4, L = 5, both scalings
 trainable, exactly as params/scaling_ablation.yaml runs it at paper settings) for 300 episodes.
 The authors' thesis curves reach a 10-agent mean return near 190 by about episode 150.
 """
@@ -12,17 +12,17 @@ import numpy as np
 
 from .dqn import DQNRunConfig
 
-FIG4_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 4 configurations, relative to the project root
+FIG3_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 3 configurations, relative to the project root
 CHECK_EPISODES = 300
 
 
-def fig4_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
-    """The Fig. 4 re-uploading model with both scalings trainable on ``env``, from the paper profile
+def fig3_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
+    """The Fig. 3 re-uploading model with both scalings trainable on ``env``, from the paper profile
     of params/scaling_ablation.yaml (the one place it is written); episodes and agents may be replaced."""
     from .notebook import project_root
     from .sweep import load_sweep
 
-    sweep = load_sweep(project_root() / FIG4_PARAMS, "paper")
+    sweep = load_sweep(project_root() / FIG3_PARAMS, "paper")
     (config,) = [r.config for r in sweep.runs if r.config.env == env and r.config.model.family == "skolik_reuploading"
                  and r.config.model.input_scaling and r.config.model.output_scaling]
     dqn = replace(config.dqn, episodes=episodes) if episodes is not None else config.dqn
@@ -47,7 +47,7 @@ def validate(store_root: str = "results", episodes: int | None = None, device: s
     from .executors import run_sweep
     from .sweep import RunSpec
 
-    config = replace(fig4_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
+    config = replace(fig3_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
     spec = RunSpec(kind="dqn", group="CartPole-v0", tags={"check": "learning"}, config=config)
     (result,) = run_sweep([spec], store_root, workers=0)
     return learning_report(result.metrics["returns"], result.metrics["solved_episode"])
