@@ -20,6 +20,7 @@ from study.reproduce import INDEX, RUN_TIMES
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "reports" / "paper"
 NOTEBOOK = "barren_plateau"  # the quickest notebook to execute: two digests
+OLD_NAME = "fig9_variance"  # its figure's name before the paper's numbering
 
 
 class _Links(HTMLParser):
@@ -57,6 +58,9 @@ def twice():
             for ext in (".npz", ".json"):
                 shutil.copy(REFERENCE / "digests" / f"{key}{ext}", digests)
     shutil.copy(REFERENCE / "digests" / "index.json", digests)
+    stale = base / "paper" / "figures" / NOTEBOOK / f"{OLD_NAME}.png"  # a panel of an older version
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"old")
     snapshots = []
     for _ in range(2):
         report("paper", reports=base, notebooks=[NOTEBOOK], progress=False)
@@ -75,6 +79,12 @@ def test_report_twice_writes_the_same_bytes(twice):
     differ = [str(p) for p in first if p.name != RUN_TIMES and first[p][0] != second[p][0]]
     assert not differ, differ
     assert set(json.loads((out / RUN_TIMES).read_text())) == {NOTEBOOK}, "the run time is kept, untracked"
+
+
+def test_a_figure_the_notebook_no_longer_draws_is_removed(twice):
+    out, (first, _) = twice
+    assert not (out / "figures" / NOTEBOOK / f"{OLD_NAME}.png").exists()
+    assert any(p.name.startswith("fig8_") and p.suffix == ".png" for p in first)
 
 
 def test_nothing_dated_in_the_report(twice):

@@ -368,7 +368,8 @@ def _supervised(metrics: dict, families, panels, setting: str, footer_text: str)
     for row, family in zip(axes, fams):
         for ax, (key, title, ylabel, reduce, log) in zip(row, panels):
             _per_n(ax, metrics, family, key, reduce)
-            ax.set(title=f"{family_name(family)}: {title}", xlabel="epoch", ylabel=ylabel)
+            ax.set(xlabel="epoch", ylabel=ylabel)
+            ax.set_title(f"{family_name(family)}: {title}", fontsize=10)
             if log:
                 ax.set_yscale("log")
         _block_legend(fig, list(row))

@@ -169,7 +169,9 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         base = work_root()
         params = {"profile": profile, "device": device, "scheduler": scheduler,
                   "results_dir": shown_path(results, base), "figures_dir": shown_path(out / "figures", base)}
+        started = time.time()
         execute_notebook(root, name, out, params, cwd=base)
+        _remove_older_figures(out / "figures" / name, started)
         status["ok"] = True
     except KeyboardInterrupt:
         raise
@@ -185,6 +187,14 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
     status["seconds"] = time.perf_counter() - t0
     _record_run_time(out, name, status["seconds"])
     return status
+
+
+def _remove_older_figures(folder: Path, since: float) -> None:
+    """Remove the figures of ``folder`` this execution did not write (a panel renamed or dropped since), so
+    the report lists only what its notebook drew; called only after the notebook ran to its end."""
+    for path in [*folder.glob("*.png"), *folder.glob("*.pdf")]:
+        if path.stat().st_mtime < since:
+            path.unlink()
 
 
 def _record_run_time(out: Path, name: str, seconds: float) -> None:

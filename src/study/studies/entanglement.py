@@ -28,7 +28,8 @@ PANELS = {  # the paper's Fig. 7: with entanglement (left), without (right); its
                                                            note=SINGLE_NOTE),
     "fig7_uqc_gradients": lambda results: plots.plot_gradients(
         results, split=_ring, skip=("entanglement",), metrics_down=True,
-        note="Not a figure of the paper: the gradients of Fig. 7's runs, drawn as Fig. 4 draws them. " + SINGLE_NOTE),
+        note="Not a figure of the paper: the gradient norm (above) and its variance (below) of Fig. 7's runs. "
+             + SINGLE_NOTE),
 }
 MULTI = ("uqc_full", "uqc_partial")
 SOLVES_WITH_ONE_QUBIT = "CartPole-v0"  # the paper: "even a single-qubit UQC is capable of solving Cartpole-v0"
