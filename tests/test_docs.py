@@ -1,6 +1,7 @@
 """Every docs/ reference in code, notebooks, params and the README resolves to a file and anchor in the repository."""
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -58,3 +59,16 @@ def test_every_relative_link_of_the_readme_the_docs_and_the_reference_resolves()
         elif anchor and path.suffix == ".md" and anchor[1:] not in _anchors(path):
             broken.append(f"{page.relative_to(ROOT)}: {target}{anchor}")
     assert not broken, broken
+
+
+def test_the_readme_tally_counts_the_reference_verdicts():
+    """The first screen's verdict tally is the count over the committed reference's claims.json files."""
+    records = [r for path in sorted((ROOT / "reports" / "paper" / "figures").glob("*/claims.json"))
+               for r in json.loads(path.read_text())]
+    count = {v: sum(r["verdict"] == v for r in records) for v in ("holds", "does not hold", "not enough data")}
+    tally = re.search(r"<!-- tally -->(.*?)<!-- /tally -->", (ROOT / "README.md").read_text(), flags=re.S)
+    assert tally, "the README's first screen has no tally"
+    assert " ".join(tally.group(1).split()) == (
+        f"{count['holds']} of {len(records)} verdicts hold, {count['does not hold']} do not hold, "
+        f"{count['not enough data']} have not enough data")
+    assert (ROOT / "README.md").read_text().index("<!-- tally -->") < 1500, "the tally is on the first screen"

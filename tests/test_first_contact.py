@@ -15,7 +15,7 @@ import nbformat
 import numpy as np
 import pytest
 
-from study import notebook, plots
+from study import notebook, plots, report
 from study.cli import main
 from study.reproduce import reproduce, summary_markdown
 from study.sweep import SweepError, load_sweep
@@ -64,6 +64,19 @@ def test_project_root_falls_back_to_the_installed_copy(tmp_path, monkeypatch):
     assert notebook.project_root() == share
     assert notebook.work_root() == elsewhere
     assert notebook.resolve_dir("results") == elsewhere / "results"
+
+
+def test_the_installed_copy_carries_the_reference_digests(tmp_path, monkeypatch):
+    share = tmp_path / "prefix" / "share" / "qrl-study"
+    (share / "params").mkdir(parents=True)
+    monkeypatch.setattr(notebook, "_checkout", lambda: None)
+    monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
+    assert report.reference_digests("paper") is None
+    (share / "reports" / "paper" / "digests").mkdir(parents=True)
+    (share / "reports" / "paper" / "digests" / "index.json").write_text("{}")
+    assert report.reference_digests("paper") == share / "reports" / "paper" / "digests"
+    shipped = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["data-files"]
+    assert shipped["share/qrl-study/reports/paper/digests"] == ["reports/paper/digests/*"]
 
 
 def test_relative_dirs_resolve_from_the_checkout_not_the_cwd(monkeypatch):

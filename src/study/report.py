@@ -179,6 +179,18 @@ def results_from_digests(sweep, folder: str | os.PathLike):
     return out, info
 
 
+def reference_digests(profile: str = "paper", default: Path | None = None) -> Path | None:
+    """The committed digests of ``profile``: the checkout's reports/<profile>/digests, else the copy that
+    `pip install` puts next to params/ (pyproject data-files); ``default`` when neither holds any."""
+    from .notebook import project_root
+
+    try:
+        folder = project_root() / "reports" / profile / DIGESTS
+    except FileNotFoundError:
+        return default
+    return folder if digest.is_digest_folder(folder) else default
+
+
 def report(profile: str = "paper", reports: str | os.PathLike = "reports", export_from: str | os.PathLike | None = None,
            notebooks: list[str] | None = None, progress: bool = True) -> Path:
     """Redraw reports/<profile>/ from reports/<profile>/digests (exported first from export_from if given)."""
@@ -188,6 +200,8 @@ def report(profile: str = "paper", reports: str | os.PathLike = "reports", expor
     folder = resolve_dir(reports) / profile / DIGESTS
     if export_from is not None:
         export(profile, export_from, folder, notebooks)
+    elif not digest.is_digest_folder(folder):
+        folder = reference_digests(profile, folder)
     if not digest.is_digest_folder(folder):
         raise ConfigError(f"--profile {profile!r}: no digests in {folder} (export them with --export RESULTS_DIR)")
     index = json.loads((folder / digest.INDEX_FILE).read_text())
