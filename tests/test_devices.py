@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from study import devices, dqn
-from study.store import config_hash
+from study.identity import config_hash
 from study.sweep import load_sweep
 
 PARAMS = Path(__file__).resolve().parents[1] / "params"

@@ -1,4 +1,4 @@
-"""Digests (study.digest) give the same curves and verdicts as the full metrics; the store writes them; a
+"""Digests (study.digest) give the same curves and verdicts as the full metrics; whoever stores a run writes them; a
 sweep is served from an exported digest folder; `report` redraws a notebook from digests without training."""
 from __future__ import annotations
 
@@ -38,10 +38,10 @@ def tiny_config(target_every: int, seed: int = 1) -> DQNRunConfig:
 def stored(tmp_path_factory):
     """Three tiny real DQN runs (C = 1, 20, 100; about 500 training steps per agent) in a fresh store."""
     store = Store(tmp_path_factory.mktemp("store"))
-    return [store.put("dqn", cfg, execute(cfg)) for cfg in (tiny_config(c) for c in (1, 20, 100))]
+    return [digest.store_run(store, "dqn", cfg, execute(cfg)) for cfg in (tiny_config(c) for c in (1, 20, 100))]
 
 
-def test_store_writes_a_digest_next_to_the_metrics(stored):
+def test_a_stored_run_has_a_digest_next_to_its_metrics(stored):
     for r in stored:
         assert (r.path / digest.DIGEST_FILE).exists() and (r.path / "metrics.npz").exists()
         d = digest.of_result(r)
@@ -147,7 +147,7 @@ def test_runs_without_per_step_series_keep_their_full_metrics():
 def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys):
     from study.executors import run_sweep
     from study.notebook import load
-    from study.report import export, report, results_from_digests
+    from study.report import export, report
 
     results, reports = tmp_path / "results", tmp_path / "reports"
     sweep = load("barren_plateau", "smoke", {"device": "cpu"})
@@ -163,7 +163,7 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
     assert index["notebooks"] == ["barren_plateau", "supervised"] and len(index["runs"]) == len(sweep.runs)
     assert index["missing"] and all(m.startswith("supervised: ") for m in index["missing"])
     shutil.rmtree(results)  # a fresh clone: no results store
-    served, info = results_from_digests(sweep, reports / "smoke" / "digests")
+    served, info = digest.Digests(reports / "smoke" / "digests").serve(sweep)
     assert info["computed"] == 0 and info["cached"] == len(sweep.runs) == len(served)
     summary = report("smoke", reports=reports, notebooks=["barren_plateau"], progress=False)
     folder = reports / "smoke" / "figures" / "barren_plateau"
@@ -186,12 +186,11 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
 
 
 def test_missing_digests_name_the_folder_from_the_checkout_whatever_the_cwd(monkeypatch):
-    from study.notebook import project_root
-    from study.report import digest_counts
+    from study.paths import project_root
     from study.sweep import load_sweep
 
     root = project_root()
     monkeypatch.chdir(root / "notebooks")  # where Jupyter runs the notebooks
     sweep = load_sweep(root / "params" / "target_period.yaml", "smoke")
     with pytest.raises(digest.MissingDigests, match=r"no digest in reports/nothing-here/digests for any of"):
-        digest_counts(sweep, root / "reports" / "nothing-here" / "digests")
+        digest.Digests(root / "reports" / "nothing-here" / "digests").counts(sweep)

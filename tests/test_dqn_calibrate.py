@@ -9,7 +9,7 @@ import pytest
 
 from study import calibrate, dqn, envs
 from study.config import from_dict
-from study.notebook import project_root
+from study.paths import project_root
 
 
 def test_timing_best_median_and_cache():

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from study.executors import run_sweep
-from study.notebook import project_root
+from study.paths import project_root
 from study.store import Store
 from study.sweep import load_sweep
 

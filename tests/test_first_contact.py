@@ -15,7 +15,7 @@ import nbformat
 import numpy as np
 import pytest
 
-from study import notebook, plots
+from study import notebook, paths, plots
 from study.cli import main
 from study.reproduce import reproduce, summary_markdown
 from study.sweep import SweepError, load_sweep
@@ -59,17 +59,17 @@ def test_project_root_falls_back_to_the_installed_copy(tmp_path, monkeypatch):
     elsewhere = tmp_path / "work"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    monkeypatch.setattr(notebook, "_checkout", lambda: None)
+    monkeypatch.setattr(paths, "_checkout", lambda: None)
     monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
-    assert notebook.project_root() == share
-    assert notebook.work_root() == elsewhere
-    assert notebook.resolve_dir("results") == elsewhere / "results"
+    assert paths.project_root() == share
+    assert paths.work_root() == elsewhere
+    assert paths.resolve_dir("results") == elsewhere / "results"
 
 
 def test_relative_dirs_resolve_from_the_checkout_not_the_cwd(monkeypatch):
     monkeypatch.chdir(ROOT / "notebooks")  # where Jupyter starts a kernel
-    assert notebook.resolve_dir("results") == ROOT / "results"
-    assert notebook.resolve_dir("/abs/x") == Path("/abs/x")
+    assert paths.resolve_dir("results") == ROOT / "results"
+    assert paths.resolve_dir("/abs/x") == Path("/abs/x")
 
 
 # --------------------------------------------------------------------------- Makefile

@@ -12,7 +12,8 @@ import toykind  # the tests folder is on sys.path (conftest.py)
 from toykind import ToyConfig, ToyEnv, ToyModel
 
 from study.config import to_dict
-from study.store import Store, StoreError, config_hash
+from study.identity import config_hash
+from study.store import Store, StoreError
 
 KIND = toykind.NAME
 

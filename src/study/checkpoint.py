@@ -25,6 +25,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 
 from .fileio import atomic_path
+from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE = ".partial", "checkpoint.pt"
 DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
@@ -35,8 +36,6 @@ _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("st
 
 def path_for(root: str | os.PathLike, kind: str, config: Any) -> Path:
     """Where the checkpoint of run (kind, config) lives in the store at ``root``."""
-    from .store import config_hash
-
     return Path(root) / PARTIAL_DIR / f"{kind}-{config_hash(kind, config)}" / CHECKPOINT_FILE
 
 

@@ -9,16 +9,33 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
+import json
 import os
 import signal
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 import yaml
 
-from .calibrate import fmt_seconds
+from .calibrate import conditions, fmt_seconds
 from .config import ConfigError
+from .errors import one_line
+from .executors import SweepRunError, run_sweep
+from .notebook import run
+from .paths import project_root
+from .preflight import available_memory, fmt_bytes, memory_estimate
+from .report import report
+from .reproduce import failed, notebook_names, reproduce, statuses
+from .runs import kind as run_kind
+from .scheduling import forecast
+from .store import Store
+from .studies import STUDIES
+from .sweep import load_sweep, load_yaml, sweep_profiles, yaml_error
+from .validate import validate
+from .verdict import verdict_table
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -72,7 +89,7 @@ def sweep_arguments(p: argparse.ArgumentParser) -> None:
 
 def folder(path: str | os.PathLike) -> str:
     """A folder named on the command line, taken from the current directory like every CLI path (a notebook
-    takes relative folders from the checkout root instead: study.notebook.resolve_dir)."""
+    takes relative folders from the checkout root instead: study.paths.resolve_dir)."""
     return os.path.abspath(os.path.expanduser(path))
 
 
@@ -95,8 +112,6 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
         key = key.strip()
         if not sep or not key:
             raise UsageError(f"--set {item!r}: expected KEY=VALUE, e.g. agents=3")
-        from .sweep import load_yaml, yaml_error
-
         try:
             out[key] = load_yaml(text) if text.strip() else ""
         except yaml.YAMLError as e:
@@ -107,8 +122,6 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 
 
 def load_sweep_from_args(args: argparse.Namespace):
-    from .sweep import load_sweep
-
     sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device), args.only)
     if sweep.note:
         print(sweep.note, file=sys.stderr)
@@ -116,8 +129,6 @@ def load_sweep_from_args(args: argparse.Namespace):
 
 
 def _kind_fn(kind: str, attr: str):
-    from .runs import kind as run_kind
-
     try:
         return run_kind(kind).load(attr)
     except (ImportError, AttributeError):
@@ -135,9 +146,6 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("plan", "print the runs of a sweep, their work and estimated wall time", _plan_arguments)
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .preflight import available_memory
-    from .store import Store
-
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     sweep = load_sweep_from_args(args)
@@ -178,8 +186,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
         rest = _planned(sweep, store, workers, args.results, len(todo)) if todo else f"all runs are in {args.results}"
         print(f"estimated wall time on this machine: {fmt_seconds(sum(estimates))} for all runs "
               f"in one process; {rest}")
-        from .calibrate import conditions
-
         note = conditions()  # a busy machine while calibrating
         if note:
             print(note)
@@ -188,8 +194,6 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
     """Makespan of the missing runs as study.scheduling will run them (packs, shards), with its band."""
-    from .scheduling import forecast
-
     span, tasks = forecast([s for s in sweep.runs if not store.contains(s.kind, s.config)], store, workers)
     return (f"{fmt_seconds(span)} (band {fmt_seconds(span.low)} to {fmt_seconds(span.high)}) for the {n_missing} "
             f"runs not in {results} as {tasks} tasks (packed and sharded) on {min(workers, tasks)} local workers")
@@ -197,9 +201,6 @@ def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
 
 def _plan_row(spec, store, work_fn, est_fn, failures: list[str], free: float | None):
     """(row of the plan table, estimated seconds, work with agents, cached) of one run."""
-    from .errors import one_line
-    from .preflight import fmt_bytes, memory_estimate
-
     work = dict(work_fn(spec.config)) if work_fn else {}
     memory = sum(memory_estimate(spec.kind, spec.config).values()) or None
     est = None
@@ -236,9 +237,6 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
 def cmd_run(args: argparse.Namespace) -> int:
-    from .executors import run_sweep
-    from .store import Store
-
     if args.workers is not None and args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
     sweep = load_sweep_from_args(args)
@@ -257,8 +255,6 @@ def _validate_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("validate", "learning check: 10 agents of the Fig. 4 CartPole re-uploading model", _validate_arguments)
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import validate
-
     if args.episodes is not None and args.episodes < 1:  # 0 would otherwise mean the 300-episode default
         raise UsageError(f"--episodes {args.episodes}: must be 1 or more")
     print(validate(args.results, episodes=args.episodes, device=args.device))
@@ -280,10 +276,6 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("reproduce", "execute every notebook headless into reports/<profile>/ with summary.md",
             _reproduce_arguments)
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .notebook import project_root
-    from .reproduce import failed, notebook_names, reproduce, statuses
-    from .sweep import sweep_profiles
-
     known = notebook_names()
     for name in args.notebook or []:
         if name not in known:
@@ -334,10 +326,6 @@ def _ls_sweep(sweep, store) -> int:
 
 @subcommand("ls", "list what the results store holds and lacks per sweep (labels next to hashes)", _ls_arguments)
 def cmd_ls(args: argparse.Namespace) -> int:
-    from .notebook import project_root
-    from .store import Store
-    from .sweep import load_sweep, sweep_profiles
-
     files = args.sweep or sorted(str(p) for p in (project_root() / "params").glob("*.yaml"))
     store = Store(folder(args.results))
     empty = "" if store.root.is_dir() else " (no such folder: nothing is stored there yet)"
@@ -359,14 +347,12 @@ def _store_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("store", "verify the results store (checksums, configs) and remove stale temporary folders",
             _store_arguments)
 def cmd_store(args: argparse.Namespace) -> int:
-    from .store import Store
-
     if not os.path.isdir(args.results):
         raise UsageError(f"--results {args.results}: no results store there (not a folder)")
-    report = Store(args.results).check(repair=args.repair)
-    for line in report.lines():
+    found = Store(args.results).check(repair=args.repair)
+    for line in found.lines():
         print(line)
-    return EXIT_FAILED if len(report.damaged) > len(report.quarantined) else EXIT_OK
+    return EXIT_FAILED if len(found.damaged) > len(found.quarantined) else EXIT_OK
 
 
 def _claims_arguments(p: argparse.ArgumentParser) -> None:
@@ -378,14 +364,6 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("claims", "print a study's verdict table from stored results or digests (nothing is trained)",
             _claims_arguments)
 def cmd_claims(args: argparse.Namespace) -> int:
-    import io
-    import json
-    from pathlib import Path
-
-    from .notebook import run
-    from .studies import STUDIES
-    from .verdict import verdict_table
-
     sweep = load_sweep_from_args(args)
     study = next((m for m in STUDIES.values() if Path(m.PARAMS).stem == sweep.name), None)
     if study is None:
@@ -422,9 +400,6 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("report", "redraw every figure, claims table and summary.md of a profile from its digests (no training)",
             _report_arguments)
 def cmd_report(args: argparse.Namespace) -> int:
-    from .report import report
-    from .reproduce import failed, notebook_names, statuses
-
     for name in args.notebook or []:
         if name not in notebook_names():
             raise UsageError(f"--notebook {name!r}: unknown; choose from {', '.join(notebook_names())}")
@@ -497,9 +472,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _describe(e: Exception) -> tuple[int, str]:
     """(exit status, message) of an error: usage errors exit 2, failed runs list one line each."""
-    from .errors import one_line
-    from .executors import SweepRunError
-
     if isinstance(e, ConfigError):
         return EXIT_USAGE, f"error: {one_line(e)}"
     if isinstance(e, SweepRunError):

@@ -13,6 +13,8 @@ import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin
 
+import numpy as np
+
 T = TypeVar("T")
 
 
@@ -153,8 +155,6 @@ def require_even_qubits(key: str, qubits, why: str) -> None:
 
 def seed_sequence(seed: int, *key: int):
     """The one seed derivation of the package: numpy's SeedSequence of (seed, *key), independent across keys."""
-    import numpy as np
-
     return np.random.SeedSequence([seed, *key])
 
 

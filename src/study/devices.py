@@ -16,6 +16,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from .fileio import write_json
+from .identity import config_hash
+from .runs import kind as run_kind
+
 MARGIN = 1.2  # CUDA must be at least this much faster: near break-even the CPU is the steadier choice
 
 
@@ -26,7 +30,7 @@ def cache_path() -> Path:
 
 def _machine() -> str:
     """The key of this machine's choices: GPU name and torch version."""
-    import torch
+    import torch  # heavy: only a sweep with device auto asks, and only where CUDA is there
 
     return f"{torch.cuda.get_device_name(0)} torch {torch.__version__}"
 
@@ -40,8 +44,6 @@ def _load() -> dict:
 
 def _save(choices: dict) -> bool:
     """Write the choices; False where the cache cannot be written (they are measured again next time)."""
-    from .fileio import write_json
-
     try:
         cache_path().parent.mkdir(parents=True, exist_ok=True)
         write_json(cache_path(), choices, indent=1, sort_keys=True)
@@ -52,8 +54,6 @@ def _save(choices: dict) -> bool:
 
 def choose(kind: str, config: Any, estimate: Callable[[Any], float] | None, choices: dict) -> str:
     """``cuda`` or ``cpu`` for one run: the remembered choice, else the faster by MARGIN of two calibrations."""
-    from .store import config_hash
-
     key = config_hash(kind, replace(config, device="cpu"))  # the run itself, whatever device it is given
     if key not in choices:
         if estimate is None:
@@ -70,9 +70,7 @@ def choose(kind: str, config: Any, estimate: Callable[[Any], float] | None, choi
 
 def resolve(runs: Sequence, cuda: bool | None = None) -> tuple[list, str]:
     """Every run (RunSpec, loaded with device cpu) on cpu or cuda as ``auto`` chooses, and a line saying so."""
-    import torch
-
-    from .runs import kind as run_kind
+    import torch  # heavy: loaded by a sweep only where one of its runs has device auto
 
     cuda = torch.cuda.is_available() if cuda is None else cuda
     if not cuda:

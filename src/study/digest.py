@@ -9,12 +9,15 @@ steps. Those are exactly what :mod:`study.metrics` computes its per-step curves 
 and the full metrics give the same figures and verdicts (docs/study.md#s5). Runs without per-step
 series (barren plateau, supervised) are small: their digest is their full metrics.
 
-The store writes ``digest.npz`` next to ``metrics.npz``; :mod:`study.report` exports the digests of
-a profile's runs into ``reports/<profile>/digests/`` and redraws every notebook from them.
+Whoever stores a finished run (:func:`store_run`) writes ``digest.npz`` next to its ``metrics.npz``;
+:mod:`study.report` exports the digests of a profile's runs into ``reports/<profile>/digests/``, and
+:class:`Digests` serves a sweep's runs from such a folder. :func:`open_results` tells the two kinds of
+results folder apart, once, for every caller.
 """
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from pathlib import Path
 from typing import Any, Mapping
@@ -22,7 +25,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from .fileio import atomic_path
+from .identity import config_hash, resolve_config
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
+from .paths import shown_path
+from .results import Result
+from .store import Store
 
 DIGEST_VERSION = 1  # bump when the layout changes; readers refuse other versions
 STEP_STRIDE = RESOLUTION  # the resolution of metrics' per-step statistics: digest and full data agree
@@ -92,14 +99,81 @@ def of_result(result) -> dict[str, np.ndarray]:
 
 def match_key(kind: str, config: Any) -> str:
     """The run's store key with the device set to cpu: a digest answers its config on any device."""
-    from .store import config_hash, resolve_config
-
     config = resolve_config(kind, config)
     if dataclasses.is_dataclass(config) and hasattr(config, "device"):
         config = dataclasses.replace(config, device="cpu")
     return config_hash(kind, config)
 
 
+def store_run(store: Store, kind: str, config: Any, metrics: Mapping[str, Any], meta: Mapping | None = None) -> Result:
+    """Put one finished run into ``store`` and write its digest next to its metrics (unless the entry,
+    stored already, has one)."""
+    result = store.put(kind, config, metrics, meta)
+    if not (result.path / DIGEST_FILE).exists():
+        write(result.path, metrics)
+    return result
+
+
 def is_digest_folder(path: str | os.PathLike) -> bool:
-    """True when ``path`` holds exported digests (an index.json written by :func:`export`)."""
+    """True when ``path`` holds exported digests (an index.json written by study.report.export)."""
     return (Path(path) / INDEX_FILE).is_file()
+
+
+class Digests:
+    """A folder of exported digests (``reports/<profile>/digests/``): every run answered from its digest,
+    nothing computed."""
+
+    def __init__(self, root: str | os.PathLike):
+        self.root = Path(root)
+
+    def __repr__(self) -> str:
+        return f"Digests({str(self.root)!r})"
+
+    def file(self, spec) -> Path:
+        """Where the digest answering the sweep entry ``spec`` is (present or not)."""
+        return self.root / f"{match_key(spec.kind, spec.config)}.npz"
+
+    def get(self, spec) -> Result | None:
+        """The run answering ``spec`` from its digest, or None when it has none."""
+        path = self.file(spec)
+        if not path.exists():
+            return None
+        info = json.loads(path.with_suffix(".json").read_text())
+        if info.get("digest_version") != DIGEST_VERSION:
+            raise DigestError(f"{path.with_suffix('.json')}: digest format version {info.get('digest_version')}; "
+                              f"this package reads version {DIGEST_VERSION}")
+        return Result(info["kind"], info["key"], path, spec.config, info.get("meta", {}), lambda: load(path),
+                      spec=spec)
+
+    def counts(self, sweep) -> dict:
+        """Run counts of a sweep served from here, as reproduce records them (nothing computed); MissingDigests,
+        naming what to run, where no run has one."""
+        have = sum(self.file(spec).exists() for spec in sweep.runs)
+        if not have:  # nothing to draw: say what to run instead of failing inside the notebook
+            raise MissingDigests(
+                f"no digest in {shown_path(self.root)} for any of the {len(sweep.runs)} runs of {sweep.name} at "
+                f"profile {sweep.profile!r}: compute them (make run NOTEBOOK={sweep.name} PROFILE={sweep.profile}), "
+                f"then make digests PROFILE={sweep.profile}")
+        return {"runs": len(sweep.runs), "computed": 0, "cached": have, "source": "digests"}
+
+    def serve(self, sweep) -> tuple[list[Result], dict]:
+        """The runs of ``sweep`` that have a digest here, and the run info notebook.run returns for them."""
+        out, missing = [], []
+        for spec in sweep.runs:
+            result = self.get(spec)
+            if result is None:
+                missing.append(spec.label)
+            else:
+                out.append(result)
+        info = {"sweep": sweep.name, "profile": sweep.profile, "runs": len(sweep.runs), "cached": len(out),
+                "computed": 0, "wall_seconds": 0.0, "source": "digests"}
+        print(f"{sweep.name}: {len(out)} of {len(sweep.runs)} runs from the digests in {self.root.name}/")
+        if missing:
+            info["missing"] = missing
+            print(f"no digest ({len(missing)}): " + "; ".join(missing))
+        return out, info
+
+
+def open_results(path: str | os.PathLike) -> Store | Digests:
+    """The results folder at ``path``: exported digests where it holds an index.json, else a results store."""
+    return Digests(path) if is_digest_folder(path) else Store(path)

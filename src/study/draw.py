@@ -9,6 +9,14 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
+import torch
+
+from . import pennylane_ref
+from .barren_plateau import model_config as bp_model_config
+from .circuits import get
+from .plots import family_name
+from .supervised import model_config as supervised_model_config
+
 
 def _small(config: Any, layers: int) -> Any:
     """``config`` with at most ``layers`` layers (drawings of 5 layers at 12 qubits are unreadable)."""
@@ -20,11 +28,7 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
 
     ``config`` is a model config (``run.config.model``); the first ``layers`` layers are drawn."""
     try:
-        import pennylane as qml
-        import torch
-
-        from . import pennylane_ref
-        from .circuits import get
+        import pennylane as qml  # optional (the test extra), heavy: loaded only when a drawing is asked for
     except ImportError:
         print('circuit drawings need PennyLane: pip install "qrl-study[test]"')
         return None
@@ -39,15 +43,9 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
     fig, ax = qml.draw_mpl(circuit, decimals=None, style="pennylane")(params, s)
     shown = f"first {small.n_layers} of {config.n_layers} layers" if small.n_layers < config.n_layers else \
         f"{config.n_layers} layers"
-    ax.set_title(f"{_name(small.family)}, n = {small.n_qubits}, {shown}; measured: {', '.join(small.observables)}",
-                 fontsize=10)
+    measured = ", ".join(small.observables)
+    ax.set_title(f"{family_name(small.family)}, n = {small.n_qubits}, {shown}; measured: {measured}", fontsize=10)
     return fig
-
-
-def _name(family: str) -> str:
-    from .plots import family_name
-
-    return family_name(family)
 
 
 def _model_configs(sweep) -> list:
@@ -56,13 +54,10 @@ def _model_configs(sweep) -> list:
     if hasattr(first, "model"):
         models = [r.config.model for r in sweep.runs]
     elif hasattr(first, "families"):  # supervised: one model per family and n
-        from .supervised import model_config
-
-        models = [model_config(r.config, f, n) for r in sweep.runs for f in r.config.families for n in r.config.qubits]
+        models = [supervised_model_config(r.config, f, n)
+                  for r in sweep.runs for f in r.config.families for n in r.config.qubits]
     else:  # barren plateau: the full-encoding UQC at every n
-        from .barren_plateau import model_config
-
-        models = [model_config(r.config, n) for r in sweep.runs for n in r.config.qubits]
+        models = [bp_model_config(r.config, n) for r in sweep.runs for n in r.config.qubits]
     chosen: dict = {}
     for m in sorted(models, key=lambda m: (m.n_qubits < 4, m.n_qubits)):
         chosen.setdefault((m.family, bool(m.entanglement)), m)

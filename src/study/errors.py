@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import re
 
+from .config import ConfigError
+
 
 class DivergedError(RuntimeError):
     """A run's loss or parameters became non-finite; it stops instead of storing a NaN result."""
@@ -28,8 +30,6 @@ def one_line(e: BaseException) -> str:
     else:
         text = str(e) or repr(e)
     text = " ".join(text.split())
-    from .config import ConfigError
-
     if isinstance(e, (ConfigError, DivergedError)) or type(e).__name__ in ("StoreError", "SweepRunError"):
         return text
     return f"{type(e).__name__}: {text}"

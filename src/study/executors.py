@@ -24,12 +24,16 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any, Callable, Iterable, Sequence
 
+from tqdm.auto import tqdm
+
 from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
+from .digest import store_run
 from .errors import one_line
 from .preflight import check_runs, check_worker
-from .store import Result, Store
+from .results import Result
+from .store import Store
 from .sweep import RunSpec, Sweep
 
 PROGRESS_INTERVAL_S = 0.25  # workers send at most this often per run (plus the final update)
@@ -113,7 +117,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
                     "worker": f"{socket.gethostname()}:{os.getpid()}", "torch_threads": task.torch_threads}
             if resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
                 meta["resumed"] = True
-            store.put(task.kind, task.config, metrics, meta)
+            store_run(store, task.kind, task.config, metrics, meta)
     if sink is not None:
         sink(("end", task.run_id, 0, 0, {}))
     return {"run_id": task.run_id, "key": key, "computed_here": done is None}
@@ -147,7 +151,7 @@ def _dask_task(task: Task, queue_name: str | None) -> dict:
     # the queue travels by name: a pickled distributed.Queue argument deadlocks on unpickling
     sink = None
     if queue_name is not None:
-        import distributed
+        import distributed  # heavy: loaded only on a Dask worker
 
         sink = distributed.Queue(queue_name).put
     return run_task(task, sink)
@@ -161,8 +165,6 @@ class _Bars:
         self.enabled, self.labels, self.bars, self.done = enabled, labels, {}, set()
         self.overall = None
         if enabled:
-            from tqdm.auto import tqdm
-
             self.tqdm = tqdm
             self.overall = tqdm(total=total, desc=f"{name or 'sweep'}: tasks", unit="task", position=0)
 
@@ -254,7 +256,7 @@ def _run_pool(tasks: list[Task], workers: int, bars: _Bars, errors: dict) -> Non
 
 def _client(scheduler: Any):
     """(client, whether this call opened it) for a scheduler address or an existing distributed.Client."""
-    import distributed
+    import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
 
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
@@ -289,7 +291,7 @@ def cluster_threads(scheduler: Any) -> int:
 
 
 def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> None:
-    import distributed
+    import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
 
     client, own = _client(scheduler)
     q = None

@@ -163,3 +163,14 @@ def solved_fraction(solved_episode: np.ndarray) -> float:
 def final_return(returns: np.ndarray, last: int = 100) -> float:
     """Mean over agents of the mean return over their last ``last`` episodes."""
     return float(np.nanmean(returns[:, -last:]))
+
+
+def merge_metrics(results) -> dict:
+    """One metrics dict from several runs whose keys are disjoint except for equal shared axes."""
+    merged: dict = {}
+    for r in results:
+        for key, value in r.metrics.items():
+            if key in merged and not np.array_equal(merged[key], value):
+                raise ValueError(f"metric {key!r} differs between the runs being merged")
+            merged[key] = value
+    return merged

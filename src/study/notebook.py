@@ -9,84 +9,19 @@ into ``summary.md``.
 from __future__ import annotations
 
 import os
-import site
-import sys
-import sysconfig
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .sweep import RunSpec, Sweep, load_sweep
+from . import envs, plots  # noqa: F401 (envs imports gymnasium, before load's warning filter: see there)
+from .calibrate import fmt_seconds
+from .digest import Digests, open_results
+from .executors import run_sweep
+from .fileio import write_json
+from .paths import params_file, resolve_dir
+from .scheduling import forecast
+from .sweep import Sweep, load_sweep
 from .verdict import Verdict, verdict_table
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """A stored result together with the sweep entry it answers (group and axis tags)."""
-
-    spec: RunSpec
-    result: Any
-
-    @property
-    def config(self):
-        return self.spec.config
-
-    @property
-    def metrics(self) -> dict:
-        return self.result.metrics
-
-    @property
-    def group(self) -> str:
-        return self.spec.group
-
-    @property
-    def tags(self) -> dict:
-        return self.spec.tags
-
-
-SHARE = Path("share") / "qrl-study"  # where `pip install .` puts params/ and notebooks/ (pyproject data-files)
-
-
-def _checkout() -> Path | None:
-    """The checkout holding params/ and notebooks/: the cwd or a parent, else the one this file lives in."""
-    here = Path(__file__).resolve().parents[2]
-    for base in [Path.cwd(), *Path.cwd().parents, here]:
-        if (base / "params").is_dir() and (base / "notebooks").is_dir():
-            return base
-    return None
-
-
-def project_root() -> Path:
-    """Where params/ and notebooks/ are: a checkout (cwd, a parent or this file's), else the installed copy."""
-    root = _checkout()
-    if root is not None:
-        return root
-    for prefix in dict.fromkeys([sys.prefix, sysconfig.get_path("data"), site.getuserbase()]):
-        if (Path(prefix) / SHARE / "params").is_dir():
-            return Path(prefix) / SHARE
-    raise FileNotFoundError("no params/ folder: run from a qrl-study checkout or `pip install` the package")
-
-
-def work_root() -> Path:
-    """What relative results/, reports/ and figures/ paths are taken from: the checkout, else the cwd."""
-    return _checkout() or Path.cwd()
-
-
-def shown_path(path: str | os.PathLike, root: Path | None = None) -> str:
-    """``path`` relative to ``root`` (default :func:`work_root`) when inside it, else absolute: what notebooks
-    and reports print, so that they carry no machine paths."""
-    path, root = Path(path).resolve(), (root or work_root()).resolve()
-    try:
-        return str(path.relative_to(root))
-    except ValueError:
-        return str(path)
-
-
-def resolve_dir(path: str | os.PathLike) -> Path:
-    """``path`` as given when absolute, else under :func:`work_root` (the same from notebooks/ or the root)."""
-    p = Path(path).expanduser()
-    return p if p.is_absolute() else work_root() / p
 
 
 def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
@@ -94,14 +29,12 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
 
     ``overrides`` maps dotted config keys to values, e.g. ``{"lr.variational": 0.01}``; naming a
     sweep axis (``{"dqn.target_every": [50, 100]}``) replaces that axis' values and labels."""
-    from . import envs, plots  # noqa: F401 (envs imports gymnasium, see below)
-
     # The notebook's text explains why CartPole-v0 is kept (README, "Environments"); the terminal still shows
     # gymnasium's warning, but a report's cells carry no warning output. gymnasium puts its own "once" filter
     # first when it is imported, so this one goes in after that import.
     warnings.filterwarnings("ignore", message=r".*CartPole-v0 is out of date", category=DeprecationWarning)
     clean = {k: v for k, v in (overrides or {}).items() if v is not None}
-    sweep = load_sweep(project_root() / "params" / f"{name}.yaml", profile, clean)
+    sweep = load_sweep(params_file(name), profile, clean)
     if sweep.note:  # where device auto put the runs, in the notebook's output
         print(sweep.note)
     plots.set_context(profile)  # every figure's footer names the profile
@@ -111,9 +44,6 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
 def _when(missing: list, store, workers: int | None) -> str:
     """'about 2 h 0 min on 2 local workers' for the missing runs as study.scheduling runs them (packs,
     shards), or 'time unknown' when no estimate can be made."""
-    from .calibrate import fmt_seconds
-    from .scheduling import forecast
-
     try:
         span, tasks = forecast(missing, store, workers)
     except Exception:  # an estimate must never stop a notebook
@@ -136,19 +66,13 @@ def _warn_before_compute(sweep: Sweep, missing: list, store, workers: int | None
 
 def run(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
         stored_only: bool = False):
-    """Run (or load) every run of the sweep; returns RunResults in sweep order and the run info.
+    """Run (or load) every run of the sweep; returns its Results in sweep order and the run info.
 
     No progress bars here (they go to the terminal: ``python -m study run`` / ``reproduce``). With
     ``stored_only`` nothing is trained: the stored runs come back and the missing ones are listed."""
-    from .digest import is_digest_folder
-    from .executors import run_sweep
-    from .store import Store
-
-    if is_digest_folder(resolve_dir(results_dir)):  # study report: every run from its digest, nothing trained
-        from .report import results_from_digests
-
-        return results_from_digests(sweep, resolve_dir(results_dir))
-    store = Store(resolve_dir(results_dir))
+    store = open_results(resolve_dir(results_dir))
+    if isinstance(store, Digests):  # study report: every run from its digest, nothing trained
+        return store.serve(sweep)
     missing = [s for s in sweep.runs if not store.contains(s.kind, s.config)]
     if stored_only:
         return _stored(sweep, store, missing)
@@ -156,7 +80,7 @@ def run(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = No
         _warn_before_compute(sweep, missing, store, workers)
     results = run_sweep(sweep, store, scheduler=scheduler or None, workers=workers, progress=False)
     print(results.summary())
-    return [RunResult(s, r) for s, r in zip(sweep.runs, results)], _info(sweep, results.cached, results.computed,
+    return [r.answering(s) for s, r in zip(sweep.runs, results)], _info(sweep, results.cached, results.computed,
                                                                          results.wall_seconds)
 
 
@@ -170,7 +94,7 @@ def _info(sweep: Sweep, cached: int, computed: int, wall: float, missing: list |
 
 def _stored(sweep: Sweep, store, missing: list):
     """The stored runs of ``sweep`` only; prints what is missing and how to compute it."""
-    have = [RunResult(s, store.get(s.kind, s.config)) for s in sweep.runs if s not in missing]
+    have = [store.get(s.kind, s.config).answering(s) for s in sweep.runs if s not in missing]
     print(f"stored_only: {len(have)} of {len(sweep.runs)} runs of {sweep.name} ({sweep.profile}) are in {store.root}")
     how = f"compute them with: python -m study run params/{sweep.name}.yaml --profile {sweep.profile}"
     if not have:
@@ -182,35 +106,16 @@ def _stored(sweep: Sweep, store, missing: list):
     return have, _info(sweep, len(have), 0, 0.0, missing)
 
 
-def merge_metrics(results) -> dict:
-    """One metrics dict from several runs whose keys are disjoint except for equal shared axes."""
-    import numpy as np
-
-    merged: dict = {}
-    for r in results:
-        for key, value in r.metrics.items():
-            if key in merged and not np.array_equal(merged[key], value):
-                raise ValueError(f"metric {key!r} differs between the runs being merged")
-            merged[key] = value
-    return merged
-
-
 def output_folder(figures_dir: str | os.PathLike, notebook: str) -> Path:
-    """<figures_dir>/<notebook>/, created (a relative figures_dir is taken from :func:`work_root`)."""
+    """<figures_dir>/<notebook>/, created (a relative figures_dir is taken from :func:`study.paths.work_root`)."""
     folder = resolve_dir(figures_dir) / notebook
     folder.mkdir(parents=True, exist_ok=True)
     return folder
 
 
-def _write_json(path: Path, obj) -> None:
-    from .fileio import write_json
-
-    write_json(path, obj, default=str)
-
-
 def finish(folder: Path, verdicts: list[Verdict], info: Mapping | list[Mapping]):
     """Write claims.json and run_info.json into folder; return the verdict table for display."""
     profile = (info[0] if isinstance(info, list) and info else info or {}).get("profile")
-    _write_json(folder / "claims.json", [v.record(profile) for v in verdicts])
-    _write_json(folder / "run_info.json", info)
+    write_json(folder / "claims.json", [v.record(profile) for v in verdicts], default=str)
+    write_json(folder / "run_info.json", info, default=str)
     return verdict_table(verdicts, profile)  # never cuts a cell; marked unless the paper's settings

@@ -19,6 +19,7 @@ import numpy as np
 from . import circuits, dqn
 from .config import field, require, to_dict
 from .dqn import AgentSettings, DQNRunConfig, Model, train
+from .identity import canonical_json
 from .optim import param_learning_rates
 from .runs import Metrics, Progress
 
@@ -40,8 +41,6 @@ def per_agent(config: DQNRunConfig) -> tuple[str, ...]:
 
 def structure_key(config: DQNRunConfig) -> str:
     """What members of one pack must share: the config without its per-agent settings."""
-    from .store import canonical_json
-
     plain = to_dict(config)
     for path in per_agent(config):
         *parents, leaf = path.split(".")

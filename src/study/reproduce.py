@@ -19,25 +19,27 @@ import platform
 import time
 from pathlib import Path
 
-from .digest import MissingDigests
+from .config import ConfigError
+from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
+from .executors import run_sweep
 from .fileio import write_text
+from .paths import project_root, resolve_dir, shown_path, work_root
+from .store import environment_meta
+from .studies import names, study
+from .sweep import load_sweep
+from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: seconds, runs, ok / error
 
 
 def notebook_names() -> list[str]:
     """Every notebook in reproduce order: the study.studies registry."""
-    from .studies import names
-
     return names()
 
 
 def _params_file(name: str) -> str:
     """The sweep file of a notebook, relative to the project root: its study's PARAMS, else params/<name>.yaml."""
-    from .config import ConfigError
-    from .studies import study
-
     try:
         return study(name).PARAMS
     except ConfigError:  # a notebook without a study module
@@ -52,22 +54,16 @@ def available_notebooks(root: Path) -> list[str]:
 def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler: str | None,
                     results: Path, progress: bool) -> dict:
     """Run the notebook's sweep into the store here, with terminal progress; its run counts."""
-    from .digest import is_digest_folder
-    from .executors import run_sweep
-    from .store import Store
-    from .sweep import load_sweep
-
     path = root / _params_file(name)
     if not path.exists():
         return {"runs": 0, "computed": 0, "cached": 0}
     sweep = load_sweep(path, profile, {"device": device})  # the notebook's own overrides: same hashes
     if sweep.note:  # where device auto put the runs
         print(f"[reproduce] {name}: {sweep.note}", flush=True)
-    if is_digest_folder(results):  # study report: every run comes from its digest, nothing is computed
-        from .report import digest_counts
-
-        return digest_counts(sweep, results)
-    res = run_sweep(sweep, Store(results), scheduler=scheduler or None, progress=progress)
+    store = open_results(results)
+    if isinstance(store, Digests):  # study report: every run comes from its digest, nothing is computed
+        return store.counts(sweep)
+    res = run_sweep(sweep, store, scheduler=scheduler or None, progress=progress)
     return {"runs": len(res), "computed": res.computed, "cached": res.cached}
 
 
@@ -75,7 +71,7 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
     """Execute one notebook with papermill into out_dir (.ipynb and .html); returns seconds taken.
 
     A failing cell raises PapermillExecutionError and leaves ``<name>.failed.ipynb``."""
-    import papermill as pm
+    import papermill as pm  # heavy (a Jupyter client): loaded only when a notebook is executed
 
     out_dir.mkdir(parents=True, exist_ok=True)
     target, partial = out_dir / f"{name}.ipynb", out_dir / f".{name}.partial.ipynb"
@@ -97,10 +93,7 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
 
 def _relative_paths(executed: Path, target: Path, base: Path) -> None:
     """papermill's input and output paths in the executed notebook, relative to ``base``: no machine paths."""
-    import nbformat
-
-    from .notebook import shown_path
-
+    import nbformat  # heavy: loaded only when a notebook is executed or read
     nb = nbformat.read(str(executed), as_version=4)
     meta = nb.metadata.get("papermill")
     if meta is not None:
@@ -111,7 +104,7 @@ def _relative_paths(executed: Path, target: Path, base: Path) -> None:
 
 def export_html(notebook: Path) -> Path:
     """<notebook>.html without the defaults cell (the injected-parameters cell shows what ran)."""
-    import nbformat
+    import nbformat  # heavy (nbconvert, traitlets): loaded only when a report is exported
     from nbconvert import HTMLExporter
     from traitlets.config import Config
 
@@ -126,7 +119,7 @@ def export_html(notebook: Path) -> Path:
 
 def stderr_outputs(notebook: Path) -> list[str]:
     """The stderr stream texts of an executed notebook (reproduce keeps them out; the test checks)."""
-    import nbformat
+    import nbformat  # heavy: loaded only when a notebook is read
 
     nb = nbformat.read(str(notebook), as_version=4)
     return [o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
@@ -136,8 +129,6 @@ def stderr_outputs(notebook: Path) -> list[str]:
 def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path, device: str = "cpu",
                   scheduler: str | None = None, progress: bool = True) -> dict:
     """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure)."""
-    from .notebook import shown_path, work_root
-
     status: dict = {"notebook": name, "profile": profile, "ok": False, "stage": "sweep"}
     t0 = time.perf_counter()
     stale = (out / f"{name}.ipynb", out / f"{name}.html", out / f"{name}.failed.ipynb")
@@ -179,9 +170,7 @@ def reproduce(
 ) -> Path:
     """Reproduce ``notebooks`` (default: all) for ``profile``; writes reports/<profile>/summary.md, returns it.
 
-    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.notebook.work_root`)."""
-    from .notebook import project_root, resolve_dir
-
+    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.paths.work_root`)."""
     root = root or project_root()
     out = resolve_dir(reports) / profile
     results = resolve_dir(results)
@@ -218,8 +207,6 @@ def failed(stats: list[dict]) -> list[dict]:
 
 
 def _versions() -> dict:
-    from .store import environment_meta
-
     meta = environment_meta()
     return meta.get("versions", meta)
 
@@ -275,8 +262,6 @@ def summary_markdown(profile: str, out: Path) -> str:
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "")
                  + f"; total run time {total:.0f} s.")
     lines.append("")
-    from .verdict import settings_note
-
     note = settings_note(profile)
     lines += [f"**{note}**", ""] if note else []
     if bad:

@@ -16,6 +16,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .config import ConfigError
+
 Metrics = dict[str, np.ndarray]
 
 
@@ -49,8 +51,6 @@ KINDS: dict[str, RunKind] = {
 def kind(name: str) -> RunKind:
     """The registered kind ``name``; unknown names fail naming the choices."""
     if name not in KINDS:
-        from .config import ConfigError
-
         raise ConfigError(f"kind={name!r}: unknown run kind; known kinds: {', '.join(KINDS)}")
     return KINDS[name]
 
@@ -65,9 +65,7 @@ def available_device(name: str):
     Every run kind calls it before any compute, so ``--device cuda`` on a machine without CUDA stops
     the run up front instead of deep inside torch.
     """
-    import torch
-
-    from .config import ConfigError
+    import torch  # heavy: loaded only once a run is about to compute
 
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():

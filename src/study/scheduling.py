@@ -22,6 +22,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from . import checkpoint, runs
+from .digest import store_run
 from .fileio import remove, write_json
 from .runs import Metrics
 from .store import Store
@@ -49,7 +50,7 @@ class Plan:
                 continue
             for spec, metrics in zip(members, packing.split(pack, r.metrics), strict=True):
                 if store.get("dqn", spec.config) is None:
-                    store.put("dqn", spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
+                    store_run(store, "dqn", spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
                                                             "packed_members": len(members)})
             remove(r.path)
             remove(_pack_record(store, pack))
@@ -59,7 +60,7 @@ class Plan:
                 continue
             if store.get("dqn", spec.config) is None:
                 merged = merge_agents([p.metrics for p in parts])
-                store.put("dqn", spec.config, merged, _shards_meta(parts))
+                store_run(store, "dqn", spec.config, merged, _shards_meta(parts))
             for p in parts:
                 remove(p.path)
             remove(_slices_file(store, spec.config).parent)

@@ -34,17 +34,18 @@ from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from . import digest
-from .config import ConfigError, from_dict, to_dict
+from .config import from_dict, to_dict
 from .errors import one_line
 from .fileio import atomic_path, write_json
+from .identity import canonical_json, config_hash, plain_hash, resolve_config
+from .results import Arrays, Result
+from .runs import config_class
 
 try:
     import fcntl
 except ImportError:  # not POSIX
     fcntl = None
 
-HASH_CHARS = 16
 TMP_PREFIX = ".tmp-"
 CONFIG_FILE, META_FILE, METRICS_FILE = "config.json", "meta.json", "metrics.npz"
 QUARANTINE, LOCKS = ".quarantine", ".locks"  # damaged entries moved aside; one lock file per run key
@@ -53,32 +54,6 @@ STALE_TEMP_S = 600.0  # a temp dir untouched this long belongs to a writer that 
 
 class StoreError(RuntimeError):
     """The store holds something inconsistent with what was asked for."""
-
-
-def canonical_json(obj: Any) -> str:
-    """Deterministic JSON (sorted keys, no whitespace): the text that is hashed."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
-
-
-def resolve_config(kind: str, config: Any) -> Any:
-    """The typed config of ``kind``: dicts go through from_dict, dataclasses are re-normalised.
-
-    Re-normalising makes ``Cfg(lr=1)`` and ``Cfg(lr=1.0)`` the same run.
-    """
-    if isinstance(config, Mapping):
-        from .runs import config_class
-
-        return from_dict(config_class(kind), dict(config))
-    if dataclasses.is_dataclass(config) and not isinstance(config, type):
-        return from_dict(type(config), to_dict(config))
-    raise ConfigError(f"config of kind {kind!r}: expected a mapping or a config dataclass, got {config!r}")
-
-
-def config_hash(kind: str, config: Any) -> str:
-    """First 16 hex chars of sha256 over the canonical JSON of {kind, resolved config}."""
-    plain = to_dict(resolve_config(kind, config))
-    text = canonical_json({"kind": kind, "config": plain})
-    return hashlib.sha256(text.encode()).hexdigest()[:HASH_CHARS]
 
 
 def _version(dist: str) -> str | None:
@@ -113,35 +88,16 @@ def environment_meta() -> dict:
             "host": socket.gethostname(), "platform": platform.platform()}
 
 
-class Result:
-    """One completed run: its config, meta and metrics (metrics load on first access)."""
-
-    def __init__(self, kind: str, key: str, path: Path, config: Any, meta: dict,
-                 cached: bool = True):
-        self.kind, self.key, self.path = kind, key, Path(path)
-        self.config = config  # typed config (a plain dict if the kind is not registered here)
-        self.meta = meta
-        self.cached = cached  # True: loaded from the store; False: computed by this call
-        self._metrics: dict[str, np.ndarray] | None = None
-
-
-    @property
-    def metrics(self) -> dict[str, np.ndarray]:
-        if self._metrics is None:
-            try:
-                with np.load(self.path / METRICS_FILE, allow_pickle=False) as z:
-                    self._metrics = {k: z[k] for k in z.files}
-            except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-                raise StoreError(f"{self.path / METRICS_FILE}: cannot be read ({one_line(e)}); "
-                                 f"`python -m study store check --repair` moves it aside") from None
-        return self._metrics
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.metrics[name]
-
-    def __repr__(self) -> str:
-        state = "cached" if self.cached else "computed"
-        return f"Result({self.kind}/{self.key}, {state})"
+def _reader(path: Path):
+    """What reads a stored run's metrics.npz (a Result calls it on first access)."""
+    def read() -> Arrays:
+        try:
+            with np.load(path / METRICS_FILE, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise StoreError(f"{path / METRICS_FILE}: cannot be read ({one_line(e)}); "
+                             f"`python -m study store check --repair` moves it aside") from None
+    return read
 
 
 # --------------------------------------------------------------------------- verification
@@ -176,10 +132,6 @@ def _read_json(path: Path) -> Any:
         raise Damaged(f"{path.name} is not text") from None
     except json.JSONDecodeError as e:
         raise Damaged(f"{path.name} is not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
-
-
-def _plain_hash(kind: str, plain: Any) -> str:
-    return hashlib.sha256(canonical_json({"kind": kind, "config": plain}).encode()).hexdigest()[:HASH_CHARS]
 
 
 _VERIFIED: set[tuple] = set()  # (path, sizes and mtimes of its files) already verified by this process
@@ -231,7 +183,7 @@ def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
     stored, meta = _read_json(path / CONFIG_FILE), _read_json(path / META_FILE)
     if not isinstance(stored, dict) or set(stored) != {"kind", "config"} or stored["kind"] != kind:
         raise Damaged(f"{CONFIG_FILE} is not {{kind: {kind}, config: ...}}")
-    if _plain_hash(kind, stored["config"]) != key:
+    if plain_hash(kind, stored["config"]) != key:
         raise Damaged(f"{CONFIG_FILE} does not hash to the folder name (edited by hand?)")
     if not isinstance(meta, dict):
         raise Damaged(f"{META_FILE} is not a mapping")
@@ -241,22 +193,23 @@ def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
             meta = {**meta, "metrics_file": record}
             with contextlib.suppress(OSError):
                 write_json(path / META_FILE, meta, sort_keys=True, default=str)
-        _check_digest(path)
+        _check_derived(path)
         _VERIFIED.add(_stamp(path))
     return stored, meta
 
 
-def _check_digest(path: Path) -> None:
-    """Remove an unreadable digest.npz: it is derived from metrics.npz, which study.digest reads instead."""
-    file = path / digest.DIGEST_FILE
-    if not file.is_file():
-        return
-    try:
-        _npz_arrays(file)
-    except (OSError, zipfile.BadZipFile) as e:
-        with contextlib.suppress(OSError):
-            file.unlink()
-        _warn(f"{file}: cannot be read ({one_line(e)}); removed, the digest is made again from {METRICS_FILE}")
+def _check_derived(path: Path) -> None:
+    """Remove an unreadable derived copy (an npz beside metrics.npz, such as study.digest's digest.npz):
+    it is made again from metrics.npz, which stays the entry's one source."""
+    for file in sorted(path.glob("*.npz")):
+        if file.name == METRICS_FILE:
+            continue
+        try:
+            _npz_arrays(file)
+        except (OSError, zipfile.BadZipFile) as e:
+            with contextlib.suppress(OSError):
+                file.unlink()
+            _warn(f"{file}: cannot be read ({one_line(e)}); removed, it is made again from {METRICS_FILE}")
 
 
 def _warn(message: str) -> None:
@@ -323,15 +276,13 @@ class Store:
         if expected is not None:
             if canonical_json(stored) != canonical_json({"kind": kind, "config": to_dict(expected)}):
                 raise StoreError(f"{path}: config.json does not match the requested config (hash collision?)")
-            return Result(kind, key, path, expected, meta, cached=True)
+            return Result(kind, key, path, expected, meta, _reader(path))
         config = stored["config"]
         try:
-            from .runs import config_class
-
             config = from_dict(config_class(kind), config)
-        except Exception:  # kind not importable here, or its config changed: keep the plain dict
+        except Exception:  # kind not registered here, or its config changed: keep the plain dict
             pass
-        return Result(kind, key, path, config, meta, cached=True)
+        return Result(kind, key, path, config, meta, _reader(path))
 
     def _quarantine(self, path: Path, kind: str, key: str, why: str) -> Path | None:
         """Move a damaged entry to <root>/.quarantine/ with one warning line."""
@@ -368,7 +319,6 @@ class Store:
                 tmp.mkdir()
                 with open(tmp / METRICS_FILE, "wb") as f:
                     np.savez(f, **arrays)
-                digest.write(tmp, arrays)  # the compact copy reports are drawn from (study.digest)
                 full_meta["metrics_file"] = metrics_record(tmp / METRICS_FILE)
                 write_plain_json(tmp / CONFIG_FILE, {"kind": kind, "config": to_dict(config)})
                 write_plain_json(tmp / META_FILE, full_meta)

@@ -122,7 +122,7 @@ def make_dataset(
     n: int, n_samples: int = 500, validation_fraction: float = 0.2, seed: int = 0, informative: str = "two"
 ) -> Dataset:
     """make_classification with n features, a stratified seeded split, training-set standardisation."""
-    from sklearn.datasets import make_classification
+    from sklearn.datasets import make_classification  # heavy: loaded only by this kind's runs
     from sklearn.model_selection import train_test_split
 
     n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)

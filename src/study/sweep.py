@@ -35,6 +35,10 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from .config import ConfigError, from_dict
+from .devices import resolve
+from .paths import project_root
+from .runs import config_class
+from .runs import kind as run_kind
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
@@ -100,7 +104,7 @@ class Sweep:
 
 def resolve_sweep_path(path: str | Path) -> Path:
     """``path`` as given, else with ``.yaml`` added, else ``params/<path>.yaml`` in cwd or a parent, else (a bare
-    name) in the project's own params/ (study.notebook.project_root)."""
+    name) in the project's own params/ (study.paths.project_root)."""
     p = Path(path)
     candidates = [p, p.with_name(p.name + ".yaml")]
     if not p.is_absolute():
@@ -110,8 +114,6 @@ def resolve_sweep_path(path: str | Path) -> Path:
         if c.is_file():
             return c
     if not p.is_absolute() and len(p.parts) == 1:  # a bare name: the project's own params/ (checkout or installed)
-        from .notebook import project_root
-
         with contextlib.suppress(FileNotFoundError):
             for c in (project_root() / "params" / p.name, project_root() / "params" / (p.name + ".yaml")):
                 if c.is_file():
@@ -280,8 +282,6 @@ def _axis_overrides(vary: dict, overrides: Mapping[str, Any], where: str) -> tup
 
 
 def _kind_name(p: Path, data: dict) -> str:
-    from .runs import kind as run_kind
-
     if "kind" not in data:
         raise SweepError(f"{p.name}: missing key kind (one of the run kinds)")
     kind_name = data["kind"]
@@ -356,8 +356,6 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
                only: Sequence[str] = ()) -> Sweep:
     """Expand sweep file ``path`` under ``profile`` into typed runs, or those ``only`` selects (:func:`select`);
     all validation happens here."""
-    from .runs import config_class
-
     p, data = _read(path)
     kind_name = _kind_name(p, data)
     requested = dict(overrides or {})
@@ -398,8 +396,6 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     pending = [s for s in runs if id(s) in on_auto]
     note = ""
     if pending:  # after the selection: only the runs that will run are timed
-        from .devices import resolve
-
         chosen, note = resolve(pending)
         resolved = dict(zip(map(id, pending), chosen, strict=True))
         runs = [resolved.get(id(s), s) for s in runs]

@@ -11,6 +11,9 @@ from dataclasses import replace
 import numpy as np
 
 from .dqn import DQNRunConfig
+from .executors import run_sweep
+from .paths import project_root
+from .sweep import RunSpec, load_sweep
 
 FIG4_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 4 configurations, relative to the project root
 CHECK_EPISODES = 300
@@ -19,9 +22,6 @@ CHECK_EPISODES = 300
 def fig4_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
     """The Fig. 4 re-uploading model with both scalings trainable on ``env``, from the paper profile
     of params/scaling_ablation.yaml (the one place it is written); episodes and agents may be replaced."""
-    from .notebook import project_root
-    from .sweep import load_sweep
-
     sweep = load_sweep(project_root() / FIG4_PARAMS, "paper")
     (config,) = [r.config for r in sweep.runs if r.config.env == env and r.config.model.family == "skolik_reuploading"
                  and r.config.model.input_scaling and r.config.model.output_scaling]
@@ -44,9 +44,6 @@ def learning_report(returns: np.ndarray, solved_episode: np.ndarray, every: int 
 
 def validate(store_root: str = "results", episodes: int | None = None, device: str = "cpu") -> str:
     """Train (or load from the store) the learning-check configuration and return the report."""
-    from .executors import run_sweep
-    from .sweep import RunSpec
-
     config = replace(fig4_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
     spec = RunSpec(kind="dqn", group="CartPole-v0", tags={"check": "learning"}, config=config)
     (result,) = run_sweep([spec], store_root, workers=0)

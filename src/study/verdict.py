@@ -8,6 +8,7 @@ reach the same outcome ("holds (97%)").
 """
 from __future__ import annotations
 
+import html
 import math
 import zlib
 from dataclasses import dataclass, field
@@ -142,7 +143,7 @@ class VerdictTable:
     columns = ("claim", "numbers", "verdict")
 
     def __init__(self, verdicts: Sequence[Verdict], profile: str | None = None):
-        import pandas as pd
+        import pandas as pd  # heavy: loaded only when a table is made (verdicts themselves need numpy only)
 
         self.verdicts = list(verdicts)
         self.note = settings_note(profile)
@@ -160,8 +161,6 @@ class VerdictTable:
     __repr__ = __str__
 
     def _repr_html_(self) -> str:
-        import html
-
         note = f"<p><b>{html.escape(self.note, quote=False)}</b></p>" if self.note else ""
         return note + self.frame.to_html(index=False, escape=True, max_cols=None, notebook=False)
 
@@ -235,7 +234,7 @@ def spearman(x: Sequence[float], y: np.ndarray) -> np.ndarray | float:
     NaN where either side is constant or has fewer than SPEARMAN_MIN_POINTS values: a constant
     series carries no trend, so a check reads it as "not enough data", never as evidence.
     """
-    from scipy.stats import rankdata
+    from scipy.stats import rankdata  # heavy: loaded only when a trend is tested
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if len(x) < SPEARMAN_MIN_POINTS:
@@ -265,7 +264,7 @@ class LineFits:
         return self.slope - half, self.slope + half
 
     def half_width(self, level: float = CI_LEVEL) -> np.ndarray:
-        from scipy.stats import t
+        from scipy.stats import t  # heavy: loaded only when a fit's interval is asked for
 
         if self.points <= 2:
             return np.full_like(self.slope, np.inf)

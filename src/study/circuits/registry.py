@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # for the annotations only: base imports the simulator, the registry needs nothing
     from .base import CircuitFamily
 
 REGISTRY: dict[str, type[CircuitFamily]] = {}

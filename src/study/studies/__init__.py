@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
+from ..config import ConfigError
 from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 
 STUDIES: dict[str, ModuleType] = {
@@ -23,7 +24,5 @@ def names() -> list[str]:
 def study(name: str) -> ModuleType:
     """The study module called ``name``; others fail naming the choices."""
     if name not in STUDIES:
-        from ..config import ConfigError
-
         raise ConfigError(f"study {name!r}: unknown; choose from {', '.join(STUDIES)}")
     return STUDIES[name]

@@ -4,11 +4,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+from .. import plots
+
 
 def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None) -> list[Path]:
     """Draw and save (PNG and PDF, via study.plots.save) the panels ``names`` (default: all); paths written."""
-    from .. import plots
-
     unknown = [n for n in names or () if n not in panels]
     if unknown:
         raise ValueError(f"panel {unknown[0]!r}: unknown; choose from {', '.join(panels)}")

@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import circuits
 from .. import verdict as V
-from ..envs import env_spec
+from ..envs import env_spec, make_env
 from ..metrics import agent_series, gradient_stats, loss_curve, rolling_mean
 from ..verdict import Resampler, Verdict
 
@@ -77,8 +77,6 @@ def random_policy_return(env_id: str, n_episodes: int = 50, seed: int = 0) -> fl
     """Mean return of a uniformly random policy on the real environment (cached)."""
     key = (env_id, n_episodes, seed)
     if key not in _RANDOM:
-        from ..envs import make_env
-
         env, rng, total = make_env(env_id), np.random.default_rng(seed), 0.0
         env.reset(seed=seed)
         for _ in range(n_episodes):

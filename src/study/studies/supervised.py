@@ -6,6 +6,7 @@ import numpy as np
 
 from .. import plots
 from .. import verdict as V
+from ..metrics import merge_metrics
 from ..verdict import Resampler, Verdict
 from ._panels import draw
 
@@ -26,8 +27,6 @@ PARTS = (
 
 
 def _metrics(results, informative: str = "two") -> dict:
-    from ..notebook import merge_metrics
-
     return merge_metrics([r for r in results if r.config.informative == informative])
 
 
