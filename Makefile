@@ -46,8 +46,9 @@ lock:  ## re-resolve requirements.in into environment.lock
 test: setup  ## run the test suite (what CI runs)
 	$(PY) -m pytest
 
-lint: setup  ## ruff check of src/, tests/ and benchmarks/ (settings in pyproject.toml)
+lint: setup  ## ruff check of src/, tests/ and benchmarks/, and the import layers (both set in pyproject.toml)
 	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/lint-imports
 
 bench: setup  ## speed benchmarks against PennyLane; writes the untracked benchmarks/latest.json (python -m benchmarks --record: results.json)
 	$(PY) -m benchmarks
