@@ -96,6 +96,22 @@ def test_nothing_dated_in_the_report(twice):
     assert any(c.get("id") == "injected-parameters" for c in nb["cells"])
 
 
+def test_printed_text_is_one_output_however_the_kernel_split_it(tmp_path):
+    import nbformat
+
+    from study.reproduce import _clean_notebook
+
+    out = [nbformat.v4.new_output("stream", name="stdout", text=t) for t in ("a\n", "b\n")]
+    out += [nbformat.v4.new_output("stream", name="stderr", text="c\n"),
+            nbformat.v4.new_output("stream", name="stdout", text="d\n")]
+    cell = nbformat.v4.new_code_cell("print('a'); print('b')", outputs=out, execution_count=1)
+    path = tmp_path / "x.ipynb"
+    nbformat.write(nbformat.v4.new_notebook(cells=[cell]), path)
+    _clean_notebook(path, path, tmp_path)
+    got = [(o["name"], o["text"]) for o in nbformat.read(path, 4).cells[0].outputs]
+    assert got == [("stdout", "a\nb\n"), ("stderr", "c\n"), ("stdout", "d\n")]
+
+
 def test_run_times_are_untracked():
     ignored = subprocess.run(["git", "check-ignore", "-q", str(REFERENCE / RUN_TIMES)], cwd=ROOT)
     assert ignored.returncode == 0, "reports/paper/run_times.json must be git-ignored"

@@ -102,8 +102,9 @@ TIMES = ("start_time", "end_time", "duration")  # papermill's timings, per cell 
 
 def _clean_notebook(executed: Path, target: Path, base: Path) -> None:
     """The executed notebook without what changes from one execution to the next: papermill's input and
-    output paths relative to ``base`` (no machine paths), no timings or execution timestamps, and a
-    fixed id for the injected-parameters cell."""
+    output paths relative to ``base`` (no machine paths), no timings or execution timestamps, a fixed id
+    for the injected-parameters cell, and one output per run of printed text (the kernel splits a cell's
+    prints into as many stream messages as its timing happens to give)."""
     import nbformat  # heavy: loaded only when a notebook is executed or read
 
     nb = nbformat.read(str(executed), as_version=4)
@@ -119,7 +120,22 @@ def _clean_notebook(executed: Path, target: Path, base: Path) -> None:
             cell.metadata.get("papermill", {}).pop(key, None)
         if "injected-parameters" in cell.metadata.get("tags", []):
             cell["id"] = INJECTED_ID
+        if cell.cell_type == "code":
+            cell.outputs = _joined_streams(cell.outputs)
     nbformat.write(nb, str(executed))
+
+
+def _joined_streams(outputs: list) -> list:
+    """Consecutive stream outputs of the same stream (stdout, stderr) as one, as Jupyter shows them."""
+    joined: list = []
+    for out in outputs:
+        last = joined[-1] if joined else None
+        if (out.get("output_type") == "stream" and last is not None and last.get("output_type") == "stream"
+                and last.get("name") == out.get("name")):
+            last["text"] = last["text"] + out["text"]
+        else:
+            joined.append(out)
+    return joined
 
 
 def export_html(notebook: Path) -> Path:
