@@ -31,7 +31,7 @@ def smoke_config(notebook: str, **changes):
 
 def both(name: str, config) -> tuple[dict, dict]:
     """The run's numeric metrics (timings left out) on the CPU and on CUDA."""
-    execute = kind(name).load("execute")
+    execute = kind(name).execute
     out = []
     for device in ("cpu", "cuda"):
         metrics = execute(replace(config, device=device))

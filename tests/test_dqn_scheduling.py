@@ -9,7 +9,7 @@ import pytest
 
 from study import scheduling
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
+from study.dqn import DQN_SHARD, DQNRunConfig, train
 from study.executors import run_sweep
 from study.store import Store
 from study.sweep import RunSpec
@@ -50,7 +50,7 @@ def test_merged_shards_equal_the_unsplit_run():
     whole = train(cfg())
     parts = [train(cfg(first_agent=a, agents=n)) for a, n in scheduling.agent_slices(4, 3)]
     assert [p["returns"].shape[0] for p in parts] == [1, 2, 1]
-    assert_equal_runs(scheduling.merge_agents(parts), whole)
+    assert_equal_runs(DQN_SHARD.merge(parts), whole)
 
 
 def test_sharded_sweep_stores_the_unsplit_result_and_resumes_by_shard(tmp_path, force_shards):

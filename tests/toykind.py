@@ -23,7 +23,6 @@ from study.runs import KINDS, RunKind
 NAME = "toy"
 CRASH_ENV = "STUDY_TOY_CRASH_FILE"
 FAIL_ENV = "STUDY_TOY_FAIL"
-IGNORES_DEVICE = True  # numpy only: the preflight check of the device does not apply
 
 
 @dataclass(frozen=True)
@@ -121,9 +120,32 @@ def estimate_seconds(config: ToyConfig) -> float:
     return config.agents * config.env.steps * 2e-6 + config.env.steps * config.sleep
 
 
+class ToyKind(RunKind):
+    """The toy kind's object; it calls the module's functions, so that tests can replace them."""
+
+    config = ToyConfig
+    uses_device = False  # numpy only: the preflight check of the device does not apply
+
+    def execute(self, config, progress=None):
+        return execute(config, progress)
+
+    def work(self, config):
+        return work(config)
+
+    def estimate_seconds(self, config):
+        return estimate_seconds(config)
+
+    def memory_bytes(self, config):
+        fn = globals().get("memory_bytes")  # a test may add one
+        return fn(config) if fn is not None else {}
+
+
+KIND = ToyKind()
+
+
 def register() -> None:
     """Add the toy kind to study.runs.KINDS (executors carry it to their workers)."""
-    KINDS[NAME] = RunKind("toykind", "ToyConfig")
+    KINDS[NAME] = "toykind:KIND"
 
 
 register()

@@ -46,7 +46,8 @@ from .config import derive_seed, field, from_dict, require, require_device, requ
 from .envs import make_env, preprocess
 from .gradients import grad_norms, loss_and_grads
 from .models import Model, ModelConfig
-from .runs import Metrics, Progress, available_device
+from .preflight import complex_bytes, graph_states
+from .runs import Metrics, Progress, RunKind, available_device
 from .verdict import linear_fits
 
 ENV_ID = "CartPole-v0"
@@ -236,6 +237,23 @@ def estimate_seconds(config: BarrenPlateauConfig | dict) -> float:
     env_s = 2e-4 * config.agents
     return calibrate.Estimate(env_s + sum(config.agents * (a + b * 2**n) for n in config.qubits))
 
+
+def memory_bytes(config: BarrenPlateauConfig) -> dict[str, float]:
+    """Bytes of the state vectors (with their autograd graph) of the largest n."""
+    rows = 1 if config.dedupe else config.batch_size
+    chunk = min(config.chunk, config.agents)
+    dim = 2.0 ** max(config.qubits)
+    return {"state vectors": chunk * rows * (graph_states(config.n_layers) + 2) * dim * complex_bytes(config.precision)}
+
+
+class BarrenPlateauKind(RunKind):
+    """Run kind ``barren_plateau``: the functions of this module."""
+
+    config, execute, work = BarrenPlateauConfig, staticmethod(execute), staticmethod(work)
+    estimate_seconds, memory_bytes = staticmethod(estimate_seconds), staticmethod(memory_bytes)
+
+
+KIND = BarrenPlateauKind()
 
 # --------------------------------------------------------------------------- analysis
 

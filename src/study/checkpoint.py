@@ -23,13 +23,13 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
+import torch
 
 from .fileio import atomic_path
 from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE = ".partial", "checkpoint.pt"
 DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
-FORMAT = 1
 
 _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("study_checkpoint", default=None)
 
@@ -39,47 +39,20 @@ def path_for(root: str | os.PathLike, kind: str, config: Any) -> Path:
     return Path(root) / PARTIAL_DIR / f"{kind}-{config_hash(kind, config)}" / CHECKPOINT_FILE
 
 
-def stack_state(stack) -> dict:
-    """Everything of a :class:`study.dqn.Stack` that a tick reads or writes."""
-    import torch  # only kinds that checkpoint use torch; the executor imports this module for all
-
-    rb, opt = stack.replay, stack.opt
-    return {
-        "format": FORMAT, "agents": list(stack.settings.agents), "seconds": stack.seconds(),
-        "online": stack.online, "target": stack.target, "opt_steps": opt.steps, "opt_state": opt.state,
-        "replay": {k: getattr(rb, k) for k in ("s", "s2", "a", "r", "done", "size", "ptr")},
-        "rngs": [g.bit_generator.state for g in stack.rngs], "envs": stack.envs, "state": stack.state,
-        "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(), "python_rng": random.getstate(),
-    }
+def _streams() -> dict:
+    """The process-wide random streams a run draws from besides its own (torch, numpy, python)."""
+    return {"torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(), "python_rng": random.getstate()}
 
 
-def load_stack_state(stack, blob: dict) -> None:
-    """Put a :func:`stack_state` back into a freshly built stack of the same run."""
-    import torch
-
-    if blob.get("format") != FORMAT or blob["agents"] != list(stack.settings.agents):
-        raise ValueError("checkpoint belongs to another run or format")
-    dev = stack.device
-    move = lambda d: {k: v.to(dev) for k, v in d.items()}  # noqa: E731
-    stack.online.update(move(blob["online"]))  # in place: the optimiser holds this dict
-    stack.target = move(blob["target"])
-    stack.opt.steps = blob["opt_steps"].to(dev)
-    stack.opt.state = {k: move(v) for k, v in blob["opt_state"].items()}
-    for k, v in blob["replay"].items():
-        setattr(stack.replay, k, v.to(dev) if isinstance(v, torch.Tensor) else v)
-    for g, s in zip(stack.rngs, blob["rngs"], strict=True):
-        g.bit_generator.state = s
-    for e in stack.envs:
-        e.close()
-    stack.envs, stack.state = blob["envs"], blob["state"]
-    stack.state.seconds, stack.started = blob["seconds"], time.perf_counter()
+def _set_streams(blob: dict) -> None:
     torch.set_rng_state(blob["torch_rng"])
     np.random.set_state(blob["numpy_rng"])
     random.setstate(blob["python_rng"])
 
 
 class Checkpoint:
-    """Saves a stack every ``interval_s`` seconds to ``path`` (atomically) and resumes from it."""
+    """Saves a stack (:class:`study.dqn.Stack`: its ``checkpoint_state`` and ``restore``) every ``interval_s``
+    seconds to ``path`` (atomically) and resumes from it."""
 
     def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S):
         self.path, self.interval_s = Path(path), float(interval_s)
@@ -87,12 +60,12 @@ class Checkpoint:
 
     def resume(self, stack) -> bool:
         """Load the checkpoint into ``stack`` if there is one; True if it did."""
-        import torch
-
         self.last = time.monotonic()
         if not self.path.is_file():
             return False
-        load_stack_state(stack, torch.load(self.path, map_location="cpu", weights_only=False))
+        blob = torch.load(self.path, map_location="cpu", weights_only=False)
+        stack.restore(blob)
+        _set_streams(blob)
         return True
 
     def tick(self, stack) -> None:
@@ -101,11 +74,9 @@ class Checkpoint:
             self.save(stack)
 
     def save(self, stack) -> None:
-        import torch
-
         t0 = time.perf_counter()
         with atomic_path(self.path) as tmp:
-            torch.save(stack_state(stack), tmp)
+            torch.save({**stack.checkpoint_state(), **_streams()}, tmp)
         self.saves += 1
         self.save_seconds += time.perf_counter() - t0
         self.last = time.monotonic()

@@ -25,7 +25,7 @@ from .config import ConfigError
 from .errors import one_line
 from .executors import SweepRunError, run_sweep
 from .notebook import run
-from .paths import project_root
+from .paths import params_file, project_root
 from .preflight import available_memory, fmt_bytes, memory_estimate
 from .report import report
 from .reproduce import failed, notebook_names, reproduce, statuses
@@ -128,12 +128,6 @@ def load_sweep_from_args(args: argparse.Namespace):
     return sweep
 
 
-def _kind_fn(kind: str, attr: str):
-    try:
-        return run_kind(kind).load(attr)
-    except (ImportError, AttributeError):
-        return None
-
 
 # commands -----------------------------------------------------------------------------------
 
@@ -150,7 +144,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     sweep = load_sweep_from_args(args)
     store = Store(args.results)
-    work_fn, est_fn = _kind_fn(sweep.kind, "work"), _kind_fn(sweep.kind, "estimate")
+    kind = run_kind(sweep.kind)
+    work_fn, est_fn = kind.work, kind.estimate_seconds if kind.estimates else None
     free = {}
     rows, totals, estimates, missing, failures = [], {}, [], [], []
     for spec in sweep.runs:
@@ -282,7 +277,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             raise UsageError(f"--notebook {name!r}: unknown; choose from {', '.join(known)}")
     names = args.notebook or None
     for name in names or known:
-        path = project_root() / "params" / f"{name}.yaml"
+        path = params_file(name)
         if path.exists() and args.profile not in sweep_profiles(path):
             known = ", ".join(sweep_profiles(path))
             raise UsageError(f"--profile {args.profile!r}: not in {path.name} (profiles: {known})")

@@ -79,10 +79,8 @@ def resolve(runs: Sequence, cuda: bool | None = None) -> tuple[list, str]:
     choices = machines.setdefault(_machine(), {})
     out = []
     for spec in runs:
-        try:
-            estimate = run_kind(spec.kind).load("estimate")
-        except (ImportError, AttributeError):
-            estimate = None
+        kind = run_kind(spec.kind)
+        estimate = kind.estimate_seconds if kind.estimates else None
         out.append(replace(spec, config=replace(spec.config, device=choose(spec.kind, spec.config, estimate, choices))))
     kept = _save(machines)
     on_cuda = sum(s.config.device == "cuda" for s in out)

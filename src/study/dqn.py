@@ -23,7 +23,8 @@ from .errors import DivergedError
 from .gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
 from .models import GROUPS, Model, ModelConfig
 from .optim import LearningRates, StackedAMSGrad, param_learning_rates
-from .runs import Metrics, Progress, available_device
+from .preflight import complex_bytes, graph_states
+from .runs import Metrics, Progress, RunKind, available_device
 
 # --------------------------------------------------------------------------- configs
 
@@ -60,7 +61,7 @@ class DQNConfig:
 class DQNRunConfig:
     """One configuration of a DQN figure: ``agents`` agents of one model on one environment."""
 
-    env: str = field("CartPole-v0", "gymnasium environment id: CartPole-v0 or Acrobot-v1")
+    env: str = field("CartPole-v0", "gymnasium environment id, one of study.envs.ENVS")
     agents: int = field(10, "independent agents trained together")
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
@@ -197,6 +198,31 @@ class Lockstep:
     total_steps: int = 0
     seconds: float = 0.0  # wall time of earlier sessions of this run (resumed from a checkpoint)
 
+    def record(self, agents: np.ndarray, values: dict[str, np.ndarray]) -> None:
+        """One training step's loss and gradient norms of ``agents``, at their environment step."""
+        for name, value in values.items():
+            self.series[name].append(agents, value)
+        self.series["train_env_step"].append(agents, self.steps[agents].astype(float))
+
+    def end_episodes(self, agents: np.ndarray, hp: DQNConfig, solve_threshold: float) -> list[int]:
+        """Record the episodes ``agents`` just finished, decay their epsilon, apply the solve rule
+        (docs/study.md#s4); returns the agents with episodes left to play."""
+        going_on = []
+        for k in agents:
+            e = self.episode[k]
+            self.returns[k, e], self.lengths[k, e], self.epsilons[k, e] = self.ep_return[k], self.ep_len[k], self.eps[k]
+            self.episode[k] += 1
+            self.ep_return[k], self.ep_len[k] = 0.0, 0
+            if self.training[k]:
+                self.eps[k] = max(hp.epsilon_min, self.eps[k] * hp.epsilon_decay)
+                window = self.returns[k, max(0, e + 1 - hp.solve_window) : e + 1]
+                if hp.stop_when_solved and e + 1 >= hp.solve_window and window.mean() >= solve_threshold:
+                    self.training[k] = False
+                    self.solved_at[k] = e
+            if self.episode[k] < hp.episodes:
+                going_on.append(k)
+        return going_on
+
     @classmethod
     def new(cls, obs: np.ndarray, episodes: int, epsilon: float) -> Lockstep:
         A, M = obs.shape[0], episodes
@@ -210,12 +236,14 @@ class Lockstep:
 
 # --------------------------------------------------------------------------- trainer
 
+STATE_FORMAT = 1  # of Stack.checkpoint_state; bump when its layout changes (older checkpoints are refused)
+
 
 class Stack:
     """A lockstep stack of agents: networks, optimiser, replay, environments, streams and progress.
 
-    One tick is the phases of :func:`train`, in order: act, step environments, update, sync
-    target, end episodes, report.
+    One :meth:`tick` is the trainer's phases, in order: act, step environments, update, sync
+    target, end episodes. :meth:`checkpoint_state` and :meth:`restore` save and load all it holds.
     """
 
     def __init__(self, config: DQNRunConfig, settings: AgentSettings | None = None):
@@ -227,22 +255,15 @@ class Stack:
         self.A = len(seeds)
         self.online = self.model.init_params([s[0] for s in seeds], self.device)
         self.target = {k: v.clone() for k, v in self.online.items()}
-        self.opt = StackedAMSGrad(self.online, {k: self._per_agent(v) for k, v in settings.lrs.items()})
-        self.gamma = self._per_agent(settings.gamma, self.model.dtype, column=True)
+        self.opt = StackedAMSGrad(self.online, {k: _per_agent(v, self.device) for k, v in settings.lrs.items()})
+        self.gamma = _per_agent(settings.gamma, self.device, self.model.dtype, column=True)
         self.uses_target = bool((settings.target_every > 1).any())  # else the target equals the online net
         self.rngs = [s[2] for s in seeds]
         self.envs = [make_env(config.env) for _ in seeds]
         obs = [self._features(e.reset(seed=s[1])[0]) for e, s in zip(self.envs, seeds, strict=True)]
         self.replay = StackedReplay(self.A, self.hp.buffer_size, self.spec.features, self.model.dtype, self.device)
         self.state = Lockstep.new(np.stack(obs), self.hp.episodes, self.hp.epsilon_start)
-        self.started, self.last_report = time.perf_counter(), 0.0
-
-    def _per_agent(self, value, dtype=torch.float64, column: bool = False):
-        """A number stays a number (the single-configuration arithmetic); an array becomes (A,) or (A, 1)."""
-        if np.ndim(value) == 0:
-            return value
-        t = torch.as_tensor(np.asarray(value, dtype=np.float64), dtype=dtype, device=self.device)
-        return t[:, None] if column else t
+        self.started = time.perf_counter()
 
     def _features(self, raw) -> np.ndarray:
         return preprocess(self.cfg.env, raw, self.cfg.model.family)
@@ -250,18 +271,22 @@ class Stack:
     def _tensor(self, a) -> torch.Tensor:
         return torch.as_tensor(a, dtype=self.model.dtype, device=self.device)
 
-    def _rows(self, params: dict[str, torch.Tensor], idx: np.ndarray) -> dict[str, torch.Tensor]:
-        return params if len(idx) == self.A else {k: v[idx] for k, v in params.items()}
-
     def active(self) -> np.ndarray:
         """Agents with episodes left to play."""
         return np.nonzero(self.state.episode < self.hp.episodes)[0]
+
+    def tick(self, act: np.ndarray) -> None:
+        """One lockstep step of the agents ``act``: every phase, in order."""
+        ended = self.step_envs(act, self.act(act))
+        self.update(act)
+        self.sync_target(act)
+        self.end_episodes(act, ended)
 
     def act(self, act: np.ndarray) -> np.ndarray:
         """Epsilon-greedy: every agent draws from its own stream, explore or not (docs/study.md#s4)."""
         with torch.no_grad():
             x = self._tensor(self.state.obs[act])[:, None, :]
-            greedy = self.model.rows(act)(self._rows(self.online, act), x)[:, 0].argmax(-1).cpu().numpy()
+            greedy = self.model.rows(act)(_rows(self.online, act, self.A), x)[:, 0].argmax(-1).cpu().numpy()
         actions = np.empty(len(act), dtype=np.int64)
         for j, k in enumerate(act):
             explore = self.rngs[k].random() < self.state.eps[k]
@@ -297,9 +322,9 @@ class Stack:
         positions = np.stack([self.rngs[k].integers(0, self.replay.size[k], self.hp.batch_size) for k in upd])
         batch = self.replay.sample(upd, positions)
         # With C = 1 the target copy made after every step equals the online network.
-        target = self._rows(self.target, upd) if self.uses_target else None
+        target = _rows(self.target, upd, self.A) if self.uses_target else None
         gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(upd)]
-        loss, grads = loss_and_grads(self.model.rows(upd), self._rows(self.online, upd), target, batch, gamma)
+        loss, grads = loss_and_grads(self.model.rows(upd), _rows(self.online, upd, self.A), target, batch, gamma)
         rows = torch.as_tensor(upd, device=self.device)
         mask = torch.zeros(self.A, dtype=torch.bool, device=self.device)
         mask[rows] = True
@@ -310,10 +335,7 @@ class Stack:
             j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
             raise DivergedError(int(st.steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
                                 f"gradient norm {values[-1, j]:.3g}")
-        st.series["loss"].append(upd, values[0])
-        for name, value in zip(per_group, values[1:], strict=True):
-            st.series[f"grad_norm_{name}"].append(upd, value)
-        st.series["train_env_step"].append(upd, st.steps[upd].astype(float))
+        st.record(upd, dict(zip(("loss", *(f"grad_norm_{g}" for g in per_group)), values, strict=True)))
 
     def sync_target(self, act: np.ndarray) -> None:
         """Target copy every C steps of the agent's own counter."""
@@ -329,39 +351,72 @@ class Stack:
             self.target[k] = torch.where(sel.view(shape), self.online[k], self.target[k])
 
     def end_episodes(self, act: np.ndarray, ended: np.ndarray) -> None:
-        """Record finished episodes, decay epsilon, apply the solve rule, reset the environments."""
-        st, hp = self.state, self.hp
-        for k in act[ended]:
-            e = st.episode[k]
-            st.returns[k, e], st.lengths[k, e], st.epsilons[k, e] = st.ep_return[k], st.ep_len[k], st.eps[k]
-            st.episode[k] += 1
-            st.ep_return[k], st.ep_len[k] = 0.0, 0
-            if st.training[k]:
-                st.eps[k] = max(hp.epsilon_min, st.eps[k] * hp.epsilon_decay)
-                window = st.returns[k, max(0, e + 1 - hp.solve_window) : e + 1]
-                if hp.stop_when_solved and e + 1 >= hp.solve_window and window.mean() >= self.spec.solve_threshold:
-                    st.training[k] = False
-                    st.solved_at[k] = e
-            if st.episode[k] < hp.episodes:
-                st.obs[k] = self._features(self.envs[k].reset()[0])
-
-    def report(self, progress: Progress | None) -> None:
-        """Episodes done, recent mean return and speed, at most every half second (and at the end)."""
-        st, now = self.state, time.perf_counter()
-        finished = not (st.episode < self.hp.episodes).any()
-        if progress is None or (now - self.last_report <= 0.5 and not finished):
-            return
-        self.last_report = now
-        recent = [st.returns[k, max(0, st.episode[k] - 10) : st.episode[k]] for k in range(self.A) if st.episode[k]]
-        progress(int(st.episode.sum()), self.A * self.hp.episodes,
-                 mean_return=float(np.mean(np.concatenate(recent))) if recent else float("nan"),
-                 agent_steps_per_s=st.total_steps / (self.seconds() or 1e-9),
-                 solved=int((st.solved_at >= 0).sum()))
+        """Record finished episodes (:meth:`Lockstep.end_episodes`), reset the environments of those that go on."""
+        for k in self.state.end_episodes(act[ended], self.hp, self.spec.solve_threshold):
+            self.state.obs[k] = self._features(self.envs[k].reset()[0])
 
     def seconds(self) -> float:
         """Wall time of this run so far, earlier sessions included."""
         return self.state.seconds + time.perf_counter() - self.started
 
+    def checkpoint_state(self) -> dict:
+        """Everything a tick reads or writes (study.checkpoint adds the process's random streams)."""
+        rb, opt = self.replay, self.opt
+        return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
+                "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
+                "replay": {k: getattr(rb, k) for k in ("s", "s2", "a", "r", "done", "size", "ptr")},
+                "rngs": [g.bit_generator.state for g in self.rngs], "envs": self.envs, "state": self.state}
+
+    def restore(self, blob: dict) -> None:
+        """Put a :meth:`checkpoint_state` of the same run back into this freshly built stack."""
+        if blob.get("format") != STATE_FORMAT or blob["agents"] != list(self.settings.agents):
+            raise ValueError("checkpoint belongs to another run or format")
+        move = lambda d: {k: v.to(self.device) for k, v in d.items()}  # noqa: E731
+        self.online.update(move(blob["online"]))  # in place: the optimiser holds this dict
+        self.target = move(blob["target"])
+        self.opt.steps, self.opt.state = blob["opt_steps"].to(self.device), {k: move(v) for k, v in
+                                                                            blob["opt_state"].items()}
+        for k, v in blob["replay"].items():
+            setattr(self.replay, k, v.to(self.device) if isinstance(v, torch.Tensor) else v)
+        for g, s in zip(self.rngs, blob["rngs"], strict=True):
+            g.bit_generator.state = s
+        for e in self.envs:
+            e.close()
+        self.envs, self.state = blob["envs"], blob["state"]
+        self.state.seconds, self.started = blob["seconds"], time.perf_counter()
+
+
+
+def _per_agent(value, device, dtype=torch.float64, column: bool = False):
+    """A number stays a number (the single-configuration arithmetic); an array becomes (A,) or (A, 1)."""
+    if np.ndim(value) == 0:
+        return value
+    t = torch.as_tensor(np.asarray(value, dtype=np.float64), dtype=dtype, device=device)
+    return t[:, None] if column else t
+
+
+def _rows(params: dict[str, torch.Tensor], idx: np.ndarray, agents: int) -> dict[str, torch.Tensor]:
+    """The parameters of agents ``idx`` (all of them as they are)."""
+    return params if len(idx) == agents else {k: v[idx] for k, v in params.items()}
+
+
+class Reporter:
+    """Progress of a stack (episodes done, recent mean return, speed), at most every half second and at the end."""
+
+    def __init__(self, progress: Progress | None):
+        self.progress, self.last = progress, 0.0
+
+    def __call__(self, stack: Stack) -> None:
+        st, hp, now = stack.state, stack.hp, time.perf_counter()
+        finished = not (st.episode < hp.episodes).any()
+        if self.progress is None or (now - self.last <= 0.5 and not finished):
+            return
+        self.last = now
+        recent = [st.returns[k, max(0, st.episode[k] - 10) : st.episode[k]] for k in range(stack.A) if st.episode[k]]
+        self.progress(int(st.episode.sum()), stack.A * hp.episodes,
+                      mean_return=float(np.mean(np.concatenate(recent))) if recent else float("nan"),
+                      agent_steps_per_s=st.total_steps / (stack.seconds() or 1e-9),
+                      solved=int((st.solved_at >= 0).sum()))
 
 
 def _scatter(grads: dict[str, torch.Tensor], rows: torch.Tensor, like: dict[str, torch.Tensor]) -> dict:
@@ -392,17 +447,13 @@ def train(config: DQNRunConfig, progress: Progress | None = None, checkpoint=Non
     ``checkpoint`` (default: the one of the run being executed, see :mod:`study.checkpoint`)
     resumes the run from its last checkpoint and writes a new one every few minutes.
     """
-    stack = Stack(config, settings)
+    stack, report = Stack(config, settings), Reporter(progress)
     saver = checkpoint if checkpoint is not None else checkpoints.current()
     if saver is not None:
         saver.resume(stack)
     while len(act := stack.active()):
-        actions = stack.act(act)
-        ended = stack.step_envs(act, actions)
-        stack.update(act)
-        stack.sync_target(act)
-        stack.end_episodes(act, ended)
-        stack.report(progress)
+        stack.tick(act)
+        report(stack)
         if saver is not None:
             saver.tick(stack)
     return stack_metrics(stack)
@@ -437,11 +488,7 @@ def _time_ticks(config: DQNRunConfig) -> calibrate.Timing:
 
     def ticks():
         for _ in range(block):
-            act = stack.active()
-            ended = stack.step_envs(act, stack.act(act))
-            stack.update(act)
-            stack.sync_target(act)
-            stack.end_episodes(act, ended)
+            stack.tick(stack.active())
 
     timing = calibrate.time_call(ticks, repeats=5, warmup=1)
     return calibrate.Timing(timing.best / block, timing.median / block)
@@ -456,3 +503,71 @@ def estimate_seconds(config: DQNRunConfig) -> calibrate.Estimate:
     """
     spec = env_spec(config.env)
     return calibrate.Estimate(tick_seconds(config) * config.dqn.episodes * spec.max_steps * spec.episode_fraction)
+
+
+def memory_bytes(config: DQNRunConfig) -> dict[str, float]:
+    """Bytes of a run's state vectors (with their autograd graph), batch and replay buffer."""
+    m, hp = config.model, config.dqn
+    c, dim, A, B = complex_bytes(m.precision), 2.0 ** m.n_qubits, config.agents, hp.batch_size
+    row = (2 * m.input_dim + 2) * c // 2 + 8  # s, s', r, done in real precision, a as int64
+    return {"state vectors": A * (B * (graph_states(m.n_layers) + 2) + 1) * dim * c,
+            "batch": A * B * row, "replay buffer": A * float(hp.buffer_size) * row}
+
+
+SERIES_CLOCK = "train_env_step"  # never NaN where an agent trained: gives each agent's series length
+
+
+def is_series(name: str) -> bool:
+    """Metrics with one column per training step (NaN-padded per agent)."""
+    return name in ("loss", SERIES_CLOCK) or name.startswith("grad_norm_")
+
+
+def merge_agents(parts: list[Metrics]) -> Metrics:
+    """One run's metrics from its agent slices, in order: rows concatenated, per-step series NaN-padded."""
+    out: Metrics = {}
+    for name in parts[0]:
+        values = [np.asarray(p[name]) for p in parts]
+        if values[0].ndim == 0:
+            out[name] = np.array(sum(v for v in values))  # wall_seconds: the compute time of all slices
+        elif is_series(name):
+            width = max(v.shape[1] for v in values)
+            out[name] = np.concatenate([np.pad(v, ((0, 0), (0, width - v.shape[1])), constant_values=np.nan)
+                                        for v in values])
+        else:
+            out[name] = np.concatenate(values)
+    return out
+
+
+class DQNKind(RunKind):
+    """Run kind ``dqn``: packed with runs of its circuit structure (``dqn_pack``) when small, split into
+    agent slices (``dqn_shard``; agent k draws from (seed, k) whatever the slice) when big."""
+
+    config = DQNRunConfig
+    pack_kind, shard_kind = "dqn_pack", "dqn_shard"
+
+    def execute(self, config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
+        return execute(config, progress)
+
+    def work(self, config: DQNRunConfig) -> dict:
+        return work(config)
+
+    def estimate_seconds(self, config: DQNRunConfig) -> calibrate.Estimate:
+        return estimate_seconds(config)
+
+    def memory_bytes(self, config: DQNRunConfig) -> dict[str, float]:
+        return memory_bytes(config)
+
+
+class DQNShardKind(DQNKind):
+    """Run kind ``dqn_shard``: a slice of the agents of a ``dqn`` run (study.scheduling)."""
+
+    pack_kind = shard_kind = None
+
+    def slice(self, config: DQNRunConfig, first: int, agents: int) -> DQNRunConfig:
+        return replace(config, first_agent=config.first_agent + first, agents=agents)
+
+    def merge(self, parts: list[Metrics]) -> Metrics:
+        return merge_agents(parts)
+
+
+DQN, DQN_SHARD = DQNKind(), DQNShardKind()

@@ -49,7 +49,7 @@ class Task:
 
     run_id: int
     kind: str
-    entry: runs_mod.RunKind
+    entry: str  # the kind's runs.KINDS entry, "module:object"
     config: Any
     root: str
     label: str
@@ -87,7 +87,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
     if task.kind not in runs_mod.KINDS:
         runs_mod.KINDS[task.kind] = task.entry
     _set_torch_threads(task.torch_threads)
-    execute = runs_mod.kind(task.kind).load("execute")  # imports the kind (and torch, if it uses it)
+    execute = runs_mod.kind(task.kind).execute  # imports the kind (and torch, if it uses it)
     _set_torch_threads(task.torch_threads)
     if task.backend == "dask":  # a cluster worker checks its own device and memory before computing
         check_worker(task.kind, task.config, task.label)
@@ -352,7 +352,7 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
     with contextlib.suppress(OSError):
         store.clean_temp()
     root = str(store.root.resolve())
-    tasks = [Task(i, specs[i].kind, runs_mod.kind(specs[i].kind), specs[i].config, root,
+    tasks = [Task(i, specs[i].kind, runs_mod.KINDS[specs[i].kind], specs[i].config, root,
                   specs[i].label, torch_threads if backend != "serial" else None, backend)
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)

@@ -7,18 +7,10 @@ target networks, masked optimiser steps and parameter-shift checks plain
 tensor operations. What differs between circuits lives in the family classes
 of study.circuits; the Model adds the observables, the rescaling and w_out.
 
-Parameter names and groups (docs/study.md#s2's learning rates are per group):
-
-====================  =============================  ===================
-family                ``variational``                ``input_scaling``
-====================  =============================  ===================
-skolik_baseline       theta (A, L, n, 2)             lam (A, n)
-skolik_reuploading    theta (A, L+1, n, 2)           lam (A, L, n)
-uqc_single/full       phi (A, L, n)                  w (A, L, n, d), b (A, L, n)
-uqc_partial           phi (A, L, n)                  w (A, L, n, d/n), b (A, L, n)
-====================  =============================  ===================
-
-and ``output_scaling``: w_out (A, actions) for every family.
+Parameter names and shapes are each family's own: ``circuits.get(family).groups`` maps the
+``variational`` and ``input_scaling`` groups (docs/study.md#s2's learning rates are per group) to
+names, and ``shapes()`` gives their shapes; ``Model.groups()`` adds ``output_scaling``: w_out
+(A, actions) for every family.
 """
 from __future__ import annotations
 

@@ -13,24 +13,19 @@ it changes shape (equal in complex128 to rounding, see tests/test_dqn_packing.py
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Sequence
 
 import numpy as np
 
 from . import circuits, dqn
 from .config import field, require, to_dict
-from .dqn import AgentSettings, DQNRunConfig, Model, train
+from .dqn import SERIES_CLOCK, AgentSettings, DQNRunConfig, Model, is_series, train
 from .identity import canonical_json
 from .optim import param_learning_rates
-from .runs import Metrics, Progress
+from .runs import Metrics, Progress, RunKind
 
 PER_AGENT = ("seed", "first_agent", "agents", "lr", "dqn.gamma", "dqn.target_every",
              "model.input_scaling", "model.output_scaling")
-SERIES_CLOCK = "train_env_step"  # never NaN where an agent trained: gives each member's series length
-
-
-def is_series(name: str) -> bool:
-    """Metrics with one column per training step (NaN-padded per agent)."""
-    return name in ("loss", SERIES_CLOCK) or name.startswith("grad_norm_")
 
 
 def per_agent(config: DQNRunConfig) -> tuple[str, ...]:
@@ -142,3 +137,31 @@ def work(pack: PackConfig) -> dict:
 def estimate_seconds(pack: PackConfig) -> float:
     """Estimated wall time of the whole stack (one calibration at the stack's size)."""
     return dqn.estimate_seconds(stack_config(pack))
+
+
+def memory_bytes(pack: PackConfig) -> dict[str, float]:
+    """A pack trains its members as one stack: their parts add up."""
+    total: dict[str, float] = {}
+    for member in pack.members:
+        for k, v in dqn.memory_bytes(member).items():
+            total[k] = total.get(k, 0.0) + v
+    return total
+
+
+class PackKind(RunKind):
+    """Run kind ``dqn_pack``: ``dqn`` runs of one circuit structure trained as one stack."""
+
+    config, execute, work = PackConfig, staticmethod(execute), staticmethod(work)
+    estimate_seconds, memory_bytes = staticmethod(estimate_seconds), staticmethod(memory_bytes)
+
+    def group(self, config: DQNRunConfig) -> str:
+        return structure_key(config)
+
+    def pack(self, configs: Sequence[DQNRunConfig]) -> PackConfig:
+        return PackConfig(tuple(configs))
+
+    def unpack(self, pack: PackConfig, metrics: Metrics) -> list[Metrics]:
+        return split(pack, metrics)
+
+
+PACK = PackKind()

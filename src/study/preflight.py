@@ -7,15 +7,16 @@ graph, the batch and the replay buffer) must fit in the memory available on this
 from __future__ import annotations
 
 import contextlib
-import importlib
 import os
 import socket
 import tempfile
 from pathlib import Path
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 from .config import ConfigError
 from .errors import one_line
+from .runs import available_device
+from .runs import kind as run_kind
 
 # State vectors the autograd graph keeps per layer and batch row: measured on the barren-plateau
 # study (about 36 MB per agent at n = 16, L = 5, complex64), so read the estimate as +-50%.
@@ -57,10 +58,8 @@ def check_device(device: str) -> None:
     """A cuda / mps device must exist here (the config check only validates the name)."""
     if device.split(":")[0] == "cpu":
         return
-    from .runs import available_device
-
     dev = available_device(device)  # ConfigError in one line where CUDA / MPS is missing
-    import torch
+    import torch  # heavy: loaded only where a run asks for a GPU
 
     if dev.type == "cuda" and (dev.index or 0) >= torch.cuda.device_count():
         raise PreflightError(f"device={device!r}: this machine has {torch.cuda.device_count()} CUDA devices")
@@ -104,56 +103,19 @@ def check_scheduler(address: Any, timeout_s: float = 5.0) -> None:
 # --------------------------------------------------------------------------- memory
 
 
-def _complex_bytes(precision: str) -> int:
+def complex_bytes(precision: str) -> int:
+    """Bytes of one complex amplitude."""
     return 16 if precision == "complex128" else 8
 
 
-def _graph(n_layers: int) -> int:
+def graph_states(n_layers: int) -> int:
+    """State vectors an L-layer circuit keeps per batch row for its backward pass (read as +-50%)."""
     return GRAPH_STATES_PER_LAYER * n_layers + 2
 
 
-def _dqn_memory(cfg: Any) -> dict[str, float]:
-    m, hp = cfg.model, cfg.dqn
-    c, dim, A, B = _complex_bytes(m.precision), 2.0 ** m.n_qubits, cfg.agents, hp.batch_size
-    row = (2 * m.input_dim + 2) * c // 2 + 8  # s, s', r, done in real precision, a as int64
-    return {"state vectors": A * (B * (_graph(m.n_layers) + 2) + 1) * dim * c,
-            "batch": A * B * row, "replay buffer": A * float(hp.buffer_size) * row}
-
-
-def _dqn_pack_memory(cfg: Any) -> dict[str, float]:
-    """A pack trains its members as one stack: their parts add up."""
-    total: dict[str, float] = {}
-    for member in cfg.members:
-        for k, v in _dqn_memory(member).items():
-            total[k] = total.get(k, 0.0) + v
-    return total
-
-
-def _barren_plateau_memory(cfg: Any) -> dict[str, float]:
-    rows = 1 if cfg.dedupe else cfg.batch_size
-    chunk = min(cfg.chunk, cfg.agents)
-    dim = 2.0 ** max(cfg.qubits)
-    return {"state vectors": chunk * rows * (_graph(cfg.n_layers) + 2) * dim * _complex_bytes(cfg.precision)}
-
-
-def _supervised_memory(cfg: Any) -> dict[str, float]:
-    dim, c = 2.0 ** max(cfg.qubits), _complex_bytes(cfg.precision)
-    train = cfg.models * cfg.batch_size * _graph(cfg.n_layers) * dim * c
-    evaluate = cfg.models * 32 * 2 * dim * c  # no-grad evaluation in chunks of 32 samples
-    return {"state vectors": max(train, evaluate), "data": cfg.n_samples * max(cfg.qubits) * 8.0}
-
-
-ESTIMATORS: dict[str, Callable[[Any], dict[str, float]]] = {
-    "dqn": _dqn_memory, "dqn_pack": _dqn_pack_memory, "barren_plateau": _barren_plateau_memory,
-    "supervised": _supervised_memory,
-}
-
-
 def memory_estimate(kind: str, config: Any) -> dict[str, float]:
-    """Bytes per part of one run ({} if the kind has no estimate); a kind module may define
-    ``memory_bytes(config) -> dict`` instead of an entry in ESTIMATORS."""
-    fn = ESTIMATORS.get(kind) or getattr(_kind_module(kind), "memory_bytes", None)
-    return dict(fn(config)) if fn is not None else {}
+    """Bytes per part of one run, as its kind estimates them ({} where it cannot say)."""
+    return dict(run_kind(kind).memory_bytes(config))
 
 
 def _cgroup_free() -> float | None:
@@ -171,7 +133,7 @@ def _cgroup_free() -> float | None:
 def available_memory(device: str = "cpu") -> float | None:
     """Bytes free for a run on this machine: MemAvailable (and the cgroup limit), or the GPU's free memory."""
     if device.startswith("cuda"):
-        import torch
+        import torch  # heavy: loaded only where a run asks for a GPU
 
         index = int(device.split(":")[1]) if ":" in device else 0
         return float(torch.cuda.mem_get_info(index)[0])
@@ -203,24 +165,9 @@ def check_memory(kind: str, config: Any, label: str = "") -> None:
                              f"lower the qubits, agents, batch or buffer size")
 
 
-def _kind_module(kind: str) -> Any:
-    from .runs import KINDS
-
-    entry = KINDS.get(kind)
-    try:
-        return importlib.import_module(entry.module) if entry else None
-    except ImportError:
-        return None
-
-
-def _ignores_device(kind: str) -> bool:
-    """A kind whose module sets IGNORES_DEVICE = True computes on the CPU whatever its config says."""
-    return bool(getattr(_kind_module(kind), "IGNORES_DEVICE", False))
-
-
 def check_worker(kind: str, config: Any, label: str = "") -> None:
     """The device and memory checks of one run, where it is about to run (a Dask worker)."""
-    if not _ignores_device(kind):
+    if run_kind(kind).uses_device:
         check_device(str(getattr(config, "device", "cpu")))
     check_memory(kind, config, label)
 
@@ -232,7 +179,7 @@ def check_runs(specs: Iterable[Any], root: str | os.PathLike, scheduler: Any = N
         check_scheduler(scheduler)
     else:
         specs = list(specs)
-        for device in sorted({str(getattr(s.config, "device", "cpu")) for s in specs if not _ignores_device(s.kind)}):
+        for device in sorted({str(getattr(s.config, "device", "cpu")) for s in specs if run_kind(s.kind).uses_device}):
             check_device(device)
         for s in specs:
             check_memory(s.kind, s.config, s.label)

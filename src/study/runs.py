@@ -1,18 +1,18 @@
-"""The kinds of run a sweep can hold, and the one interface every kind implements.
+"""The kinds of run a sweep can hold, and the one class every kind implements.
 
-A run kind is a typed config class plus a function ``execute(config, progress)``
-that returns its metrics as a flat ``dict[str, numpy.ndarray]`` (what the
-store writes). ``progress``, when given, is called as
-``progress(done, total, **postfix)`` so that executors can drive a tqdm bar.
-``work(config)`` describes the size of a run (for example agents and
-environment steps) and ``estimate_seconds(config)`` predicts its wall time on
-this machine from a short, cached calibration. Kinds live in their own modules and are imported only when used.
+A run kind is one :class:`RunKind` object: its typed config class, ``execute(config, progress)``
+(returns the run's metrics as a flat ``dict[str, numpy.ndarray]``, what the store writes), the
+size of a run (``work``), its predicted wall time (``estimate_seconds``, from a short cached
+calibration) and memory (``memory_bytes``), whether it computes on its config's device, and how
+the scheduler may pack several runs into one task or split one run into agent slices.
+``progress``, when given, is called as ``progress(done, total, **postfix)`` so that executors
+can drive a tqdm bar. The registry :data:`KINDS` names each kind's module and object; a kind's
+module is imported only when the kind is first asked for (most kinds import torch).
 """
 from __future__ import annotations
 
 import importlib
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol, Sequence
 
 import numpy as np
 
@@ -25,38 +25,81 @@ class Progress(Protocol):
     def __call__(self, done: int, total: int, **postfix: Any) -> None: ...
 
 
-@dataclass(frozen=True)
 class RunKind:
-    """Where a kind's config class and functions live (module path, attribute names)."""
+    """What the pipeline asks of one kind of run; a kind module defines one subclass object.
 
-    module: str
-    config: str
-    execute: str = "execute"
-    work: str = "work"  # work(config) -> dict: runs, agents, steps... for `study plan`
-    estimate: str = "estimate_seconds"  # estimate_seconds(config) -> float, from a short calibration
+    Packing and sharding are optional. A kind that names a ``pack_kind`` may have runs that share
+    that kind's :meth:`group` trained together as one run of it (its :meth:`pack`, then
+    :meth:`unpack` into each member's metrics); one that names a ``shard_kind`` may have a big run
+    (a config with ``agents``) split into agent slices, runs of that kind (its :meth:`slice`, then
+    :meth:`merge`).
+    """
 
-    def load(self, attr: str) -> Any:
-        return getattr(importlib.import_module(self.module), getattr(self, attr))
+    config: ClassVar[type]
+    uses_device: ClassVar[bool] = True  # False: computes on the CPU whatever its config's device says
+    pack_kind: ClassVar[str | None] = None
+    shard_kind: ClassVar[str | None] = None
+
+    def execute(self, config: Any, progress: Progress | None = None) -> Metrics:
+        raise NotImplementedError
+
+    def work(self, config: Any) -> dict:
+        """The size of a run (agents, steps...) for `study plan`."""
+        return {}
+
+    def estimate_seconds(self, config: Any) -> float | None:
+        """Predicted wall time on this machine; None where the kind cannot say."""
+        return None
+
+    @property
+    def estimates(self) -> bool:
+        """Whether this kind predicts its wall time (overrides :meth:`estimate_seconds`)."""
+        return type(self).estimate_seconds is not RunKind.estimate_seconds
+
+    def memory_bytes(self, config: Any) -> dict[str, float]:
+        """Bytes per part of one run (state vectors, replay buffer...) for the preflight check; {} unknown."""
+        return {}
+
+    def group(self, config: Any) -> str:
+        """(pack kinds) What runs packed together must share."""
+        raise NotImplementedError
+
+    def pack(self, configs: Sequence[Any]) -> Any:
+        """(pack kinds) The config of one run that trains ``configs`` together."""
+        raise NotImplementedError
+
+    def unpack(self, pack: Any, metrics: Metrics) -> list[Metrics]:
+        """(pack kinds) Each member's metrics, as its own run would have returned them."""
+        raise NotImplementedError
+
+    def slice(self, config: Any, first: int, agents: int) -> Any:
+        """(shard kinds) The config of agents first .. first + agents - 1 of run ``config``."""
+        raise NotImplementedError
+
+    def merge(self, parts: Sequence[Metrics]) -> Metrics:
+        """(shard kinds) One run's metrics from its agent slices, in order."""
+        raise NotImplementedError
 
 
-KINDS: dict[str, RunKind] = {
-    "dqn": RunKind("study.dqn", "DQNRunConfig"),
-    "dqn_shard": RunKind("study.dqn", "DQNRunConfig"),  # a slice of agents of a dqn run (study.scheduling)
-    "dqn_pack": RunKind("study.packing", "PackConfig"),  # dqn runs of one structure trained as one stack
-    "barren_plateau": RunKind("study.barren_plateau", "BarrenPlateauConfig"),
-    "supervised": RunKind("study.supervised", "SupervisedConfig"),
+KINDS: dict[str, str] = {  # name -> "module:object"
+    "dqn": "study.dqn:DQN",
+    "dqn_shard": "study.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.scheduling)
+    "dqn_pack": "study.packing:PACK",  # dqn runs of one structure trained as one stack
+    "barren_plateau": "study.barren_plateau:KIND",
+    "supervised": "study.supervised:KIND",
 }
 
 
 def kind(name: str) -> RunKind:
-    """The registered kind ``name``; unknown names fail naming the choices."""
+    """The registered kind ``name`` (its module imported on first use); unknown names fail naming the choices."""
     if name not in KINDS:
         raise ConfigError(f"kind={name!r}: unknown run kind; known kinds: {', '.join(KINDS)}")
-    return KINDS[name]
+    module, attr = KINDS[name].split(":")
+    return getattr(importlib.import_module(module), attr)
 
 
 def config_class(name: str) -> type:
-    return kind(name).load("config")
+    return kind(name).config
 
 
 def available_device(name: str):

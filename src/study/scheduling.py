@@ -1,30 +1,33 @@
-"""Plan a sweep's missing runs for the workers: pack small DQN runs, shard big ones, longest first.
+"""Plan a sweep's missing runs for the workers: pack small runs, shard big ones, longest first.
 
-Runs of other kinds, and every run when ``STUDY_SCHEDULE=off``, go to the workers as written.
-DQN runs of one circuit structure (:func:`study.packing.structure_key`) are packed into as many
-stacks as their share of the workers (at most ``MAX_PACK_AGENTS`` agents each). A DQN run
-estimated at more than ``SHARD_SHARE`` of one worker's fair share of the sweep is split into agent
-slices (run kind ``dqn_shard``; agent k draws from (seed, k) whatever the slice) so that the
-makespan approaches total / workers. Derived runs are stored as they finish; :meth:`Plan.finish`
-then stores every member of a pack and every fully sharded run under its own hash and drops the
-derived entries. The slices of a run and the members of a pack are recorded in ``<root>/.partial/``,
-so that a killed sweep resumes at shard granularity, and a killed pack from its checkpoint, even
-where the estimates would now plan differently.
+Only kinds that say how (:class:`study.runs.RunKind`: a ``pack_kind``, a ``shard_kind``; the DQN
+kinds) are packed or sharded; runs of other kinds, and every run when ``STUDY_SCHEDULE=off``, go to
+the workers as written. Runs of one pack group (for DQN its circuit structure,
+:func:`study.packing.structure_key`) are packed into as many stacks as their share of the workers
+(at most ``MAX_PACK_AGENTS`` agents each). A run estimated at more than ``SHARD_SHARE`` of one
+worker's fair share of the sweep is split into agent slices (for DQN run kind ``dqn_shard``; agent
+k draws from (seed, k) whatever the slice) so that the makespan approaches total / workers.
+Derived runs are stored as they finish; :meth:`Plan.finish` then stores every member of a pack
+and every fully sharded run under its own hash and drops the derived entries. The slices of a run
+and the members of a pack are recorded in ``<root>/.partial/``, so that a killed sweep resumes at
+shard granularity, and a killed pack from its checkpoint, even where the estimates would now plan
+differently.
 """
 from __future__ import annotations
 
 import json
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import checkpoint, runs
+from . import checkpoint
+from .calibrate import Estimate
 from .digest import store_run
 from .fileio import remove, write_json
-from .runs import Metrics
+from .runs import kind as run_kind
 from .store import Store
 from .sweep import RunSpec
 
@@ -38,32 +41,31 @@ class Plan:
     """The tasks to compute (longest first) and how to turn derived results back into runs."""
 
     specs: list[RunSpec]
-    packs: list[tuple[Any, list[RunSpec]]] = field(default_factory=list)  # (PackConfig, member specs)
-    shards: list[tuple[RunSpec, list[Any]]] = field(default_factory=list)
+    packs: list[tuple[RunSpec, list[RunSpec]]] = field(default_factory=list)  # (pack task, member specs)
+    shards: list[tuple[RunSpec, list[RunSpec]]] = field(default_factory=list)  # (run, its slice tasks)
 
     def finish(self, store: Store) -> None:
         """Store the members of finished packs and the merge of fully finished shards."""
-        from . import packing
-        for pack, members in self.packs:
-            r = store.get("dqn_pack", pack)
+        for task, members in self.packs:
+            r = store.get(task.kind, task.config)
             if r is None:
                 continue
-            for spec, metrics in zip(members, packing.split(pack, r.metrics), strict=True):
-                if store.get("dqn", spec.config) is None:
-                    store_run(store, "dqn", spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
-                                                            "packed_members": len(members)})
+            for spec, metrics in zip(members, run_kind(task.kind).unpack(task.config, r.metrics), strict=True):
+                if store.get(spec.kind, spec.config) is None:
+                    store_run(store, spec.kind, spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
+                                                                       "packed_members": len(members)})
             remove(r.path)
-            remove(_pack_record(store, pack))
+            remove(_pack_record(store, task))
         for spec, slices in self.shards:
-            parts = [store.get("dqn_shard", c) for c in slices]
+            parts = [store.get(s.kind, s.config) for s in slices]
             if any(p is None for p in parts):
                 continue
-            if store.get("dqn", spec.config) is None:
-                merged = merge_agents([p.metrics for p in parts])
-                store_run(store, "dqn", spec.config, merged, _shards_meta(parts))
+            if store.get(spec.kind, spec.config) is None:
+                merged = run_kind(slices[0].kind).merge([p.metrics for p in parts])
+                store_run(store, spec.kind, spec.config, merged, _shards_meta(parts))
             for p in parts:
                 remove(p.path)
-            remove(_slices_file(store, spec.config).parent)
+            remove(_slices_file(store, spec).parent)
 
 
 def _meta(meta: dict) -> dict:
@@ -81,31 +83,10 @@ def _shards_meta(parts: Sequence[Any]) -> dict:
             "shard_seconds": [float(p.metrics["wall_seconds"]) for p in parts]}
 
 
-def merge_agents(parts: Sequence[Metrics]) -> Metrics:
-    """One run's metrics from its agent slices, in order: rows concatenated, per-step series NaN-padded."""
-    from .packing import is_series
-    out: Metrics = {}
-    for name in parts[0]:
-        values = [np.asarray(p[name]) for p in parts]
-        if values[0].ndim == 0:
-            out[name] = np.array(sum(v for v in values))  # wall_seconds: the compute time of all slices
-        elif is_series(name):
-            width = max(v.shape[1] for v in values)
-            out[name] = np.concatenate([np.pad(v, ((0, 0), (0, width - v.shape[1])), constant_values=np.nan)
-                                        for v in values])
-        else:
-            out[name] = np.concatenate(values)
-    return out
-
-
 def estimate(spec: RunSpec) -> float:
-    """The kind's estimate of a run in seconds; 0 where a kind has none."""
+    """The kind's estimate of a run (a pack or a shard at its own stack size) in seconds; 0 where it has none."""
     try:
-        fn = runs.kind(spec.kind).load("estimate")
-    except AttributeError:
-        return 0.0
-    try:
-        return float(fn(spec.config))
+        return float(run_kind(spec.kind).estimate_seconds(spec.config) or 0.0)
     except Exception:  # an estimate never stops a sweep: the run itself reports its error, in one line
         return 0.0
 
@@ -116,21 +97,24 @@ def agent_slices(agents: int, shards: int) -> list[tuple[int, int]]:
     return [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:], strict=True) if b > a]
 
 
-def _slices_file(store: Store, config: Any):
-    return checkpoint.path_for(store.root, "dqn", config).with_name("shards.json")
+def _slices_file(store: Store, spec: RunSpec):
+    return checkpoint.path_for(store.root, spec.kind, spec.config).with_name("shards.json")
 
 
-def shard_configs(store: Store, config: Any, shards: int, record: bool = True) -> list[Any]:
-    """The slice configs of a run: the ones planned before if a sweep was killed, else ``shards`` new ones
+def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -> list[RunSpec]:
+    """The slice tasks of a run: the ones planned before if a sweep was killed, else ``shards`` new ones
     (recorded in the store unless ``record`` is false)."""
-    path = _slices_file(store, config)
+    path = _slices_file(store, spec)
     if path.is_file():
         slices = json.loads(path.read_text())
     else:
-        slices = agent_slices(config.agents, shards)
+        slices = agent_slices(spec.config.agents, shards)
         if record:
             write_json(path, slices)
-    return [replace(config, first_agent=config.first_agent + a, agents=n) for a, n in slices]
+    shard = run_kind(run_kind(spec.kind).shard_kind)
+    configs = [shard.slice(spec.config, a, n) for a, n in slices]
+    return [RunSpec(run_kind(spec.kind).shard_kind, spec.group, {**spec.tags, "agents": f"{c.first_agent}+{c.agents}"},
+                    c) for c in configs]
 
 
 def balance(items: list, weights: Sequence[float], bins: int) -> list[list]:
@@ -157,21 +141,22 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     """The tasks for the missing runs ``specs`` on ``workers`` workers (0: this process, None: all cores);
     ``record=False`` writes nothing to the store (a forecast)."""
     specs = list(specs)
-    if os.environ.get(SWITCH, "").lower() == "off" or not any(s.kind == "dqn" for s in specs):
+    kinds = {s.kind: run_kind(s.kind) for s in specs}
+    if os.environ.get(SWITCH, "").lower() == "off" or not any(k.pack_kind or k.shard_kind for k in kinds.values()):
         return Plan(specs)
-    from . import packing  # imports torch: only for sweeps with DQN runs
     n_workers = 1 if workers == 0 else max(1, workers or os.cpu_count() or 1)
     est = [estimate(s) for s in specs]
     total = sum(est) or 1.0
     out, todo = Plan([]), []
     buckets = _recorded_packs(store, specs)  # packs of an interrupted sweep: their checkpoints still match
     taken = {i for b in buckets for i in b}
-    groups: dict[str, list[int]] = {}
+    groups: dict[tuple[str, str], list[int]] = {}
     for i, s in enumerate(specs):
         if i in taken:
             continue
-        if s.kind == "dqn":
-            groups.setdefault(packing.structure_key(s.config), []).append(i)
+        pack_kind = kinds[s.kind].pack_kind
+        if pack_kind:
+            groups.setdefault((pack_kind, run_kind(pack_kind).group(s.config)), []).append(i)
         else:
             todo.append((s, est[i]))
     for idx in groups.values():
@@ -182,13 +167,13 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
         else:
             todo += _shard(out, store, specs[bucket[0]], est[bucket[0]], SHARD_SHARE * total / n_workers,
                            n_workers > 1, record)
-    todo = [(s, e) for s, e in todo if s.kind == "dqn" or store.get(s.kind, s.config) is None]
+    todo = [(s, e) for s, e in todo if s in specs or store.get(s.kind, s.config) is None]  # derived: not done yet
     out.specs = [s for s, _ in sorted(todo, key=lambda t: -t[1])]
     return out
 
 
-def _pack_record(store: Store, pack: Any):
-    return store.root / checkpoint.PARTIAL_DIR / "packs" / f"{store.key('dqn_pack', pack)}.json"
+def _pack_record(store: Store, task: RunSpec):
+    return store.root / checkpoint.PARTIAL_DIR / "packs" / f"{store.key(task.kind, task.config)}.json"
 
 
 def _recorded_packs(store: Store, specs: list[RunSpec]) -> list[list[int]]:
@@ -196,7 +181,7 @@ def _recorded_packs(store: Store, specs: list[RunSpec]) -> list[list[int]]:
     folder = store.root / checkpoint.PARTIAL_DIR / "packs"
     if not folder.is_dir():
         return []
-    index = {store.key(s.kind, s.config): i for i, s in enumerate(specs) if s.kind == "dqn"}
+    index = {store.key(s.kind, s.config): i for i, s in enumerate(specs) if run_kind(s.kind).pack_kind}
     out, used = [], set()
     for f in sorted(folder.glob("*.json")):
         members = [index.get(k) for k in json.loads(f.read_text())]
@@ -208,45 +193,32 @@ def _recorded_packs(store: Store, specs: list[RunSpec]) -> list[list[int]]:
 
 def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: bool) -> tuple:
     """The pack task of ``members``, recorded so that a rerun packs them the same way and resumes it."""
-    from . import packing
-
-    pack = packing.PackConfig(tuple(s.config for s in members))
-    out.packs.append((pack, members))
+    pack_kind = run_kind(members[0].kind).pack_kind
+    task = RunSpec(pack_kind, members[0].group, {"packed": len(members)},
+                   run_kind(pack_kind).pack([s.config for s in members]))
+    out.packs.append((task, members))
     if record:
-        write_json(_pack_record(store, pack), [store.key("dqn", s.config) for s in members])
-    return RunSpec("dqn_pack", members[0].group, {"packed": len(members)}, pack), est
+        write_json(_pack_record(store, task), [store.key(s.kind, s.config) for s in members])
+    return task, est
 
 
 def _shard(out: Plan, store: Store, spec: RunSpec, est: float, cap: float, parallel: bool,
            record: bool) -> list[tuple]:
     """The run itself, or its agent slices where it is too big for one task (or was sliced before)."""
-    c = spec.config
-    planned = _slices_file(store, c).is_file()
-    if not planned and not (parallel and est > cap and c.agents >= 2):
+    planned = _slices_file(store, spec).is_file()
+    if not run_kind(spec.kind).shard_kind or (not planned and not (parallel and est > cap and spec.config.agents >= 2)):
         return [(spec, est)]
-    slices = shard_configs(store, c, math.ceil(est / cap), record)
+    slices = shard_specs(store, spec, math.ceil(est / cap), record)
     out.shards.append((spec, slices))
-    return [(RunSpec("dqn_shard", spec.group, {**spec.tags, "agents": f"{s.first_agent}+{s.agents}"}, s),
-             est * s.agents / c.agents) for s in slices]
-
-
-def task_estimate(spec: RunSpec) -> float:
-    """Estimated seconds of one planned task: a pack and a shard are calibrated at their own stack size."""
-    if spec.kind == "dqn_pack":
-        from . import packing
-
-        return packing.estimate_seconds(spec.config)
-    return estimate(spec)
+    return [(s, est * s.config.agents / spec.config.agents) for s in slices]
 
 
 def forecast(specs: Sequence[RunSpec], store: Store, workers: int | None) -> tuple[Any, int]:
     """(makespan, tasks) of the plan for the missing runs ``specs``: longest task first to the least
     loaded worker, as the local pool hands them out. The makespan is a :class:`study.calibrate.Estimate`."""
-    from .calibrate import Estimate
-
     tasks = plan(specs, store, workers, record=False).specs
     loads = [0.0] * max(1, min(1 if workers == 0 else workers or os.cpu_count() or 1, len(tasks)))
-    for seconds in sorted((task_estimate(t) for t in tasks), reverse=True):
+    for seconds in sorted((estimate(t) for t in tasks), reverse=True):
         loads[loads.index(min(loads))] += seconds
     return Estimate(max(loads)), len(tasks)
 

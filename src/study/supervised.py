@@ -53,7 +53,8 @@ from .errors import DivergedError
 from .gradients import grad_norms
 from .models import Model, ModelConfig
 from .optim import LearningRates, StackedAMSGrad, param_learning_rates
-from .runs import Metrics, Progress, available_device
+from .preflight import complex_bytes, graph_states
+from .runs import Metrics, Progress, RunKind, available_device
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
 FAMILIES = ("skolik_reuploading", "uqc_full")
@@ -289,3 +290,20 @@ def estimate_seconds(config: SupervisedConfig | dict) -> float:
                           config.precision, config.device)
         total += sum(config.epochs * (a + b * 2**n) for n in config.qubits)
     return calibrate.Estimate(total)
+
+def memory_bytes(config: SupervisedConfig) -> dict[str, float]:
+    """Bytes of the state vectors (with their autograd graph) of the largest n, and of the data."""
+    dim, c = 2.0 ** max(config.qubits), complex_bytes(config.precision)
+    train = config.models * config.batch_size * graph_states(config.n_layers) * dim * c
+    evaluate = config.models * 32 * 2 * dim * c  # no-grad evaluation in chunks of 32 samples
+    return {"state vectors": max(train, evaluate), "data": config.n_samples * max(config.qubits) * 8.0}
+
+
+class SupervisedKind(RunKind):
+    """Run kind ``supervised``: the functions of this module."""
+
+    config, execute, work = SupervisedConfig, staticmethod(execute), staticmethod(work)
+    estimate_seconds, memory_bytes = staticmethod(estimate_seconds), staticmethod(memory_bytes)
+
+
+KIND = SupervisedKind()
