@@ -326,11 +326,10 @@ def test_a_sweep_stopped_with_ctrl_c_leaves_the_previous_report(tmp_path, monkey
 
 
 def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys, monkeypatch):
-    from study import scheduling
     from study.store import Store
 
     sweep = notebook.load("target_period", "paper")
-    monkeypatch.setattr(scheduling, "forecast", lambda specs, store, workers: (7200.0, 8))
+    monkeypatch.setattr(notebook, "forecast", lambda specs, store, workers: (7200.0, 8))
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=2)
     out = capsys.readouterr().out
     assert out.startswith("WARNING: profile 'paper'") and "8 of 8 runs" in out and "about 2 h 0 min on 2" in out
