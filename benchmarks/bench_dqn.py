@@ -3,7 +3,7 @@
 One agent-step = epsilon-greedy action + environment step + store + the update when scheduled
 (docs/study.md#s4). study trains the Fig. 4 configurations (from params/scaling_ablation.yaml):
 one configuration of A = 10 agents in lockstep, and the packed Fig. 4 CartPole sweep (the four
-re-uploading scaling variants as one stack of 40 agents, study.packing). PennyLane runs the same
+re-uploading scaling variants as one stack of 40 agents, study.trainers.packing). PennyLane runs the same
 loop for one agent with default.qubit (torch, backprop), which is what independent PennyLane
 agents cost per agent, however many there are. Both loops start from scratch, so the episodes
 are the short early ones of training, where updates dominate.
@@ -18,13 +18,13 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from study import packing
-from study.dqn import DQNRunConfig, train
 from study.envs import env_spec, make_env, preprocess
 from study.models import build_model
 from study.notebook import project_root
 from study.pennylane_ref import qnode
 from study.sweep import load_sweep
+from study.trainers import packing
+from study.trainers.dqn import DQNRunConfig, train
 from study.validate import FIG4_PARAMS, fig4_config
 
 EPISODES = {"CartPole-v0": 12, "Acrobot-v1": 2}  # per timed study run
@@ -36,7 +36,7 @@ def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
 
 
 def study_rate(env: str, agents: int = 10) -> float:
-    """Agent-steps per second of study.dqn.train for the Fig. 4 configuration."""
+    """Agent-steps per second of study.trainers.dqn.train for the Fig. 4 configuration."""
     train(config(env, agents, 1))  # warm-up (first calls allocate and fill caches)
     t0 = time.perf_counter()
     m = train(config(env, agents, EPISODES[env]))

@@ -13,9 +13,9 @@ from dataclasses import replace
 
 import torch
 
-from study.dqn import train
 from study.notebook import project_root
 from study.sweep import load_sweep
+from study.trainers.dqn import train
 
 from .bench_circuits import ACROBOT12, CARTPOLE, median_ms, study_case
 

@@ -24,10 +24,10 @@ import time
 import numpy as np
 import torch
 
-from study import barren_plateau as bp
-from study import supervised as sv
-from study.dqn import grad_norms
 from study.models import Model
+from study.trainers import barren_plateau as bp
+from study.trainers import supervised as sv
+from study.trainers.dqn import grad_norms
 
 
 def pl_qnode(family: str, n: int, L: int, observables: tuple[str, ...]):

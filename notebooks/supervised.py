@@ -16,7 +16,7 @@
 # %% [markdown]
 # # Supervised make_classification (paper Fig. 11 and 12)
 #
-# Skolik re-uploading and full-encoding UQC models on n qubits (L = 5) trained on `make_classification` with n features, n = 2, 4, ..., 12: MSE against the one-hot label, batch 32, AMSGrad with the learning rates of the RL study. Settings: `params/supervised.yaml` (docs/study.md#s8); the data, split, feature scaling and output choices the paper leaves open are listed in `src/study/supervised.py` and docs/study.md#s8.
+# Skolik re-uploading and full-encoding UQC models on n qubits (L = 5) trained on `make_classification` with n features, n = 2, 4, ..., 12: MSE against the one-hot label, batch 32, AMSGrad with the learning rates of the RL study. Settings: `params/supervised.yaml` (docs/study.md#s8); the data, split, feature scaling and output choices the paper leaves open are listed in `src/study/trainers/supervised.py` and docs/study.md#s8.
 
 # %% tags=["parameters"]
 # Parameters (papermill overrides these; None means "the profile's value").

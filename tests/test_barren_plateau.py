@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import torch
 
-from study import barren_plateau as bp
 from study import pennylane_ref as oracle
 from study.config import ConfigError, from_dict
 from study.envs import make_env
 from study.models import Model
 from study.simulator import Observables, Rotation, evolve
+from study.trainers import barren_plateau as bp
 
 
 def small(**kw) -> bp.BarrenPlateauConfig:

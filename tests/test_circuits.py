@@ -12,10 +12,10 @@ from test_models import input_dim, random_params
 from study import circuits, envs
 from study.circuits import CircuitFamily
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
 from study.models import build_model
 from study.optim import StackedAMSGrad
 from study.simulator import Rotation
+from study.trainers.dqn import DQNRunConfig, train
 
 FAST = [name for name in circuits.names() if circuits.has_fast_path(circuits.get(name))]
 FAST_CASES = [

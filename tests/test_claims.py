@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from study.config import from_dict, to_dict
-from study.dqn import DQNRunConfig
 from study.studies import _rl, entanglement, qubit_scaling, scaling_ablation, target_period
+from study.trainers.dqn import DQNRunConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN
 
 RANDOM = {"CartPole-v0": 22.0, "Acrobot-v1": -490.0}

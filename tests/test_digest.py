@@ -13,9 +13,9 @@ import pytest
 
 from study import digest
 from study import metrics as M
-from study.dqn import DQNConfig, DQNRunConfig, execute
 from study.models import ModelConfig
 from study.store import Store
+from study.trainers.dqn import DQNConfig, DQNRunConfig, execute
 
 RANDOM = {"CartPole-v0": 22.0}  # random-policy return, fixed so that the test plays no extra episodes
 

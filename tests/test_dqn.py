@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from study import dqn, envs, metrics
+from study import envs, metrics
 from study.config import ConfigError, from_dict
-from study.dqn import DQNRunConfig, StackedReplay, train
+from study.trainers import dqn
+from study.trainers.dqn import DQNRunConfig, StackedReplay, train
 
 
 def cfg(**kw) -> DQNRunConfig:

@@ -7,9 +7,10 @@ import pickle
 import numpy as np
 import pytest
 
-from study import calibrate, dqn, envs
+from study import calibrate, envs
 from study.config import from_dict
 from study.paths import project_root
+from study.trainers import dqn
 
 
 def test_timing_best_median_and_cache():

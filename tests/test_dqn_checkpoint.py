@@ -6,8 +6,8 @@ import pytest
 
 from study import checkpoint
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
 from study.store import Store
+from study.trainers.dqn import DQNRunConfig, train
 
 
 def cfg(**kw) -> DQNRunConfig:

@@ -4,8 +4,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from study import barren_plateau, dqn, supervised
 from study.config import ConfigError, from_dict
+from study.trainers import barren_plateau, dqn, supervised
 
 pytestmark = pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study import packing
 from study.config import ConfigError, from_dict
-from study.dqn import DQNRunConfig, train
+from study.trainers import packing
+from study.trainers.dqn import DQNRunConfig, train
 
 MODEL = {"n_layers": 2, "precision": "complex128"}
 

@@ -9,10 +9,10 @@ import pytest
 
 from study import scheduling
 from study.config import from_dict
-from study.dqn import DQN_SHARD, DQNRunConfig, train
 from study.executors import run_sweep
 from study.store import Store
 from study.sweep import RunSpec
+from study.trainers.dqn import DQN_SHARD, DQNRunConfig, train
 
 MODEL = {"n_layers": 2, "precision": "complex128"}
 EXACT = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "train_env_step")

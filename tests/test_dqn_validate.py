@@ -5,8 +5,8 @@ import numpy as np
 
 from study import validate
 from study.config import from_dict
-from study.dqn import DQNRunConfig
 from study.identity import config_hash
+from study.trainers.dqn import DQNRunConfig
 
 WRITTEN_OUT = {  # what validate.py used to spell out: the stored learning check keeps its hash
     "env": "CartPole-v0", "agents": 10, "seed": 0,

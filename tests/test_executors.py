@@ -200,8 +200,8 @@ def test_diverged_run_fails_in_one_line_and_is_not_stored(sweep, tmp_path, monke
 
 def test_real_dqn_run_that_diverges_stops_on_the_pool(tmp_path):
     from study.config import from_dict
-    from study.dqn import DQNRunConfig
     from study.sweep import RunSpec
+    from study.trainers.dqn import DQNRunConfig
 
     huge = {"variational": 1e39, "input_scaling": 1e39, "output_scaling": 1e39}  # float32 parameters overflow
     cfg = from_dict(DQNRunConfig, {"agents": 1, "dqn": {"episodes": 3}, "lr": huge})
@@ -365,11 +365,11 @@ def test_dask_worker_checks_its_own_memory_before_computing(sweep, tmp_path, mon
 
 
 def test_memory_estimates_of_the_real_kinds():
-    from study.barren_plateau import BarrenPlateauConfig
     from study.config import from_dict
-    from study.dqn import DQNRunConfig
-    from study.packing import PackConfig
     from study.preflight import memory_estimate
+    from study.trainers.barren_plateau import BarrenPlateauConfig
+    from study.trainers.dqn import DQNRunConfig
+    from study.trainers.packing import PackConfig
 
     one = memory_estimate("dqn", DQNRunConfig(agents=5))
     assert set(one) == {"state vectors", "batch", "replay buffer"}

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from study import supervised as sv
 from study.config import ConfigError, from_dict
 from study.models import Model
 from study.optim import LearningRates, StackedAMSGrad, param_learning_rates
+from study.trainers import supervised as sv
 
 
 def tiny(**kw) -> sv.SupervisedConfig:

@@ -9,7 +9,7 @@ import pytest
 from study import verdict as V
 from study.studies import barren_plateau as bps
 from study.studies import supervised as svs
-from study.supervised import SupervisedConfig
+from study.trainers.supervised import SupervisedConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN, Verdict
 
 LONG = "a headline that runs well past fifty characters, so that a truncating table would cut it: END"

@@ -51,7 +51,7 @@ def _set_streams(blob: dict) -> None:
 
 
 class Checkpoint:
-    """Saves a stack (:class:`study.dqn.Stack`: its ``checkpoint_state`` and ``restore``) every ``interval_s``
+    """Saves a stack (:class:`study.trainers.dqn.Stack`: its ``checkpoint_state`` and ``restore``) every ``interval_s``
     seconds to ``path`` (atomically) and resumes from it."""
 
     def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S):

@@ -12,10 +12,10 @@ from typing import Any
 import torch
 
 from . import pennylane_ref
-from .barren_plateau import model_config as bp_model_config
 from .circuits import get
 from .plots import family_name
-from .supervised import model_config as supervised_model_config
+from .trainers.barren_plateau import model_config as bp_model_config
+from .trainers.supervised import model_config as supervised_model_config
 
 
 def _small(config: Any, layers: int) -> Any:

@@ -82,11 +82,11 @@ class RunKind:
 
 
 KINDS: dict[str, str] = {  # name -> "module:object"
-    "dqn": "study.dqn:DQN",
-    "dqn_shard": "study.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.scheduling)
-    "dqn_pack": "study.packing:PACK",  # dqn runs of one structure trained as one stack
-    "barren_plateau": "study.barren_plateau:KIND",
-    "supervised": "study.supervised:KIND",
+    "dqn": "study.trainers.dqn:DQN",
+    "dqn_shard": "study.trainers.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.scheduling)
+    "dqn_pack": "study.trainers.packing:PACK",  # dqn runs of one structure trained as one stack
+    "barren_plateau": "study.trainers.barren_plateau:KIND",
+    "supervised": "study.trainers.supervised:KIND",
 }
 
 

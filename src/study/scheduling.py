@@ -3,7 +3,7 @@
 Only kinds that say how (:class:`study.runs.RunKind`: a ``pack_kind``, a ``shard_kind``; the DQN
 kinds) are packed or sharded; runs of other kinds, and every run when ``STUDY_SCHEDULE=off``, go to
 the workers as written. Runs of one pack group (for DQN its circuit structure,
-:func:`study.packing.structure_key`) are packed into as many stacks as their share of the workers
+:func:`study.trainers.packing.structure_key`) are packed into as many stacks as their share of the workers
 (at most ``MAX_PACK_AGENTS`` agents each). A run estimated at more than ``SHARD_SHARE`` of one
 worker's fair share of the sweep is split into agent slices (for DQN run kind ``dqn_shard``; agent
 k draws from (seed, k) whatever the slice) so that the makespan approaches total / workers.

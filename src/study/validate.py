@@ -10,10 +10,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from .dqn import DQNRunConfig
 from .executors import run_sweep
 from .paths import project_root
 from .sweep import RunSpec, load_sweep
+from .trainers.dqn import DQNRunConfig
 
 FIG4_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 4 configurations, relative to the project root
 CHECK_EPISODES = 300

@@ -44,7 +44,7 @@ class CircuitFamily:
 
     @classmethod
     def agent_switches(cls, config: Any) -> tuple[str, ...]:
-        """The ModelConfig switches that may differ between the agents of one stack (study.packing); none here."""
+        """The ModelConfig switches that may differ between the agents of one packed stack: none."""
         return ()
 
     @classmethod

@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import barren_plateau as bp
 from .. import plots
 from .. import verdict as V
+from ..trainers import barren_plateau as bp
 from ..verdict import Resampler, Verdict
 from ._panels import draw
 
@@ -28,7 +28,7 @@ def by_cost(results) -> dict:
 
 
 def curves(results) -> dict[str, dict]:
-    """cost -> study.barren_plateau.analyse of its run (variance per n and both fits)."""
+    """cost -> study.trainers.barren_plateau.analyse of its run (variance per n and both fits)."""
     return {cost: bp.analyse(r.metrics) for cost, r in by_cost(results).items()}
 
 

@@ -15,16 +15,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 import torch
 
-from . import calibrate
-from . import checkpoint as checkpoints
-from .config import field, require, require_device, seed_sequence
-from .envs import env_spec, make_env, preprocess
-from .errors import DivergedError
-from .gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
-from .models import GROUPS, Model, ModelConfig
-from .optim import LearningRates, StackedAMSGrad, param_learning_rates
-from .preflight import complex_bytes, graph_states
-from .runs import Metrics, Progress, RunKind, available_device
+from .. import calibrate
+from .. import checkpoint as checkpoints
+from ..config import field, require, require_device, seed_sequence
+from ..envs import env_spec, make_env, preprocess
+from ..errors import DivergedError
+from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
+from ..models import GROUPS, Model, ModelConfig
+from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..preflight import complex_bytes, graph_states
+from ..runs import Metrics, Progress, RunKind, available_device
 
 # --------------------------------------------------------------------------- configs
 

@@ -17,12 +17,13 @@ from typing import Sequence
 
 import numpy as np
 
-from . import circuits, dqn
-from .config import field, require, to_dict
+from .. import circuits
+from ..config import field, require, to_dict
+from ..identity import canonical_json
+from ..optim import param_learning_rates
+from ..runs import Metrics, Progress, RunKind
+from . import dqn
 from .dqn import SERIES_CLOCK, AgentSettings, DQNRunConfig, Model, is_series, train
-from .identity import canonical_json
-from .optim import param_learning_rates
-from .runs import Metrics, Progress, RunKind
 
 PER_AGENT = ("seed", "first_agent", "agents", "lr", "dqn.gamma", "dqn.target_every",
              "model.input_scaling", "model.output_scaling")

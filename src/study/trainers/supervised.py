@@ -46,15 +46,15 @@ from typing import Literal
 import numpy as np
 import torch
 
-from . import calibrate, checkpoint
-from .circuits import half_z_observables
-from .config import derive_seed, field, from_dict, require, require_device, require_even_qubits
-from .errors import DivergedError
-from .gradients import grad_norms
-from .models import Model, ModelConfig
-from .optim import LearningRates, StackedAMSGrad, param_learning_rates
-from .preflight import complex_bytes, graph_states
-from .runs import Metrics, Progress, RunKind, available_device
+from .. import calibrate, checkpoint
+from ..circuits import half_z_observables
+from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
+from ..errors import DivergedError
+from ..gradients import grad_norms
+from ..models import Model, ModelConfig
+from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..preflight import complex_bytes, graph_states
+from ..runs import Metrics, Progress, RunKind, available_device
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
 FAMILIES = ("skolik_reuploading", "uqc_full")

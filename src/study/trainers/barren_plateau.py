@@ -19,7 +19,7 @@ Choices, all of them the literal first step of docs/study.md#s4 with C = 1:
   gradient is computed on the unique transition; tests/test_barren_plateau.py
   checks that this equals the gradient over the full batch of copies.
 - Target = online parameters (C = 1), target values without gradient
-  (study.dqn.td_loss).
+  (study.trainers.dqn.td_loss).
 - Variance over agents is the unbiased sample variance (ddof = 1,
   :func:`gradient_variance`); the same sampler reproduces Cerezo et al.'s
   closed forms in the tests.
@@ -40,15 +40,15 @@ from typing import Literal, Mapping
 import numpy as np
 import torch
 
-from . import calibrate, checkpoint
-from .circuits import half_z_observables
-from .config import derive_seed, field, from_dict, require, require_device, require_even_qubits
-from .envs import make_env, preprocess
-from .gradients import grad_norms, loss_and_grads
-from .models import Model, ModelConfig
-from .preflight import complex_bytes, graph_states
-from .runs import Metrics, Progress, RunKind, available_device
-from .verdict import linear_fits
+from .. import calibrate, checkpoint
+from ..circuits import half_z_observables
+from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
+from ..envs import make_env, preprocess
+from ..gradients import grad_norms, loss_and_grads
+from ..models import Model, ModelConfig
+from ..preflight import complex_bytes, graph_states
+from ..runs import Metrics, Progress, RunKind, available_device
+from ..verdict import linear_fits
 
 ENV_ID = "CartPole-v0"
 
