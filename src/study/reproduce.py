@@ -105,8 +105,8 @@ def _relative_paths(executed: Path, target: Path, base: Path) -> None:
 def export_html(notebook: Path) -> Path:
     """<notebook>.html without the defaults cell (the injected-parameters cell shows what ran)."""
     import nbformat  # heavy (nbconvert, traitlets): loaded only when a report is exported
-    from nbconvert import HTMLExporter
-    from traitlets.config import Config
+    from nbconvert import HTMLExporter  # heavy, as above
+    from traitlets.config import Config  # heavy, as above
 
     c = Config()
     c.TagRemovePreprocessor.enabled = True

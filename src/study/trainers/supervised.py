@@ -124,7 +124,7 @@ def make_dataset(
 ) -> Dataset:
     """make_classification with n features, a stratified seeded split, training-set standardisation."""
     from sklearn.datasets import make_classification  # heavy: loaded only by this kind's runs
-    from sklearn.model_selection import train_test_split
+    from sklearn.model_selection import train_test_split  # heavy, as above
 
     n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)
     x, y = make_classification(
