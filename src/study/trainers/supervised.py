@@ -46,14 +46,15 @@ from typing import Literal
 import numpy as np
 import torch
 
-from . import calibrate, checkpoint
-from .circuits import half_z_observables
-from .config import derive_seed, field, from_dict, require, require_device, require_even_qubits
-from .errors import DivergedError
-from .gradients import grad_norms
-from .models import Model, ModelConfig
-from .optim import LearningRates, StackedAMSGrad, param_learning_rates
-from .runs import Metrics, Progress, available_device
+from .. import calibrate, checkpoint
+from ..circuits import half_z_observables
+from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
+from ..errors import DivergedError
+from ..gradients import grad_norms
+from ..models import Model, ModelConfig
+from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..preflight import complex_bytes, graph_states
+from ..runs import Metrics, Progress, RunKind, available_device
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
 FAMILIES = ("skolik_reuploading", "uqc_full")
@@ -123,7 +124,7 @@ def make_dataset(
 ) -> Dataset:
     """make_classification with n features, a stratified seeded split, training-set standardisation."""
     from sklearn.datasets import make_classification  # heavy: loaded only by this kind's runs
-    from sklearn.model_selection import train_test_split
+    from sklearn.model_selection import train_test_split  # heavy, as above
 
     n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)
     x, y = make_classification(
@@ -289,3 +290,20 @@ def estimate_seconds(config: SupervisedConfig | dict) -> float:
                           config.precision, config.device)
         total += sum(config.epochs * (a + b * 2**n) for n in config.qubits)
     return calibrate.Estimate(total)
+
+def memory_bytes(config: SupervisedConfig) -> dict[str, float]:
+    """Bytes of the state vectors (with their autograd graph) of the largest n, and of the data."""
+    dim, c = 2.0 ** max(config.qubits), complex_bytes(config.precision)
+    train = config.models * config.batch_size * graph_states(config.n_layers) * dim * c
+    evaluate = config.models * 32 * 2 * dim * c  # no-grad evaluation in chunks of 32 samples
+    return {"state vectors": max(train, evaluate), "data": config.n_samples * max(config.qubits) * 8.0}
+
+
+class SupervisedKind(RunKind):
+    """Run kind ``supervised``: the functions of this module."""
+
+    config, execute, work = SupervisedConfig, staticmethod(execute), staticmethod(work)
+    estimate_seconds, memory_bytes = staticmethod(estimate_seconds), staticmethod(memory_bytes)
+
+
+KIND = SupervisedKind()
