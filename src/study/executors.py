@@ -24,8 +24,6 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any, Callable, Iterable, Sequence
 
-from tqdm.auto import tqdm
-
 from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
@@ -165,6 +163,10 @@ class _Bars:
         self.enabled, self.labels, self.bars, self.done = enabled, labels, {}, set()
         self.overall = None
         if enabled:
+            # loaded only when bars are drawn: in a notebook kernel without ipywidgets, importing tqdm.auto
+            # prints a TqdmWarning to stderr, which every executed notebook would then carry
+            from tqdm.auto import tqdm
+
             self.tqdm = tqdm
             self.overall = tqdm(total=total, desc=f"{name or 'sweep'}: tasks", unit="task", position=0)
 
