@@ -8,10 +8,13 @@ reach the same outcome ("holds (97%)").
 """
 from __future__ import annotations
 
+import dataclasses
 import math
+import sys
 import zlib
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Literal, Sequence
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 
@@ -29,30 +32,58 @@ BOOTSTRAP_SEED = 0  # fixed: the same data give the same robustness on every mac
 MIN_EPISODES = 20  # fewer episodes per agent than this: returns say nothing yet
 MIN_TRAIN_STEPS = 300  # fewer training steps before the first stop: no gradient trend to read
 MIN_SOLVE_EPISODES = 300  # shorter runs are not expected to meet the 100-episode solve rule
-LEARNED_GAP = 0.1  # "learned": final return above random play by 10% of the gap to the solve threshold
-NO_BETTER_GAP = 0.1  # "no better than random": final return within 10% of that gap above random play
-LEARNS_WELL_GAP = 0.5  # "learns (sub-)optimal policies": closes half of the gap to the solve threshold
+# The one noise rule. Every comparison (two arms, a trend, a fitted slope, a value against a stated
+# number) counts only when its estimate lies more than NOISE_Z standard errors from the value it is
+# compared with: a two-sided normal test at the 5% level, the level the power figures use too. Within
+# NOISE_Z standard errors the comparison is "not enough data" (:func:`beyond`). The standard error of
+# a mean over agents is its ddof-1 sample SE; of a fitted slope, the least-squares SE; of a Spearman
+# rho over k points, Fieller's sqrt(1.06 / (k - 3)) on atanh(rho); of a statistic without a formula
+# (a peak over curves), the spread of its bootstrap resamples of the agents.
+NOISE_Z = 1.96
+POWER = 0.8  # power figures: agents per arm for an 80% chance of clearing NOISE_Z
+FRAGILE = 0.8  # a verdict fewer than 80% of the resamples reach is fragile: its cell says what would decide it
+# "learned", one line for claims 1 and 7, halfway from random play to the solve threshold. The paper's
+# words set both sides of it: below lie agents that "perform very poorly, no better than random
+# guessing" (claim 1) and that "lack the necessary information to achieve (near) optimal policies"
+# (claim 7); above lie models "capable of learning (sub-)optimal policies" (claim 7). Halfway is the
+# point nearer solving than random play. An agent's final return is compared with the line under the
+# noise rule.
+LEARNED_GAP = 0.5
 SOLVED_SHARE = 0.5  # "solves the environment": at least half of the agents meet the solve rule
-NOISE_SIGMAS = 2.0  # "by more than the agents' noise": a difference of means beyond 2 standard errors
 MAJORITY = 0.5  # "most settings" and per-environment curve votes: strictly more than half
 PEAK_DROP = 0.8  # a curve "rises then falls" when its start and end lie below 80% of its peak
 START_SHARE = 20  # the start of a curve is the mean of its first 1/20th
-PEAK_WINDOW = 2.0  # "peak around 10k steps": the peak lies within a factor 2 of the stated step
+PEAK_WINDOW = 2.0  # "around the 10000 training-step mark": the peak lies within a factor 2 of the stated step
 PEAK_SPAN = 1.5  # the peak location is judged only on series that reach 1.5x the stated step
-SPEARMAN_MIN_POINTS = 3  # a rank correlation over fewer points says nothing
-TREND_RHO = 0.8  # |Spearman rho| at or above this is a clear monotone trend (claim 10)
-R2_MIN = 0.9  # an exponential fit with a lower R^2 does not describe "decays exponentially" (claim 8)
+SPEARMAN_MIN_POINTS = 3  # a rank correlation over fewer points says nothing (its noise needs 4)
+R2_MIN = 0.9  # a fit with a lower R^2 does not describe the decay (claim 8)
 R2_MARGIN = 0.02  # the polynomial fit beats the exponential one clearly when its R^2 is this much higher
 MIN_FIT_POINTS = 4  # exponential vs polynomial R^2 needs >= 2 residual degrees of freedom per line
-SAME_ORDER_RATIO = 10.0  # "same order": max/min over n of the gradient level below one order of magnitude
+SAME_ORDER_RATIO = 10.0  # "a similar range of values": max/min over n of the gradient level below 10x
 # Barren-plateau decay rates per qubit of claim 8's global cost (McClean et al., Cerezo et al.): the
-# gradient variance falls like 2^-n, its norm like 2^-n/2. "Same order" (claim 9) needs the fitted
-# log-slope's confidence interval to lie within a quarter of these rates.
+# gradient variance falls like 2^-n, its norm like 2^-n/2. Claim 9's "these gradients remain high"
+# is read against them: the fitted log-slope in n must exclude a decay at BP_RATE_SHARE of that rate.
 BP_RATE_VARIANCE = math.log(2.0)
 BP_RATE_NORM = math.log(2.0) / 2
-SAME_ORDER_RATE_SHARE = 0.25
-CI_LEVEL = 0.95  # confidence level of fitted slopes
-SKOLIK_12Q_ACCURACY = 0.70  # claim 10: Skolik validation accuracy stays below 70% at 12 qubits
+BP_RATE_SHARE = 1.0
+CI_LEVEL = 0.95  # confidence level of fitted slopes shown in the tables
+SKOLIK_12Q_ACCURACY = 0.70  # claim 10, the paper's number: Skolik validation accuracy below 70% at 12 qubits
+
+# Plausible range of every threshold a verdict reads, with its reason (docs/study.md#s9-judging). The
+# report recomputes each row across its thresholds' ranges (:func:`with_sensitivity`); a row whose
+# verdict flips inside a range is marked sensitive.
+RANGES: dict[str, tuple[float, float, str]] = {
+    "NOISE_Z": (1.645, 2.576, "two-sided 10% to 1% normal test"),
+    "LEARNED_GAP": (0.25, 0.75, "a quarter to three quarters of the way from random play to solved"),
+    "SOLVED_SHARE": (0.25, 0.75, "a quarter to three quarters of the agents"),
+    "MAJORITY": (0.5, 2 / 3, "'most': more than half to two thirds"),
+    "PEAK_DROP": (0.6, 0.9, "a fall to 60% to 90% of the peak"),
+    "PEAK_WINDOW": (1.5, 3.0, "'around' 10k steps: within a factor 1.5 to 3"),
+    "R2_MIN": (0.8, 0.95, "an R^2 that describes a decay"),
+    "R2_MARGIN": (0.01, 0.05, "a clearly better fit"),
+    "SAME_ORDER_RATIO": (5.0, 20.0, "'a similar range of values': 0.5x to 2x one order of magnitude"),
+    "BP_RATE_SHARE": (0.25, 1.0, "a quarter of to the whole barren-plateau rate"),
+}
 
 
 def paper_settings(profile: str | None) -> bool:
@@ -72,6 +103,26 @@ def settings_note(profile: str | None) -> str | None:
 
 
 @dataclass(frozen=True)
+class Part:
+    """One sentence of the paper a row tests: the claim number, a short name, the sentence quoted, where
+    it stands, the thresholds its rule reads, and whether it is this package's extension, not the paper's."""
+
+    claim: str  # claim number of docs/study.md#s9, e.g. "4"
+    short: str  # the part in a few words, for the table's claim column
+    quote: str  # the paper's sentence, verbatim (LaTeX markup dropped)
+    where: str  # its place in the paper: section and figure or table
+    uses: tuple[str, ...] = ()  # thresholds of RANGES the rule reads (sensitivity)
+    extension: bool = False  # True: the package's own test, not a sentence the paper states
+
+    def decide(self, env: str, outcome_codes: np.ndarray, headline: str, details: dict,
+               power: dict | None = None) -> "Verdict":
+        return decide(self.claim, self.short, env, outcome_codes, headline, details, part_of=self, power=power)
+
+    def unknown(self, env: str, reason: str, power: dict | None = None, **details) -> "Verdict":
+        return unknown(self.claim, self.short, env, reason, part_of=self, power=power, **details)
+
+
+@dataclass(frozen=True)
 class Verdict:
     """One row of a claims table: one part of one claim, on one environment (or data setting)."""
 
@@ -82,27 +133,59 @@ class Verdict:
     headline: str  # the short number(s) behind the outcome, for the table cell
     details: dict = field(default_factory=dict)  # every number, machine-readable (claims.json)
     robustness: float | None = None  # share of bootstrap resamples of agents with the same outcome
+    quote: str = ""  # the paper's sentence this row tests
+    where: str = ""  # where it stands in the paper
+    extension: bool = False  # the package's own test, not the paper's claim
+    uses: tuple[str, ...] = ()  # thresholds the rule reads
+    power: dict | None = None  # comparison rows: effect, standard error, agents for 80% power (power())
+    sensitivity: dict | None = None  # per threshold: where the verdict stands and flips (with_sensitivity)
 
     @property
     def label(self) -> str:
         """The outcome with its robustness, e.g. "holds (97%)"."""
         return self.outcome if self.robustness is None else f"{self.outcome} ({self.robustness:.0%})"
 
+    @property
+    def sensitive(self) -> bool:
+        """True when the verdict flips inside the documented range of one of its thresholds."""
+        return any(s["sensitive"] for s in (self.sensitivity or {}).values())
+
+    def verdict_text(self) -> str:
+        """The verdict cell: label, where it flips, and what more data would take, compactly."""
+        bits = [self.label + (" **sensitive**" if self.sensitive else "")]
+        bits += [sensitivity_text(self.sensitivity)] if self.sensitivity else []
+        if self.power:  # what would decide it, where it is undecided or fragile
+            fragile = self.outcome == UNKNOWN or (self.robustness is not None and self.robustness < FRAGILE)
+            bits.append(power_text(self.power, full=fragile))
+        return "; ".join(b for b in bits if b)
+
     def row(self) -> dict:
-        """Table row: claim (number, statement, environment), numbers, verdict with robustness."""
+        """Table row: claim (number, statement, environment), the paper's words, numbers, verdict."""
         where = f" [{self.env}]" if self.env else ""
-        return {"claim": f"{self.claim}. {self.part}{where}", "numbers": self.headline, "verdict": self.label}
+        paper = f"\u201c{self.quote}\u201d ({self.where})" if self.quote else ""
+        return {"claim": f"{self.claim}. {self.part}{where}", "paper": paper, "numbers": self.headline,
+                "verdict": self.verdict_text()}
 
     def record(self, profile: str | None = None) -> dict:
-        """claims.json entry: the row plus the outcome, robustness, details and settings note."""
+        """claims.json entry: the row plus the outcome, robustness, quote, power, sensitivity and details."""
         return {**self.row(), "verdict": self.outcome, "verdict_label": self.label, "id": self.claim,
-                "part": self.part, "env": self.env, "robustness": self.robustness, "details": self.details,
+                "part": self.part, "env": self.env, "quote": self.quote, "where": self.where,
+                "extension": self.extension, "robustness": self.robustness, "power": _plain(self.power),
+                "sensitivity": _plain(self.sensitivity), "sensitive": self.sensitive, "details": self.details,
                 "profile": profile, "paper_settings": paper_settings(profile), "settings": settings_note(profile)}
 
 
-def unknown(claim: str, part: str, env: str, reason: str, **details) -> Verdict:
+def _from_part(part: Part | None) -> dict:
+    if part is None:
+        return {}
+    return {"quote": part.quote, "where": part.where, "extension": part.extension, "uses": part.uses}
+
+
+def unknown(claim: str, part: str, env: str, reason: str, *, part_of: Part | None = None,
+            power: dict | None = None, **details) -> Verdict:
     """A "not enough data" row that names its reason (a part left out is never hidden)."""
-    return Verdict(claim, part, env, UNKNOWN, reason, {"reason": reason, **details})
+    return Verdict(claim, part, env, UNKNOWN, reason, _plain({"reason": reason, **details}), None,
+                   power=_plain(power), **_from_part(part_of))
 
 
 def codes(holds: np.ndarray, fails: np.ndarray | bool = False) -> np.ndarray:
@@ -111,11 +194,13 @@ def codes(holds: np.ndarray, fails: np.ndarray | bool = False) -> np.ndarray:
     return np.where(holds, 0, np.where(fails, 1, 2))
 
 
-def decide(claim: str, part: str, env: str, outcome_codes: np.ndarray, headline: str, details: dict) -> Verdict:
+def decide(claim: str, part: str, env: str, outcome_codes: np.ndarray, headline: str, details: dict,
+           part_of: Part | None = None, power: dict | None = None) -> Verdict:
     """A Verdict from per-resample outcome codes (row 0 observed): outcome and robustness."""
     c = np.atleast_1d(np.asarray(outcome_codes))
     robustness = float(np.mean(c[1:] == c[0])) if len(c) > 1 else None
-    return Verdict(claim, part, env, OUTCOMES[int(c[0])], headline, _plain(details), robustness)
+    return Verdict(claim, part, env, OUTCOMES[int(c[0])], headline, _plain(details), robustness,
+                   power=_plain(power), **_from_part(part_of))
 
 
 def _plain(obj):
@@ -139,7 +224,7 @@ def _plain(obj):
 class VerdictTable:
     """A claims table that never truncates a cell: plain text, HTML and Markdown renderings."""
 
-    columns = ("claim", "numbers", "verdict")
+    columns = ("claim", "paper", "numbers", "verdict")
 
     def __init__(self, verdicts: Sequence[Verdict], profile: str | None = None):
         import pandas as pd
@@ -192,8 +277,9 @@ class Resampler:
     of one verdict, so the statistics of one resample all come from the same agents.
     """
 
-    def __init__(self, key: str, resamples: int = BOOTSTRAP_RESAMPLES, seed: int = BOOTSTRAP_SEED):
-        self.resamples = resamples
+    def __init__(self, key: str, resamples: int | None = None, seed: int = BOOTSTRAP_SEED):
+        resamples = BOOTSTRAP_RESAMPLES if resamples is None else resamples  # read now: a scan sets it to 0
+        self.key, self.resamples = key, resamples
         self._rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
         self._cache: dict[int, np.ndarray] = {}
 
@@ -289,3 +375,205 @@ def linear_fits(x: Sequence[float], Y: np.ndarray) -> LineFits:
         r2 = np.where(ss_tot > 0, 1.0 - ss_res / ss_tot, np.where(ss_res == 0, 1.0, 0.0))
         stderr = np.sqrt(ss_res / (k - 2) / sxx) if k > 2 else np.full_like(slope, np.nan)
     return LineFits(slope, intercept, r2, stderr, k)
+
+
+# --------------------------------------------------------------------------- the noise rule and power
+
+
+def beyond(estimate, se, against: float = 0.0) -> np.ndarray:
+    """The noise rule per resample: +1 where ``estimate`` lies more than NOISE_Z standard errors above
+    ``against``, -1 where as far below, 0 within the noise (and where either is NaN)."""
+    d = np.asarray(estimate, dtype=float) - against
+    margin = NOISE_Z * np.asarray(se, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(d > margin, 1, np.where(d < -margin, -1, 0))
+
+
+def boot_se(x: np.ndarray) -> float:
+    """Standard error of a statistic from its bootstrap resamples (rows 1..); NaN without resamples."""
+    x = np.asarray(x, dtype=float)[1:]
+    x = x[np.isfinite(x)]
+    return float(np.std(x, ddof=1)) if len(x) > 1 else float("nan")
+
+
+def rho_se(points: int) -> float:
+    """Fieller's standard error of atanh(Spearman rho) over ``points`` values: sqrt(1.06 / (k - 3))."""
+    return math.sqrt(1.06 / (points - 3)) if points > 3 else float("inf")
+
+
+def rank_trend(x: Sequence[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Spearman rho of x with every row of y, and the noise rule on it (+1 rising, -1 falling, 0 neither):
+    atanh(rho) against Fieller's standard error. A constant row (rho NaN) is 0."""
+    rho = np.asarray(spearman(x, y), dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.arctanh(np.clip(rho, -1.0, 1.0))
+    return rho, beyond(z, rho_se(len(x)))
+
+
+def _z_power() -> float:
+    from scipy.stats import norm
+
+    return float(norm.ppf(POWER))
+
+
+def power(effect: float, se: float, n: int, unit: str = "agents per arm", agents_help: bool = True,
+          note: str = "") -> dict:
+    """Power of one comparison from its own data: the effect, its standard error with ``n`` per arm,
+    its z, and the n per arm that gives an 80% chance of clearing NOISE_Z (the SE falls like 1/sqrt(n)).
+    ``agents_help`` False: the noise is not the agents' (a fit across n, a rank over few points), so
+    more agents cannot decide it; ``note`` says what would."""
+    effect, se = float(effect), float(se)
+    z = effect / se if se > 0 and math.isfinite(se) else (math.inf if effect else float("nan"))
+    out = {"effect": effect, "se": se, "z": z, "n": int(n), "unit": unit, "decided": bool(abs(z) > NOISE_Z)}
+    if agents_help and math.isfinite(z) and z != 0:
+        out["n_for_power"] = int(math.ceil(n * ((NOISE_Z + _z_power()) / abs(z)) ** 2))
+    elif agents_help and math.isfinite(z):
+        out["n_for_power"] = None  # no effect at all: no number of agents shows one
+    if not agents_help:
+        out["more_agents_help"] = False
+    if note:
+        out["note"] = note
+    return out
+
+
+def rank_power(rho: float, points: int, what: str = "values") -> dict:
+    """Power of a Spearman trend over ``points`` values: more agents cannot help; the number of
+    values the rank needs for 80% power at |rho| (Fieller's standard error)."""
+    rho = float(rho)
+    z = math.atanh(abs(rho)) if math.isfinite(rho) and abs(rho) < 1 else (math.inf if math.isfinite(rho) else rho)
+    se = rho_se(points)
+    out = {"effect": float(rho), "se": se, "z": math.copysign(z / se, rho) if z == z else z, "n": int(points),
+           "unit": what, "more_agents_help": False, "decided": bool(z > NOISE_Z * se)}
+    if math.isfinite(z) and z > 0:
+        out["n_for_power"] = int(math.ceil(3 + 1.06 * ((NOISE_Z + _z_power()) / z) ** 2))
+    return out
+
+
+def weakest(powers: Sequence[dict]) -> dict | None:
+    """The comparison that needs the most to decide (a row that needs every one of them)."""
+    powers = [p for p in powers if p]
+    if not powers:
+        return None
+    return max(powers, key=lambda p: (p.get("n_for_power") is None, p.get("n_for_power") or 0, -abs(p["z"] or 0)))
+
+
+def power_text(p: dict, full: bool = True) -> str:
+    """Compact power cell: z, and (``full``) what would decide it ("z 1.32, 46 agents per arm for 80% power")."""
+    z = p.get("z")
+    bits = [f"z {z:+.2f}" if isinstance(z, float) and math.isfinite(z) else ""]
+    if not full:
+        return bits[0]
+    need = p.get("n_for_power")
+    if need is not None:
+        bits.append(f"{need} {p['unit']} for 80% power")
+    elif p.get("more_agents_help") is False:
+        bits.append(p.get("note") or "more agents cannot decide it")
+    return ", ".join(b for b in bits if b)
+
+
+# --------------------------------------------------------------------------- threshold sensitivity
+
+_MEMO: dict | None = None  # inside with_sensitivity: expensive, threshold-free statistics computed once
+
+
+def memoized(key, compute: Callable):
+    """compute(), cached under ``key`` while a sensitivity scan runs (never otherwise)."""
+    if _MEMO is None:
+        return compute()
+    if key not in _MEMO:
+        _MEMO[key] = compute()
+    return _MEMO[key]
+
+
+@contextmanager
+def overriding(name: str, value: float):
+    """Temporarily set threshold ``name`` of this module to ``value``."""
+    module = sys.modules[__name__]
+    old = getattr(module, name)
+    setattr(module, name, value)
+    try:
+        yield
+    finally:
+        setattr(module, name, old)
+
+
+SCAN_POINTS = 9  # grid points per documented range; flips are then located by bisection
+BISECTIONS = 6  # bisection steps per flip: its value is known to 1/64 of a grid step
+
+
+def _row_keys(verdicts: Sequence[Verdict]) -> list[tuple]:
+    seen: dict[tuple, int] = {}
+    keys = []
+    for v in verdicts:
+        k = (v.claim, v.part, v.env, "left_out" in v.details)
+        seen[k] = seen.get(k, 0) + 1
+        keys.append(k + (seen[k],))
+    return keys
+
+
+def with_sensitivity(check: Callable[[], list[Verdict]]) -> list[Verdict]:
+    """check()'s verdicts, each with its sensitivity: per threshold it reads (Verdict.uses), the interval
+    of the documented range (RANGES) over which its outcome stands, the values where it flips, and
+    whether it flips inside the range (sensitive). Every other value is recomputed by check() itself."""
+    global _MEMO
+    outer, _MEMO = _MEMO, ({} if _MEMO is None else _MEMO)
+    try:
+        verdicts = check()
+        keys = _row_keys(verdicts)
+        base = dict(zip(keys, (v.outcome for v in verdicts)))
+        found: dict[tuple, dict] = {k: {} for k in keys}
+        for name in sorted({u for v in verdicts for u in v.uses}):
+            rows = [k for k, v in zip(keys, verdicts) if name in v.uses]
+            for k, info in _scan(check, name, rows, base).items():
+                found[k][name] = info
+    finally:
+        _MEMO = outer
+    return [dataclasses.replace(v, sensitivity=found[k] or None) for k, v in zip(keys, verdicts)]
+
+
+def _scan(check: Callable, name: str, rows: list[tuple], base: dict) -> dict[tuple, dict]:
+    lo, hi, why = RANGES[name]
+    default = getattr(sys.modules[__name__], name)
+    cache: dict[float, dict] = {}
+
+    def at(value: float) -> dict:
+        if value not in cache:
+            with overriding(name, value), overriding("BOOTSTRAP_RESAMPLES", 0):  # the observed outcome only
+                vs = check()
+            cache[value] = dict(zip(_row_keys(vs), (v.outcome for v in vs)))
+        return cache[value]
+
+    grid = sorted(set(np.linspace(lo, hi, SCAN_POINTS).round(6).tolist()) | {default})
+    out = {}
+    for k in rows:
+        same = [at(g).get(k) == base[k] for g in grid]
+        i = grid.index(default)
+        a = i
+        while a > 0 and same[a - 1]:
+            a -= 1
+        b = i
+        while b < len(grid) - 1 and same[b + 1]:
+            b += 1
+        flips = []
+        if a > 0:  # the outcome differs at grid[a - 1]: locate the flip between it and grid[a]
+            x, y = grid[a - 1], grid[a]
+            for _ in range(BISECTIONS):
+                m = (x + y) / 2
+                x, y = (x, m) if at(m).get(k) == base[k] else (m, y)
+            flips.append({"side": "<=", "at": x, "to": at(x).get(k)})
+        if b < len(grid) - 1:
+            x, y = grid[b], grid[b + 1]
+            for _ in range(BISECTIONS):
+                m = (x + y) / 2
+                x, y = (m, y) if at(m).get(k) == base[k] else (x, m)
+            flips.append({"side": ">=", "at": y, "to": at(y).get(k)})
+        stands = [flips[0]["at"] if a > 0 else lo, flips[-1]["at"] if b < len(grid) - 1 else hi]
+        out[k] = {"value": default, "range": [lo, hi], "why": why, "stands": stands, "flips": flips,
+                  "sensitive": bool(flips)}
+    return out
+
+
+def sensitivity_text(sens: dict) -> str:
+    """Compact form: "flips at LEARNED_GAP <= 0.27"; thresholds without a flip in range are left out."""
+    bits = [f"flips at {name} {f['side']} {f['at']:.3g}" for name, s in sens.items() for f in s["flips"]]
+    return ", ".join(bits) if bits else "stands over every threshold range"

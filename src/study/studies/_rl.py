@@ -24,13 +24,18 @@ class Expectation:
     """What the paper reports an environment's gradient curves do during training (claim 4)."""
 
     trend: Literal["rise_peak_fall", "keep_rising"]
+    quote: str  # the paper's sentence (Sec. 4.4, Fig. 4)
     peak_step: int | None = None  # training step the paper puts the peak at, if it says
 
 
 EXPECTATIONS: dict[str, Expectation] = {
-    "CartPole-v0": Expectation("rise_peak_fall", peak_step=10_000),  # paper section 4.3
-    "Acrobot-v1": Expectation("keep_rising"),  # paper section 4.3: "consistently increase"
+    "CartPole-v0": Expectation("rise_peak_fall", "one can see that they increase in the training's early stages, "
+                               "peak and then decrease on Cartpole-v0", peak_step=10_000),
+    "Acrobot-v1": Expectation("keep_rising", "the gradients of the models trained on Acrobot-v1 consistently "
+                              "increase throughout training"),
 }
+PEAK_QUOTE = "start to decrease around the 10000 training-step mark"  # Sec. 4.4, Fig. 4
+TREND_WHERE = "Sec. 4.4, Fig. 4"
 TOO_SHORT = f"fewer than {V.MIN_TRAIN_STEPS} training steps before the first stop"  # why a run is left out
 CHUNK = 64  # resamples per vectorised block of per-step curves (bounds memory: CHUNK x steps floats)
 
@@ -129,23 +134,44 @@ def solved_fractions(r, rs: Resampler) -> np.ndarray:
     return V.wmean(rs.weights(r, len(solved)), solved)
 
 
+def per_agent_final(r, last: int = 100) -> np.ndarray:
+    """Each agent's mean return over its last ``last`` episodes: (A,)."""
+    return np.nanmean(np.asarray(r.metrics["returns"], dtype=float)[:, -last:], axis=1)
+
+
+def per_agent_mean(r) -> np.ndarray:
+    """Each agent's mean return over all its episodes (area under its curve): (A,)."""
+    return np.nanmean(np.asarray(r.metrics["returns"], dtype=float), axis=1)
+
+
 def learned(r, rs: Resampler, random_returns: dict | None = None) -> np.ndarray:
-    """The package's learning rule per resample: final return >= random play + LEARNED_GAP of the gap."""
-    return final_returns(r, rs) >= goal(env_of(r), V.LEARNED_GAP, random_returns)
+    """The one "learned" line (verdict.LEARNED_GAP) under the noise rule, per resample: +1 the final return
+    lies above the line beyond the agents' noise, -1 below it, 0 within the noise."""
+    final, se = agent_mean_and_se(r, rs, per_agent_final(r))
+    return V.beyond(final, se, goal(env_of(r), V.LEARNED_GAP, random_returns))
 
 
-def learned_observed(r, random_returns: dict | None = None) -> bool:
-    return bool(learned(r, Resampler("observed", resamples=0), random_returns)[0])
+def clearly_not_learned(r, random_returns: dict | None = None) -> bool:
+    """The observed final return lies below the learned line beyond the noise."""
+    return bool(learned(r, Resampler("observed", resamples=0), random_returns)[0] < 0)
 
 
 # --------------------------------------------------------------------------- gradient and loss curves
 
 
-def _curve_summary(c: np.ndarray, steps: np.ndarray) -> dict[str, np.ndarray]:
-    """start, peak, peak_step, end and median of every row of curves c (B, T) whose columns are at ``steps``."""
+def _curve_summary(c: np.ndarray, steps: np.ndarray, windows: dict | None = None) -> dict[str, np.ndarray]:
+    """start, peak, peak_step, end and median of every row of curves c (B, T) whose columns are at ``steps``,
+    and the mean over each window name -> (first step, end step) as "mean@name" (NaN where the curve
+    does not reach the window's end)."""
     head = max(1, c.shape[1] // V.START_SHARE)
-    return {"start": c[:, :head].mean(1), "peak": c.max(1), "peak_step": steps[c.argmax(1)],
-            "end": c[:, -1], "median": np.median(c, axis=1)}
+    out = {"start": c[:, :head].mean(1), "peak": c.max(1), "peak_step": steps[c.argmax(1)],
+           "end": c[:, -1], "median": np.median(c, axis=1)}
+    for name, (a, b) in (windows or {}).items():
+        cols = (steps >= a) & (steps < b)
+        step = steps[1] - steps[0] if len(steps) > 1 else 1  # 1 per step, or one block of steps
+        reach = cols.any() and steps[-1] + step >= b
+        out[f"mean@{name}"] = c[:, cols].mean(1) if reach else np.full(len(c), np.nan)
+    return out
 
 
 def _resampled_blocks(r, key: str, rs: Resampler, steps: int, window: int):
@@ -158,7 +184,7 @@ def _resampled_blocks(r, key: str, rs: Resampler, steps: int, window: int):
     return x, rs.weights(r, len(x))[1:], max(1, round(window / stride)), ends
 
 
-def gradient_summary(r, rs: Resampler, window: int = 100) -> dict[str, np.ndarray] | None:
+def gradient_summary(r, rs: Resampler, window: int = 100, windows: dict | None = None) -> dict[str, np.ndarray] | None:
     """Per resample summaries of the rolling mean-norm ("norm.*") and variance ("var.*") curves before
     the first stop; None when shorter than MIN_TRAIN_STEPS.
 
@@ -175,11 +201,12 @@ def gradient_summary(r, rs: Resampler, window: int = 100) -> dict[str, np.ndarra
     off_mean = mean0[ends] - rolling_mean(x.mean(0), win)
     off_var = var0[ends] - rolling_mean(x.var(0), win)
     every = np.arange(steps)
-    parts = {"norm": [_curve_summary(mean0[None], every)], "var": [_curve_summary(var0[None], every)]}
+    parts = {"norm": [_curve_summary(mean0[None], every, windows)], "var": [_curve_summary(var0[None], every, windows)]}
     for i in range(0, len(w), CHUNK):
         mu, sq = w[i:i + CHUNK] @ x, w[i:i + CHUNK] @ x**2
-        parts["norm"].append(_curve_summary(rolling_mean(mu, win) + off_mean, ends))
-        parts["var"].append(_curve_summary(np.maximum(rolling_mean(np.maximum(sq - mu**2, 0), win) + off_var, 0), ends))
+        parts["norm"].append(_curve_summary(rolling_mean(mu, win) + off_mean, ends, windows))
+        var = np.maximum(rolling_mean(np.maximum(sq - mu**2, 0), win) + off_var, 0)
+        parts["var"].append(_curve_summary(var, ends, windows))
     out = {"steps": np.full(len(w) + 1, steps)}
     for name, chunks in parts.items():
         for key in chunks[0]:
@@ -189,6 +216,10 @@ def gradient_summary(r, rs: Resampler, window: int = 100) -> dict[str, np.ndarra
 
 def loss_peaks(r, rs: Resampler, window: int = 100) -> np.ndarray:
     """Highest rolling mean over agents of the loss, per resample (row 0 from metrics.loss_curve): (B,)."""
+    return V.memoized(("loss_peaks", id(r), rs.key, window), lambda: _loss_peaks(r, rs, window))
+
+
+def _loss_peaks(r, rs: Resampler, window: int) -> np.ndarray:
     observed = loss_curve(r.metrics, window)
     if not len(observed):
         return np.full(rs.resamples + 1, np.nan)
@@ -213,37 +244,64 @@ def pairs(results, axis: str, key: Callable) -> list[tuple]:
     return [(on[k], off[k]) for k in on if k in off]
 
 
-def left_out(claim: str, part: str, env: str, names: Sequence[str], reason: str) -> list[Verdict]:
+def left_out(part: V.Part, env: str, names: Sequence[str], reason: str) -> list[Verdict]:
     """One "not enough data" row for the runs or pairs a check could not judge, or none."""
     if not names:
         return []
     listed = ": " + "; ".join(names) if len(names) <= 2 else " (listed in the details)"
-    return [V.unknown(claim, part, env, f"{len(names)} left out, {reason}{listed}", left_out=list(names))]
+    return [part.unknown(env, f"{len(names)} left out, {reason}{listed}", left_out=list(names))]
 
 
-def better_in(claim: str, part: str, env: str, compared: list[tuple], share: float,
-              random_returns: dict | None) -> list[Verdict]:
-    """Is the first run of each pair better (mean return over all episodes) in more than ``share`` of
-    the pairs (share 1: in every pair)? Pairs where neither run learned are their own row."""
+AHEAD, NOT_AHEAD = "ahead", "not ahead"  # what a pair's first run is expected to be, by the paper's words
+
+
+def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[str], every: bool,
+                  random_returns: dict | None) -> list[Verdict]:
+    """Each pair (a, b): the difference of mean return over all episodes under the noise rule, against
+    what the paper expects of it (a AHEAD of b, or NOT_AHEAD: the paper's stated exception). A pair
+    agrees when a is ahead beyond the noise (AHEAD) or not ahead beyond it (NOT_AHEAD), contradicts when
+    the reverse holds beyond the noise, and is level otherwise. ``every``: holds when every pair agrees,
+    against when one contradicts; else ("most") holds when more than MAJORITY of them agree, against
+    when at least 1 - MAJORITY contradict. Pairs where both runs stay below the learned line beyond the
+    noise compare nothing and are their own row."""
     if not compared or not enough_returns([r for p in compared for r in p]):
-        return [V.unknown(claim, part, env, f"no comparable pairs with {V.MIN_EPISODES}+ episodes")]
-    keep = [learned_observed(a, random_returns) or learned_observed(b, random_returns) for a, b in compared]
-    informative = [p for p, k in zip(compared, keep) if k]
+        return [part.unknown(env, f"no comparable pairs with {V.MIN_EPISODES}+ episodes")]
+    keep = [not (clearly_not_learned(a, random_returns) and clearly_not_learned(b, random_returns))
+            for a, b in compared]
+    informative = [(p, e) for p, e, k in zip(compared, expect, keep) if k]
     dropped = [f"{config_label(a)} vs {config_label(b)}" for (a, b), k in zip(compared, keep) if not k]
-    rows = left_out(claim, part, env, dropped, "neither run beat random play")
+    rows = left_out(part, env, dropped, "both runs stayed below the learned line")
     if not informative:
         return rows
-    rs = Resampler(f"{claim}:{part}:{env}")
-    diffs = np.stack([mean_returns(a, rs) - mean_returns(b, rs) for a, b in informative])  # (P, B)
-    wins = (diffs > 0).mean(0)
-    ok = wins >= 1.0 if share >= 1 else wins > share
-    d0 = diffs[:, 0]
-    headline = (f"{int((d0 > 0).sum())}/{len(d0)} pairs higher; mean-return difference "
-                + ", ".join(f"{d:+.1f}" for d in d0))
-    details = {"pairs": [[config_label(a), config_label(b)] for a, b in informative], "difference": d0,
-               "first": [float(mean_returns(a, rs)[0]) for a, _ in informative],
-               "second": [float(mean_returns(b, rs)[0]) for _, b in informative]}
-    return [V.decide(claim, part, env, V.codes(ok, ~ok), headline, details)] + rows
+    rs = Resampler(f"{part.claim}:{part.short}:{env}")
+    stats = [(agent_mean_and_se(a, rs, per_agent_mean(a)), agent_mean_and_se(b, rs, per_agent_mean(b)))
+             for (a, b), _ in informative]
+    diffs = np.stack([ma - mb for (ma, _), (mb, _) in stats])  # (P, B)
+    ses = np.stack([np.hypot(sa, sb) for (_, sa), (_, sb) in stats])
+    side = V.beyond(diffs, ses)
+    exp_ahead = np.array([e == AHEAD for _, e in informative])[:, None]
+    agree = np.where(exp_ahead, side > 0, side <= 0)
+    contra = np.where(exp_ahead, side < 0, side > 0)
+    if every:
+        holds, fails = agree.all(0), contra.any(0)
+    else:
+        holds, fails = agree.mean(0) > V.MAJORITY, contra.mean(0) >= 1 - V.MAJORITY
+    d0, s0 = diffs[:, 0], ses[:, 0]
+    labels = [f"{config_label(a)} vs {config_label(b)}" for (a, b), _ in informative]
+    powers = [V.power(d, se, len(per_agent_mean(a))) for d, se, ((a, _), _) in zip(d0, s0, informative)]
+    cells = []
+    for (_, e), d, z, g, c in zip(informative, d0, d0 / s0, agree[:, 0], contra[:, 0]):
+        state = "agrees" if g else "contradicts" if c else "level"
+        cells.append(f"{d:+.1f} (z {z:+.2f}, {'exception: ' if e == NOT_AHEAD else ''}{state})")
+    headline = f"{int(agree[:, 0].sum())}/{len(d0)} pairs agree; mean-return difference " + ", ".join(cells)
+    details = {"pairs": [[config_label(a), config_label(b)] for (a, b), _ in informative],
+               "expect": [e for _, e in informative],
+               "difference": d0, "stderr": s0, "agrees": agree[:, 0], "contradicts": contra[:, 0],
+               "first": [float(ma[0]) for (ma, _), _ in stats], "second": [float(mb[0]) for _, (mb, _) in stats],
+               "power": dict(zip(labels, powers))}
+    undecided = [p for p, g, c in zip(powers, agree[:, 0], contra[:, 0]) if not (g or c)]
+    row_power = V.weakest(undecided or [p for p, (_, e) in zip(powers, informative) if e == AHEAD] or powers)
+    return [part.decide(env, V.codes(holds, fails), headline, details, power=row_power)] + rows
 
 
 # --------------------------------------------------------------------------- claim 4: gradient trend
@@ -254,10 +312,14 @@ TREND_TEXT = {
 }
 
 
-def gradient_summaries(results, key: str) -> dict[int, dict | None]:
-    """gradient_summary of every run (id -> summary or None), all resampled by one Resampler(key)."""
-    rs = Resampler(key)
-    return {id(r): gradient_summary(r, rs) for r in results}
+def gradient_summaries(results, key: str, windows: dict | None = None) -> dict[int, dict | None]:
+    """gradient_summary of every run (id -> summary or None), all resampled by one Resampler(key);
+    ``windows`` maps an environment to its named step windows (see _curve_summary)."""
+    def compute():
+        rs = Resampler(key)
+        return {id(r): gradient_summary(r, rs, windows=(windows or {}).get(env_of(r))) for r in results}
+
+    return V.memoized(("gradient_summaries", key, tuple(map(id, results)), repr(windows)), compute)
 
 
 def _follows(s: dict, curve: str, trend: str) -> np.ndarray:
@@ -268,7 +330,20 @@ def _follows(s: dict, curve: str, trend: str) -> np.ndarray:
     return (end >= V.PEAK_DROP * peak) & (end > start)
 
 
-def gradient_trend(claim: str, results, summaries: dict) -> list[Verdict]:
+EXTENSION_NOTE = ("this package's extension: claim 4's Fig. 5 shapes applied to other runs; of these the paper "
+                  "says only")
+
+
+def trend_part(claim: str, exp: Expectation, extension: str | None = None) -> V.Part:
+    """Claim 4's part for one expectation; ``extension`` (the paper's own words on those runs) marks
+    it as this package's test on runs the sentence was not written about."""
+    if extension is None:
+        return V.Part(claim, TREND_TEXT[exp.trend], exp.quote, TREND_WHERE, ("PEAK_DROP", "MAJORITY"))
+    return V.Part(claim, TREND_TEXT[exp.trend] + " (extension)", f"{EXTENSION_NOTE}: {extension}", TREND_WHERE,
+                  ("PEAK_DROP", "MAJORITY"), extension=True)
+
+
+def gradient_trend(claim: str, results, summaries: dict, extension: str | None = None) -> list[Verdict]:
     """Claim 4 per environment: each curve (norm, variance) of each run votes for its environment's
     expected trend (EXPECTATIONS); more than half: holds. Too-short runs are their own row."""
     out = []
@@ -279,7 +354,7 @@ def gradient_trend(claim: str, results, summaries: dict) -> list[Verdict]:
             out.append(V.unknown(claim, "Gradient trend during training", env,
                                  f"no expected trend declared for {env} (study.studies._rl.EXPECTATIONS)"))
             continue
-        part = TREND_TEXT[exp.trend]
+        part = trend_part(claim, exp, extension)
         judged = [r for r in runs if summaries[id(r)] is not None]
         short = [config_label(r) for r in runs if summaries[id(r)] is None]
         if judged:
@@ -288,13 +363,13 @@ def gradient_trend(claim: str, results, summaries: dict) -> list[Verdict]:
             ok = share > V.MAJORITY
             details = {"curves": [f"{config_label(r)} {c}" for r in judged for c in ("norm", "var")],
                        "follows": votes[:, 0], **_summary_details(judged, summaries)}
-            out.append(V.decide(claim, part, env, V.codes(ok, ~ok),
-                                f"{int(votes[:, 0].sum())}/{len(votes)} curves follow it", details))
-        out += left_out(claim, part, env, short, TOO_SHORT)
+            out.append(part.decide(env, V.codes(ok, ~ok), f"{int(votes[:, 0].sum())}/{len(votes)} curves follow it",
+                                   details))
+        out += left_out(part, env, short, TOO_SHORT)
         if not judged and not short:
-            out.append(V.unknown(claim, part, env, "no runs"))
+            out.append(part.unknown(env, "no runs"))
         if exp.peak_step:
-            out.append(peak_location(claim, env, exp.peak_step, runs, summaries))
+            out.append(peak_location(claim, env, exp.peak_step, runs, summaries, extension))
     return out
 
 
@@ -304,22 +379,25 @@ def _summary_details(runs, summaries: dict) -> dict:
     return {k: [float(summaries[id(r)][k][0]) for r in runs] for k in keys}
 
 
-def peak_location(claim: str, env: str, step: int, runs, summaries: dict) -> Verdict:
+def peak_location(claim: str, env: str, step: int, runs, summaries: dict, extension: str | None = None) -> Verdict:
     """The curves peak within a factor PEAK_WINDOW of ``step``, judged on runs whose series before the
     first stop reach PEAK_SPAN x step (the paper's settings; shorter runs cannot show a later fall)."""
-    part = f"The gradient peak lies around {step:,} training steps"
+    short = f"The gradient peak lies around {step:,} training steps"
+    uses = ("PEAK_WINDOW", "MAJORITY")
+    part = (V.Part(claim, short, PEAK_QUOTE, TREND_WHERE, uses) if extension is None else
+            V.Part(claim, short + " (extension)", f"{EXTENSION_NOTE}: {extension}", TREND_WHERE, uses, True))
     need = int(V.PEAK_SPAN * step)
     long = [r for r in runs if summaries[id(r)] is not None and summaries[id(r)]["steps"][0] >= need]
     if not long:
         longest = max((int(summaries[id(r)]["steps"][0]) for r in runs if summaries[id(r)] is not None), default=0)
         here = f"longest here {longest:,}" if longest else f"every run here has fewer than {V.MIN_TRAIN_STEPS}"
-        return V.unknown(claim, part, env, f"needs {need:,}+ training steps before the first stop "
-                         f"(paper settings); {here}", needed_steps=need)
+        return part.unknown(env, f"needs {need:,}+ training steps before the first stop (paper settings); {here}",
+                            needed_steps=need)
     lo, hi = step / V.PEAK_WINDOW, step * V.PEAK_WINDOW
     at = np.stack([summaries[id(r)][f"{c}.peak_step"] for r in long for c in ("norm", "var")])
     inside = ((at >= lo) & (at <= hi)).mean(0)
     ok = inside > V.MAJORITY
     headline = f"{int(((at[:, 0] >= lo) & (at[:, 0] <= hi)).sum())}/{len(at)} curves peak in {lo:,.0f}..{hi:,.0f}: " \
                + ", ".join(f"{int(s):,}" for s in at[:, 0])
-    return V.decide(claim, part, env, V.codes(ok, ~ok), headline,
-                    {"runs": [config_label(r) for r in long], "peak_steps": at[:, 0], "window": [lo, hi]})
+    return part.decide(env, V.codes(ok, ~ok), headline,
+                       {"runs": [config_label(r) for r in long], "peak_steps": at[:, 0], "window": [lo, hi]})

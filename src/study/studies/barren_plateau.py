@@ -50,16 +50,34 @@ def fit_table(results):
     return pd.DataFrame(rows)
 
 
+WHERE = "Sec. 4.7, Fig. 8"
+ENV = "CartPole-v0 first step"
+GLOBAL = V.Part(CLAIM, "Global-cost gradient variance decays exponentially in n", "When a global cost function is "
+                "used, the variance decays exponentially with the number of qubits", WHERE,
+                ("R2_MIN", "R2_MARGIN", "NOISE_Z"))
+LOCAL_QUOTE = ("for a local cost function (the one used throughout this work for the QRL agents), it seems to decay "
+               "in a regime on the border of polynomial to exponential (as indicated by the R2 error on the fit)")
+SLOWER = V.Part(CLAIM, "Local-cost gradient variance decays more slowly than the global one", LOCAL_QUOTE, WHERE,
+                ("NOISE_Z",))
+BORDER = V.Part(CLAIM, "Local cost on the border of polynomial and exponential decay", LOCAL_QUOTE, WHERE, ("R2_MIN",))
+FIT_NOTE = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
+
+
 def claims(results) -> list[Verdict]:
-    """Claim 8 from the local and global runs: global decays exponentially, local more slowly."""
+    """Claim 8 from the local and global runs: global decays exponentially, local more slowly and on the
+    border of the two fits; each row with its threshold sensitivity."""
+    return V.with_sensitivity(lambda: _claims(results))
+
+
+def _claims(results) -> list[Verdict]:
     runs = by_cost(results)
-    parts = ("Global-cost gradient variance decays exponentially in n",
-             "Local-cost gradient variance decays more slowly than the global one")
     if "global" not in runs or "local" not in runs:
-        return [V.unknown(CLAIM, p, "CartPole-v0 first step", "needs both the local and the global run") for p in parts]
+        return [p.unknown(ENV, "needs both the local and the global run") for p in (GLOBAL, SLOWER, BORDER)]
     rs = Resampler(f"{NAME}:8")
     qubits, var = _resampled_variances(runs, rs)
-    return [global_exponential(parts[0], qubits, var["global"]), local_slower(parts[1], qubits, var)]
+    agents = int(np.shape(runs["global"].metrics["grad_norm"])[1])
+    return [global_exponential(qubits, var["global"], agents), local_slower(qubits, var, agents),
+            local_border(qubits, var["local"])]
 
 
 def _resampled_variances(runs: dict, rs: Resampler) -> tuple[list[int], dict[str, np.ndarray]]:
@@ -78,39 +96,55 @@ def _resampled_variances(runs: dict, rs: Resampler) -> tuple[list[int], dict[str
     return qubits, var
 
 
-def global_exponential(part: str, qubits: list[int], var: np.ndarray) -> Verdict:
-    """Holds: exponential fit R^2 >= R2_MIN, its slope's CI below zero, and it beats the polynomial fit's R^2.
-    Against: no decay to speak of (the CI of the decay rate lies below a quarter of the barren-plateau
-    rate, the "same order" bound of claim 9) or the polynomial fit clearly better (R2_MARGIN)."""
-    env = "CartPole-v0 first step"
+def _fits(qubits, var: np.ndarray):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return V.linear_fits(qubits, np.log(var)), V.linear_fits(np.log(qubits), np.log(var))
+
+
+def global_exponential(qubits: list[int], var: np.ndarray, agents: int) -> Verdict:
+    """Holds: the exponential fit has R^2 >= R2_MIN, a slope below zero beyond the noise, and beats the
+    polynomial fit's R^2. Against: a slope above zero beyond the noise, or the polynomial fit clearly
+    better (R2_MARGIN)."""
     if len(qubits) < V.MIN_FIT_POINTS:
-        return V.unknown(CLAIM, part, env, f"{len(qubits)} n with a positive variance; exponential vs polynomial "
-                         f"needs {V.MIN_FIT_POINTS}", qubits=qubits)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e, p = V.linear_fits(qubits, np.log(var)), V.linear_fits(np.log(qubits), np.log(var))
-    lo, hi = e.ci()
-    holds = (e.r2 >= V.R2_MIN) & (hi < 0) & (e.r2 > p.r2)
-    fails = (lo > -V.SAME_ORDER_RATE_SHARE * V.BP_RATE_VARIANCE) | (p.r2 - e.r2 > V.R2_MARGIN)
-    headline = (f"rate {-e.slope[0]:.3f}/qubit [{-hi[0]:.3f}, {-lo[0]:.3f}]; R^2 exponential {e.r2[0]:.3f} vs "
+        return GLOBAL.unknown(ENV, f"{len(qubits)} n with a positive variance; exponential vs polynomial needs "
+                              f"{V.MIN_FIT_POINTS}", qubits=qubits)
+    e, p = _fits(qubits, var)
+    side = V.beyond(e.slope, e.stderr)
+    holds = (e.r2 >= V.R2_MIN) & (side < 0) & (e.r2 > p.r2)
+    fails = (side > 0) | (p.r2 - e.r2 > V.R2_MARGIN)
+    headline = (f"rate {-e.slope[0]:.3f} +- {e.stderr[0]:.3f} per qubit; R^2 exponential {e.r2[0]:.3f} vs "
                 f"polynomial {p.r2[0]:.3f}")
-    details = {"qubits": qubits, "variance": var[0], "exp_slope": e.slope[0], "exp_ci": [lo[0], hi[0]],
+    details = {"qubits": qubits, "variance": var[0], "exp_slope": e.slope[0], "exp_stderr": e.stderr[0],
                "exp_r2": e.r2[0], "poly_slope": p.slope[0], "poly_r2": p.r2[0]}
-    return V.decide(CLAIM, part, env, V.codes(holds, fails), headline, details)
+    return GLOBAL.decide(ENV, V.codes(holds, fails), headline, details,
+                         power=V.power(e.slope[0], e.stderr[0], agents, "agents", note=FIT_NOTE))
 
 
-def local_slower(part: str, qubits: list[int], var: dict[str, np.ndarray]) -> Verdict:
-    """Holds: local decay rate below the global one by NOISE_SIGMAS combined standard errors; against:
-    above it by as much; in between: not enough data."""
-    env = "CartPole-v0 first step"
+def local_slower(qubits: list[int], var: dict[str, np.ndarray], agents: int) -> Verdict:
+    """Holds: the local decay rate lies below the global one beyond the noise (combined standard errors);
+    against: above it beyond the noise; in between: not enough data."""
     if len(qubits) < MIN_SLOPE_POINTS:
-        return V.unknown(CLAIM, part, env, f"{len(qubits)} n with a positive variance (need {MIN_SLOPE_POINTS})")
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g, loc = V.linear_fits(qubits, np.log(var["global"])), V.linear_fits(qubits, np.log(var["local"]))
+        return SLOWER.unknown(ENV, f"{len(qubits)} n with a positive variance (need {MIN_SLOPE_POINTS})")
+    (g, _), (loc, _) = _fits(qubits, var["global"]), _fits(qubits, var["local"])
     se = np.hypot(np.nan_to_num(g.stderr), np.nan_to_num(loc.stderr))
     gap = loc.slope - g.slope  # > 0: local falls more slowly
-    holds, fails = gap > V.NOISE_SIGMAS * se, gap < -V.NOISE_SIGMAS * se
+    side = V.beyond(gap, se)
     headline = (f"rate per qubit: local {-loc.slope[0]:.3f} +- {loc.stderr[0]:.3f}, global {-g.slope[0]:.3f} "
                 f"+- {g.stderr[0]:.3f}")
     details = {"qubits": qubits, "local_variance": var["local"][0], "global_variance": var["global"][0],
                "local_rate": -loc.slope[0], "global_rate": -g.slope[0], "gap_stderr": se[0]}
-    return V.decide(CLAIM, part, env, V.codes(holds, fails), headline, details)
+    return SLOWER.decide(ENV, V.codes(side > 0, side < 0), headline, details,
+                         power=V.power(gap[0], se[0], agents, "agents", note=FIT_NOTE))
+
+
+def local_border(qubits: list[int], var: np.ndarray) -> Verdict:
+    """"On the border": both the exponential and the polynomial fit describe the local variance (R^2 >=
+    R2_MIN each). Against: one does and the other does not (one regime, not the border); neither: not
+    enough data. Not a comparison of arms: no power figure."""
+    if len(qubits) < V.MIN_FIT_POINTS:
+        return BORDER.unknown(ENV, f"{len(qubits)} n with a positive variance (need {V.MIN_FIT_POINTS})")
+    e, p = _fits(qubits, var)
+    ok_e, ok_p = e.r2 >= V.R2_MIN, p.r2 >= V.R2_MIN
+    headline = f"local R^2 exponential {e.r2[0]:.3f}, polynomial {p.r2[0]:.3f} (each needs {V.R2_MIN:g})"
+    return BORDER.decide(ENV, V.codes(ok_e & ok_p, ok_e ^ ok_p), headline,
+                         {"qubits": qubits, "exp_r2": e.r2[0], "poly_r2": p.r2[0]})

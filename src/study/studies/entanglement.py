@@ -26,8 +26,25 @@ def panels(results, out, names=None):
     return draw(PANELS, results, out, names)
 
 
+WHERE = "Sec. 4.6, Fig. 7"
+NEEDS = V.Part("7", "Partial encoding needs entanglement", "models that use partial encoding require entanglement "
+               "[...] When no entanglement is used, all the features of the state must be encoded into all qubits, "
+               "otherwise the agent's lack the necessary information to achieve (near) optimal policies",
+               WHERE + "; Table 1", ("LEARNED_GAP", "NOISE_Z"))
+FULL = V.Part("7", "Full encoding learns without entanglement", "while models with full encoding are capable of "
+              "learning (sub-)optimal policies", WHERE, ("LEARNED_GAP", "NOISE_Z"))
+SINGLE = V.Part("7", "A single-qubit UQC solves the environment", "even a single-qubit UQC is capable of solving "
+                "the Cartpole-v0 environment", WHERE, ("SOLVED_SHARE", "NOISE_Z"))
+MORE = V.Part("7", "The environment needs more than one qubit", "but the Acrobot-v1 environment needs a VQC with "
+              "higher width to learn a decent policy", WHERE, ("LEARNED_GAP", "NOISE_Z", "MAJORITY"))
+
+
 def claims(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 7's four parts, per environment."""
+    """Claim 7's four parts, per environment, each row with its threshold sensitivity."""
+    return V.with_sensitivity(lambda: _claims(results, random_returns))
+
+
+def _claims(results, random_returns: dict | None) -> list[Verdict]:
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env]
@@ -38,87 +55,94 @@ def claims(results, random_returns: dict | None = None) -> list[Verdict]:
     return out
 
 
+def _state(code: int) -> str:
+    return {1: "learned", -1: "not learned", 0: "within the noise of the line"}[int(code)]
+
+
 def needs_entanglement(runs, env: str, random_returns: dict | None = None) -> list[Verdict]:
-    """Partial encoding without CZ does not learn (the package's ``learned`` rule) while with CZ it does,
-    at every n; a pair where the CZ run did not learn either cannot tell and is its own row."""
-    part = "Partial encoding needs entanglement"
+    """At every n the partial-encoding run with CZ learned and the one without did not (the learned line
+    under the noise rule). Against: one without CZ learned. Otherwise not enough data."""
     partial = [r for r in runs if model(r).family == "uqc_partial"]
     compared = _rl.pairs(partial, "entanglement", lambda r: model(r).n_qubits)
     if not _rl.enough_returns([r for p in compared for r in p]):
-        reason = f"needs partial-encoding runs with and without CZ, {V.MIN_EPISODES}+ episodes"
-        return [V.unknown("7", part, env, reason)]
+        return [NEEDS.unknown(env, f"needs partial-encoding runs with and without CZ, {V.MIN_EPISODES}+ episodes")]
     rs = Resampler(f"7:needs:{env}")
     on = np.stack([_rl.learned(a, rs, random_returns) for a, _ in compared])  # (P, B)
     off = np.stack([_rl.learned(b, rs, random_returns) for _, b in compared])
-    fails = off.any(0)  # some partial run learned without entanglement: it does not need it
-    holds = (on & ~off).all(0)
-    finals = [(float(_rl.final_returns(a, rs)[0]), float(_rl.final_returns(b, rs)[0])) for a, b in compared]
-    headline = "; ".join(f"n={model(a).n_qubits}: CZ {x:.1f} ({'learned' if on[i, 0] else 'not learned'}) vs "
-                         f"no CZ {y:.1f} ({'learned' if off[i, 0] else 'not learned'})"
-                         for i, ((a, _), (x, y)) in enumerate(zip(compared, finals)))
-    details = {"qubits": [model(a).n_qubits for a, _ in compared], "final_cz": [x for x, _ in finals],
-               "final_no_cz": [y for _, y in finals], "learn_goal": _rl.goal(env, V.LEARNED_GAP, random_returns)}
-    return [V.decide("7", part, env, V.codes(holds, fails), headline, details)]
+    holds, fails = ((on > 0) & (off < 0)).all(0), (off > 0).any(0)
+    line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+    final = lambda r: _rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r))  # noqa: E731
+    stats = [(final(a), final(b)) for a, b in compared]
+    headline = "; ".join(f"n={model(a).n_qubits}: CZ {x[0]:.1f} ({_state(on[i, 0])}) vs no CZ {y[0]:.1f} "
+                         f"({_state(off[i, 0])})" for i, ((a, _), ((x, _), (y, _))) in enumerate(zip(compared, stats)))
+    headline += f"; learned line {line:.1f}"
+    powers = [V.power(m[0] - line, se[0], len(_rl.per_agent_final(r)))
+              for (a, b), ((ma, sa), (mb, sb)) in zip(compared, stats) for r, m, se in ((a, ma, sa), (b, mb, sb))]
+    details = {"qubits": [model(a).n_qubits for a, _ in compared], "final_cz": [x[0] for (x, _), _ in stats],
+               "final_no_cz": [y[0] for _, (y, _) in stats], "stderr_cz": [s[0] for (_, s), _ in stats],
+               "stderr_no_cz": [s[0] for _, (_, s) in stats], "learned_line": line}
+    return [NEEDS.decide(env, V.codes(holds, fails), headline, details, power=V.weakest(powers))]
 
 
 def full_without_entanglement(runs, env: str, random_returns: dict | None = None) -> Verdict:
-    """Every full-encoding run without CZ closes LEARNS_WELL_GAP of the gap to the solve threshold.
-    Judged where some UQC of the environment did: otherwise the runs are too short to tell."""
-    part = "Full encoding learns without entanglement"
+    """Every full-encoding run without CZ learned (the learned line under the noise rule); against: one
+    stayed below it beyond the noise. Judged where some UQC of the environment learned: otherwise the
+    runs are too short to tell."""
     full_off = [r for r in runs if model(r).family == "uqc_full" and not model(r).entanglement]
     uqc = [r for r in runs if model(r).family in MULTI]
     if not _rl.enough_returns(full_off):
-        return V.unknown("7", part, env, f"no full-encoding run without CZ with {V.MIN_EPISODES}+ episodes")
+        return FULL.unknown(env, f"no full-encoding run without CZ with {V.MIN_EPISODES}+ episodes")
     rs = Resampler(f"7:full:{env}")
-    target = _rl.goal(env, V.LEARNS_WELL_GAP, random_returns)
-    some = np.stack([_rl.final_returns(r, rs) >= target for r in uqc]).any(0)
-    finals = np.stack([_rl.final_returns(r, rs) for r in full_off])
-    ok = (finals >= target).all(0)
-    headline = ", ".join(f"n={model(r).n_qubits}: {f:.1f}" for r, f in zip(full_off, finals[:, 0])) + \
-        f" (goal {target:.1f})" + ("" if some[0] else "; no UQC reached the goal: too short to tell")
-    details = {"runs": [config_label(r) for r in full_off], "final": finals[:, 0], "goal": target}
-    return V.decide("7", part, env, V.codes(some & ok, some & ~ok), headline, details)
+    line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+    some = (np.stack([_rl.learned(r, rs, random_returns) for r in uqc]) > 0).any(0)
+    side = np.stack([_rl.learned(r, rs, random_returns) for r in full_off])
+    stats = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in full_off]
+    headline = ", ".join(f"n={model(r).n_qubits}: {m[0]:.1f} +- {se[0]:.1f} ({_state(c)})"
+                         for r, (m, se), c in zip(full_off, stats, side[:, 0])) + f" (learned line {line:.1f})"
+    headline += "" if some[0] else "; no UQC learned: too short to tell"
+    details = {"runs": [config_label(r) for r in full_off], "final": [m[0] for m, _ in stats],
+               "stderr": [se[0] for _, se in stats], "learned_line": line}
+    power = V.weakest([V.power(m[0] - line, se[0], len(_rl.per_agent_final(r))) for r, (m, se) in zip(full_off, stats)])
+    return FULL.decide(env, V.codes(some & (side > 0).all(0), some & (side < 0).any(0)), headline, details, power=power)
 
 
 def single_qubit_solves(runs) -> Verdict:
-    """At least SOLVED_SHARE of the single-qubit agents meet the solve rule (runs of MIN_SOLVE_EPISODES+)."""
-    part, env = "A single-qubit UQC solves the environment", SOLVES_WITH_ONE_QUBIT
+    """The share of single-qubit agents that meet the solve rule lies above SOLVED_SHARE beyond its binomial
+    noise (runs of MIN_SOLVE_EPISODES+); against: below it beyond the noise."""
+    env = SOLVES_WITH_ONE_QUBIT
     single = [r for r in runs if model(r).family == "uqc_single"]
     if not single or _rl.episodes(single[0]) < V.MIN_SOLVE_EPISODES:
-        return V.unknown("7", part, env, f"needs a single-qubit run of {V.MIN_SOLVE_EPISODES}+ episodes")
+        return SINGLE.unknown(env, f"needs a single-qubit run of {V.MIN_SOLVE_EPISODES}+ episodes")
     frac = _rl.solved_fractions(single[0], Resampler(f"7:single:{env}"))
-    ok = frac >= V.SOLVED_SHARE
-    return V.decide("7", part, env, V.codes(ok, ~ok), f"{frac[0]:.0%} of agents solved", {"solved": frac[0]})
+    n = len(single[0].metrics["solved_episode"])
+    se = np.sqrt(frac * (1 - frac) / n)
+    side = V.beyond(frac, se, V.SOLVED_SHARE)
+    return SINGLE.decide(env, V.codes(side > 0, side < 0), f"{frac[0]:.0%} of {n} agents solved (line "
+                         f"{V.SOLVED_SHARE:.0%})", {"solved": frac[0], "stderr": se[0], "agents": n},
+                         power=V.power(frac[0] - V.SOLVED_SHARE, se[0], n, "agents"))
 
 
 def needs_more_qubits(runs, random_returns: dict | None = None) -> Verdict:
-    """Agent against agent, per multi-qubit UQC with CZ: its final return beats the single qubit's by more
-    than NOISE_SIGMAS standard errors of the difference, in more than half of those runs (not the best
-    of them), and the single qubit does not solve. Against: the single qubit solves, or scores at least
-    as high as more than half of them. Otherwise (gaps within the noise) not enough data."""
-    part, env = "The environment needs more than one qubit", NEEDS_MORE_QUBITS
+    """The single qubit stays below the learned line beyond the noise, and more than MAJORITY of the
+    multi-qubit UQC runs with CZ beat its final return beyond the noise of the difference. Against: the
+    single qubit learned, or at least 1 - MAJORITY of those runs trail it beyond the noise."""
+    env = NEEDS_MORE_QUBITS
     single = [r for r in runs if model(r).family == "uqc_single"]
     multi = [r for r in runs if model(r).family in MULTI and model(r).entanglement]
     if not single or not multi or not _rl.enough_returns(single + multi):
-        return V.unknown("7", part, env, f"needs single- and multi-qubit runs with {V.MIN_EPISODES}+ episodes")
+        return MORE.unknown(env, f"needs single- and multi-qubit runs with {V.MIN_EPISODES}+ episodes")
     rs = Resampler(f"7:more:{env}")
-    one, one_se = _rl.agent_mean_and_se(single[0], rs, _per_agent_final(single[0]))
-    each = [_rl.agent_mean_and_se(r, rs, _per_agent_final(r)) for r in multi]
-    gaps = np.stack([m - one for m, _ in each])  # (R, B)
-    noise = np.stack([np.hypot(se, one_se) for _, se in each])
-    learned_any = np.stack([_rl.learned(r, rs, random_returns) for r in multi]).any(0)
-    solved = _rl.solved_fractions(single[0], rs)
-    holds = ((gaps > V.NOISE_SIGMAS * noise).mean(0) > V.MAJORITY) & (solved < V.SOLVED_SHARE) & learned_any
-    fails = (learned_any & ((gaps <= 0).mean(0) > V.MAJORITY)) | (solved >= V.SOLVED_SHARE)
-    clear = int((gaps[:, 0] > V.NOISE_SIGMAS * noise[:, 0]).sum())
-    headline = (f"1 qubit {one[0]:.1f} +- {one_se[0]:.1f}; {clear}/{len(multi)} multi-qubit CZ runs higher by "
-                f"more than {V.NOISE_SIGMAS:g} standard errors: " + ", ".join(f"{m[0]:.1f}" for m, _ in each))
-    if not learned_any[0]:
-        headline += "; no multi-qubit run learned: too short to tell"
+    one, one_se = _rl.agent_mean_and_se(single[0], rs, _rl.per_agent_final(single[0]))
+    each = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in multi]
+    side = np.stack([V.beyond(m - one, np.hypot(se, one_se)) for m, se in each])  # (R, B)
+    alone = _rl.learned(single[0], rs, random_returns)
+    holds = (alone < 0) & ((side > 0).mean(0) > V.MAJORITY)
+    fails = (alone > 0) | ((side < 0).mean(0) >= 1 - V.MAJORITY)
+    headline = (f"1 qubit {one[0]:.1f} +- {one_se[0]:.1f} ({_state(alone[0])}); {int((side[:, 0] > 0).sum())}/"
+                f"{len(multi)} multi-qubit CZ runs higher beyond the noise: "
+                + ", ".join(f"{m[0]:.1f}" for m, _ in each))
     details = {"single": one[0], "single_se": one_se[0], "multi_runs": [config_label(r) for r in multi],
-               "multi": [m[0] for m, _ in each], "multi_se": [se[0] for _, se in each], "single_solved": solved[0]}
-    return V.decide("7", part, env, V.codes(holds, fails), headline, details)
-
-
-def _per_agent_final(r, last: int = 100) -> np.ndarray:
-    return np.nanmean(np.asarray(r.metrics["returns"], dtype=float)[:, -last:], axis=1)
+               "multi": [m[0] for m, _ in each], "multi_se": [se[0] for _, se in each]}
+    n = len(_rl.per_agent_final(single[0]))
+    power = V.weakest([V.power(m[0] - one[0], float(np.hypot(se[0], one_se[0])), n) for m, se in each])
+    return MORE.decide(env, V.codes(holds, fails), headline, details, power=power)

@@ -6,6 +6,7 @@ import numpy as np
 
 from .. import plots
 from .. import verdict as V
+from ..metrics import steps_before_first_stop
 from ..verdict import Verdict
 from . import _rl
 from ._panels import draw
@@ -19,6 +20,16 @@ PANELS = {
 }
 MIN_QUBIT_COUNTS = 3  # a slope with a confidence interval needs at least three n
 RATES = {"norm": V.BP_RATE_NORM, "var": V.BP_RATE_VARIANCE}
+WHERE = "Sec. 4.7, Fig. 9"
+LATE_STEP = 10_000  # the paper: "most noticeable after 10000 training steps"
+SAME = V.Part("9", "Gradient norm and variance stay in a similar range as n grows", "Both the magnitude of the "
+              "gradient and its variance behave similarly during training for all models, while also achieving a "
+              "similar range of values", WHERE, ("SAME_ORDER_RATIO", "BP_RATE_SHARE", "NOISE_Z"))
+LATE = V.Part("9", "Acrobot: the variance falls with n after 10k training steps", "there seems to be a decrease in "
+              "the variance of the gradients for the Acrobot-v1 environment as the number of qubits increases, but "
+              "this seems to be most noticeable after $10000$ training steps", WHERE, ("NOISE_Z",))
+SAYS = "The gradients exhibit a similar behavior to what was previously seen (Table 1)"
+FALLS_LATE = "Acrobot-v1"  # where the paper sees the late decrease
 
 
 def panels(results, out, names=None):
@@ -27,47 +38,103 @@ def panels(results, out, names=None):
 
 
 def claims(results) -> list[Verdict]:
-    """Claim 9 per environment, then claim 4 (gradient trend) on the same runs."""
-    summaries = _rl.gradient_summaries(results, f"{NAME}:gradients")
+    """Claim 9 per environment on a common training-step window, the Acrobot late decrease, then claim 4's
+    shapes on these runs as this package's extension; each row with its threshold sensitivity."""
+    return V.with_sensitivity(lambda: _claims(results))
+
+
+def windows(results) -> dict[str, dict]:
+    """Per environment the step windows every judged run reaches: "common" (its first W steps, W the
+    shortest run's steps before the first stop), and "early" / "late" around LATE_STEP."""
+    out = {}
+    for env in envs(results):
+        steps = [steps_before_first_stop(r.metrics) for r in results if env_of(r) == env]
+        w = min((s for s in steps if s >= V.MIN_TRAIN_STEPS), default=0)
+        out[env] = {"common": (0, w), "early": (0, min(LATE_STEP, w)), "late": (LATE_STEP, w)}
+    return out
+
+
+def _claims(results) -> list[Verdict]:
+    wins = windows(results)
+    summaries = _rl.gradient_summaries(results, f"{NAME}:gradients", wins)
     out = []
     for env in envs(results):
-        out += same_order([r for r in results if env_of(r) == env], env, summaries)
-    return out + _rl.gradient_trend("4", results, summaries)
+        runs = [r for r in results if env_of(r) == env]
+        out += same_order(runs, env, summaries, wins[env]["common"])
+        if env == FALLS_LATE:
+            out.append(late_decrease(runs, env, summaries, wins[env]))
+    return out + _rl.gradient_trend("4", results, summaries, extension=SAYS)
+
+
+def _fit(qubits, y: np.ndarray):
+    with np.errstate(divide="ignore", invalid="ignore"):  # a zero level: NaN fit, neither outcome
+        return V.linear_fits(qubits, np.log(y))
 
 
 def judge_levels(qubits, levels: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict]:
-    """Same order in n, per resample: for norm and variance levels (B, n) the fitted slope of log level
-    in n has its CI within +-SAME_ORDER_RATE_SHARE of the barren-plateau rate and max/min stays below
-    SAME_ORDER_RATIO. Against: the CI lies beyond that bound or the ratio reaches it. Returns
-    (holds, fails, numbers of the observed row)."""
+    """A similar range in n, per resample: for norm and variance levels (B, n) the max/min stays below
+    SAME_ORDER_RATIO and the fitted log-slope in n lies above -BP_RATE_SHARE x the barren-plateau rate
+    beyond the noise ("these gradients remain high", Table 1). Against: the ratio reaches the bound or
+    the slope lies below it beyond the noise. Returns (holds, fails, numbers of the observed row)."""
     holds, fails, numbers = True, False, {"qubits": list(qubits)}
     for name, y in levels.items():
-        with np.errstate(divide="ignore", invalid="ignore"):  # a zero level: NaN fit, neither outcome
-            fit = V.linear_fits(qubits, np.log(y))
-            lo, hi = fit.ci()
-        bound = V.SAME_ORDER_RATE_SHARE * RATES[name]
+        fit = _fit(qubits, y)
+        bound = -V.BP_RATE_SHARE * RATES[name]
+        side = V.beyond(fit.slope, fit.stderr, bound)
         ratio = y.max(-1) / np.maximum(y.min(-1), 1e-300)
-        holds = holds & (lo > -bound) & (hi < bound) & (ratio < V.SAME_ORDER_RATIO)
-        fails = fails | (hi < -bound) | (lo > bound) | (ratio >= V.SAME_ORDER_RATIO)
-        numbers[name] = {"level": y[0], "slope": fit.slope[0], "ci": [lo[0], hi[0]], "bound": bound,
+        holds = holds & (side > 0) & (ratio < V.SAME_ORDER_RATIO)
+        fails = fails | (side < 0) | (ratio >= V.SAME_ORDER_RATIO)
+        half = V.NOISE_Z * fit.stderr[0]
+        numbers[name] = {"level": y[0], "slope": fit.slope[0], "stderr": fit.stderr[0],
+                         "interval": [fit.slope[0] - half, fit.slope[0] + half], "bound": bound,
                          "max_over_min": ratio[0], "r2": fit.r2[0]}
     return np.asarray(holds), np.asarray(fails), numbers
 
 
-def same_order(runs, env: str, summaries: dict) -> list[Verdict]:
-    """Claim 9 on one environment's runs; levels are the medians of the smoothed curves before the first stop."""
-    part = "Gradient norm and variance stay of the same order as n grows"
+def _agents(runs) -> int:
+    return int(np.shape(runs[0].metrics["returns"])[0])
+
+
+def same_order(runs, env: str, summaries: dict, window: tuple[int, int]) -> list[Verdict]:
+    """Claim 9 on one environment's runs: levels are the means of the smoothed curves over the common
+    window (the first W steps every run has, so a longer run's decayed tail does not weigh in)."""
     judged = sorted((r for r in runs if summaries[id(r)] is not None), key=lambda r: model(r).n_qubits)
     short = [config_label(r) for r in runs if summaries[id(r)] is None]
     if len(judged) < MIN_QUBIT_COUNTS:
-        return [V.unknown("9", part, env, f"needs {MIN_QUBIT_COUNTS}+ qubit counts with {V.MIN_TRAIN_STEPS}+ "
-                          f"training steps ({len(short)} runs shorter)", left_out=short)]
-    rows = _rl.left_out("9", part, env, short, _rl.TOO_SHORT)
+        return [SAME.unknown(env, f"needs {MIN_QUBIT_COUNTS}+ qubit counts with {V.MIN_TRAIN_STEPS}+ "
+                             f"training steps ({len(short)} runs shorter)", left_out=short)]
+    rows = _rl.left_out(SAME, env, short, _rl.TOO_SHORT)
     qubits = [model(r).n_qubits for r in judged]
-    levels = {c: np.stack([summaries[id(r)][f"{c}.median"] for r in judged], axis=-1) for c in RATES}
+    levels = {c: np.stack([summaries[id(r)][f"{c}.mean@common"] for r in judged], axis=-1) for c in RATES}
     holds, fails, numbers = judge_levels(qubits, levels)
+    numbers["window"] = list(window)
     n, v = numbers["norm"], numbers["var"]
-    headline = (f"log-slope per qubit: norm {n['slope']:+.3f} [{n['ci'][0]:+.3f}, {n['ci'][1]:+.3f}], "
-                f"variance {v['slope']:+.3f} [{v['ci'][0]:+.3f}, {v['ci'][1]:+.3f}] (bounds +-{n['bound']:.3f}, "
-                f"+-{v['bound']:.3f}); max/min {n['max_over_min']:.1f}, {v['max_over_min']:.1f}")
-    return [V.decide("9", part, env, V.codes(holds, fails), headline, numbers)] + rows
+    headline = (f"first {window[1]:,} steps; log-slope per qubit: norm {n['slope']:+.3f} +- {n['stderr']:.3f}, "
+                f"variance {v['slope']:+.3f} +- {v['stderr']:.3f} (barren-plateau bounds {n['bound']:+.3f}, "
+                f"{v['bound']:+.3f}); max/min {n['max_over_min']:.1f}, {v['max_over_min']:.1f}")
+    note = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
+    power = V.weakest([V.power(numbers[c]["slope"] - numbers[c]["bound"], numbers[c]["stderr"], _agents(judged),
+                               note=note) for c in RATES])
+    return [SAME.decide(env, V.codes(holds, fails), headline, numbers, power=power)] + rows
+
+
+def late_decrease(runs, env: str, summaries: dict, wins: dict) -> Verdict:
+    """The log variance over the late window (LATE_STEP to the common end) falls with n beyond the noise,
+    and more steeply than over the early window; against: it rises beyond the noise."""
+    judged = sorted((r for r in runs if summaries[id(r)] is not None), key=lambda r: model(r).n_qubits)
+    if len(judged) < MIN_QUBIT_COUNTS or wins["late"][1] <= LATE_STEP:
+        return LATE.unknown(env, f"needs {MIN_QUBIT_COUNTS}+ qubit counts whose runs all pass {LATE_STEP:,} steps "
+                            "before the first stop")
+    qubits = [model(r).n_qubits for r in judged]
+    late, early = (_fit(qubits, np.stack([summaries[id(r)][f"var.mean@{w}"] for r in judged], axis=-1))
+                   for w in ("late", "early"))
+    side = V.beyond(late.slope, late.stderr)
+    holds, fails = (side < 0) & (late.slope < early.slope), side > 0
+    headline = (f"log-slope of the variance per qubit: steps {LATE_STEP:,}..{wins['late'][1]:,} "
+                f"{late.slope[0]:+.3f} +- {late.stderr[0]:.3f}; before {LATE_STEP:,} {early.slope[0]:+.3f} +- "
+                f"{early.stderr[0]:.3f}")
+    details = {"qubits": qubits, "late_window": list(wins["late"]), "late_slope": late.slope[0],
+               "late_stderr": late.stderr[0], "early_slope": early.slope[0], "early_stderr": early.stderr[0]}
+    return LATE.decide(env, V.codes(holds, fails), headline, details,
+                       power=V.power(late.slope[0], late.stderr[0], _agents(judged),
+                                     note="a fit across n: more agents help only as far as its scatter is agent noise"))

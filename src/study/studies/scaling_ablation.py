@@ -25,7 +25,12 @@ def panels(results, out, names=None):
 
 
 def claims(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claims 1-5 on this study's runs (random_returns: env -> random-play return, to skip the rollouts)."""
+    """Claims 1-5 on this study's runs (random_returns: env -> random-play return, to skip the rollouts),
+    each row with its threshold sensitivity."""
+    return V.with_sensitivity(lambda: _claims(results, random_returns))
+
+
+def _claims(results, random_returns: dict | None) -> list[Verdict]:
     scaled = [r for r in results if model(r).output_scaling]
     summaries = _rl.gradient_summaries(scaled, f"{NAME}:gradients")
     return [
@@ -37,68 +42,99 @@ def claims(results, random_returns: dict | None = None) -> list[Verdict]:
     ]
 
 
+PERFORMANCE = "Sec. 4.3, Fig. 3"
+NO_OUTPUT = V.Part("1", "No output scaling -> returns no better than a random policy",
+                   "Agents that do not use trainable output scaling perform very poorly, no better than random "
+                   "guessing", PERFORMANCE, ("LEARNED_GAP", "NOISE_Z"))
+INPUT = V.Part("2", "Input scaling -> higher returns than without, other settings equal",
+               "models that use it consistently outperform models that do not", PERFORMANCE, ("NOISE_Z", "LEARNED_GAP"))
+REUPLOAD = V.Part("3", "Data re-uploading -> higher returns in most settings, except without input scaling on Acrobot",
+                  "most models that use data re-uploading outperform those that do not in both environments [...] "
+                  "However, this is not the case for the models without trainable input scaling in the Acrobot-v1 "
+                  "environment", PERFORMANCE, ("NOISE_Z", "MAJORITY", "LEARNED_GAP"))
+EXCEPTION = ("Acrobot-v1", False)  # (environment, input scaling) where the paper says re-uploading does not lead
+VARIANCE = V.Part("5", "Re-uploading models have the largest gradient variance",
+                  "the data re-uploading models exhibit the highest gradient's variance among all models",
+                  "Sec. 4.4, Fig. 4", ("NOISE_Z",))
+
+
 def no_output_scaling(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 1: without trainable output scaling the final return is no better than random play
-    (within NO_BETTER_GAP of the gap to the solve threshold), in every such run of an environment."""
-    part = "No output scaling -> returns no better than a random policy"
+    """Claim 1: every run without output scaling stays below the learned line (verdict.LEARNED_GAP) beyond
+    the agents' noise; against: one lies above it beyond the noise; otherwise not enough data."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env and not model(r).output_scaling]
         if not _rl.enough_returns(runs):
-            out.append(V.unknown("1", part, env, f"no runs without output scaling with {V.MIN_EPISODES}+ episodes"))
+            out.append(NO_OUTPUT.unknown(env, f"no runs without output scaling with {V.MIN_EPISODES}+ episodes"))
             continue
         rs = Resampler(f"1:{env}")
-        limit = _rl.goal(env, V.NO_BETTER_GAP, random_returns)
-        finals = np.stack([_rl.final_returns(r, rs) for r in runs])
-        ok = (finals <= limit).all(0)
-        headline = f"final {', '.join(f'{f:.1f}' for f in finals[:, 0])}; limit {limit:.1f}"
-        details = {"runs": [config_label(r) for r in runs], "final": finals[:, 0], "limit": limit,
+        line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+        stats = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in runs]
+        side = np.stack([V.beyond(f, se, line) for f, se in stats])  # (R, B)
+        finals = np.stack([f for f, _ in stats])
+        ses = np.array([se[0] for _, se in stats])
+        headline = f"final {', '.join(f'{f:.1f}' for f in finals[:, 0])}; learned line {line:.1f}"
+        details = {"runs": [config_label(r) for r in runs], "final": finals[:, 0], "stderr": ses, "line": line,
                    "random": _rl.random_return(env, random_returns)}
-        out.append(V.decide("1", part, env, V.codes(ok, ~ok), headline, details))
+        powers = [V.power(f - line, se, len(_rl.per_agent_final(r))) for r, f, se in zip(runs, finals[:, 0], ses)]
+        out.append(NO_OUTPUT.decide(env, V.codes((side < 0).all(0), (side > 0).any(0)), headline, details,
+                                    power=V.weakest(powers)))
     return out
 
 
 def input_scaling(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 2: trainable input scaling gives higher returns in every pair equal otherwise (output scaling on)."""
-    part = "Input scaling -> higher returns than without, other settings equal"
+    """Claim 2: with input scaling the mean return is higher beyond the noise in every pair equal otherwise
+    (output scaling on: the paper compares the models that learn)."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env and model(r).output_scaling]
         compared = _rl.pairs(runs, "input_scaling", lambda r: model(r).family)
-        out += _rl.better_in("2", part, env, compared, 1.0, random_returns)
+        out += _rl.compare_pairs(INPUT, env, compared, [_rl.AHEAD] * len(compared), True, random_returns)
     return out
 
 
 def reuploading(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 3: re-uploading beats the baseline with the same scalings in most (more than half) settings."""
-    part = "Data re-uploading -> higher returns in most settings"
+    """Claim 3 with its stated exception: re-uploading ahead of the baseline with the same scalings beyond
+    the noise, except on Acrobot without input scaling, where it is not ahead beyond the noise; in more
+    than MAJORITY of the pairs."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env]
         key = lambda r: (model(r).input_scaling, model(r).output_scaling)  # noqa: E731
         base = {key(r): r for r in runs if model(r).family == "skolik_baseline"}
         compared = [(r, base[key(r)]) for r in runs if model(r).family == "skolik_reuploading" and key(r) in base]
-        out += _rl.better_in("3", part, env, compared, V.MAJORITY, random_returns)
+        expect = [_rl.NOT_AHEAD if (env, model(a).input_scaling) == EXCEPTION else _rl.AHEAD for a, _ in compared]
+        out += _rl.compare_pairs(REUPLOAD, env, compared, expect, False, random_returns)
     return out
 
 
 def reuploading_variance(results, summaries: dict) -> list[Verdict]:
-    """Claim 5: per environment, the run with the highest peak gradient variance is a re-uploading model."""
-    part = "Re-uploading models have the largest gradient variance"
+    """Claim 5: per environment, the highest peak gradient variance of a re-uploading run exceeds the
+    highest of a baseline run beyond the noise (the spread of its bootstrap resamples of the agents)."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env and summaries[id(r)] is not None]
         short = [config_label(r) for r in results if env_of(r) == env and summaries[id(r)] is None]
         if len({model(r).family for r in runs}) < 2:
             shorter = f" ({len(short)} runs shorter)" if short else ""
-            out.append(V.unknown("5", part, env, f"needs both families with {V.MIN_TRAIN_STEPS}+ training steps"
-                                 + shorter, left_out=short))
+            out.append(VARIANCE.unknown(env, f"needs both families with {V.MIN_TRAIN_STEPS}+ training steps"
+                                        + shorter, left_out=short))
             continue
         peaks = np.stack([summaries[id(r)]["var.peak"] for r in runs])  # (R, B)
-        top = peaks.argmax(0)
-        ok = np.array([model(runs[i]).family == "skolik_reuploading" for i in top])
-        headline = f"largest peak variance {peaks[top[0], 0]:.3g} from {config_label(runs[top[0]])}"
-        details = {"runs": [config_label(r) for r in runs], "peak_variance": peaks[:, 0]}
-        out.append(V.decide("5", part, env, V.codes(ok, ~ok), headline, details))
-        out += _rl.left_out("5", part, env, short, _rl.TOO_SHORT)
+        fam = np.array([model(r).family == "skolik_reuploading" for r in runs])
+        gap = np.log(peaks[fam].max(0)) - np.log(peaks[~fam].max(0))  # log ratio: peaks span orders of magnitude
+        se = V.boot_se(gap)
+        side = V.beyond(gap, se)
+        top = peaks[:, 0].argmax()
+        headline = (f"largest peak variance {peaks[top, 0]:.3g} from {config_label(runs[top])}; re-uploading / "
+                    f"baseline best {np.exp(gap[0]):.2f}x (z {gap[0] / se:+.2f})")
+        details = {"runs": [config_label(r) for r in runs], "peak_variance": peaks[:, 0], "log_ratio": gap[0],
+                   "log_ratio_se": se}
+        out.append(VARIANCE.decide(env, V.codes(side > 0, side < 0), headline, details,
+                                   power=V.power(gap[0], se, _agents(runs[0]))))
+        out += _rl.left_out(VARIANCE, env, short, _rl.TOO_SHORT)
     return out
+
+
+def _agents(r) -> int:
+    return int(np.shape(r.metrics["returns"])[0])

@@ -17,12 +17,25 @@ SETTINGS = {  # informative -> how the rows are labelled
     "two": "informative=two (sklearn default; the paper leaves the data open)",
     "all": "informative=all (every feature; the paper leaves the data open)",
 }
+WHERE_PERF, WHERE_GRAD = "Sec. 4.8, Fig. 10", "Sec. 4.8, Fig. 11"
+OUTPERFORMS = ("Interestingly, the Multi-Qubit UQC model consistently outperforms the Skolik model, achieving higher "
+               "training and validation accuracies and a lower cost value")
 PARTS = (
-    "UQC accuracy above Skolik at every n",
-    f"Skolik validation accuracy below {V.SKOLIK_12Q_ACCURACY:.0%} at 12 qubits",
-    "Skolik gradient norm and its variance shrink with n",
-    "UQC gradient norm and variance show no clear trend in n",
+    V.Part(CLAIM, "UQC accuracy above Skolik at every n", OUTPERFORMS, WHERE_PERF, ("NOISE_Z",)),
+    V.Part(CLAIM, f"Skolik validation accuracy below {V.SKOLIK_12Q_ACCURACY:.0%} at 12 qubits", "unlike what happens "
+           "to the Skolik Model, where for $12$ qubits the validation accuracy does not even reach $70\\%$", WHERE_PERF,
+           ("NOISE_Z",)),
+    V.Part(CLAIM, "Skolik gradient norm and its variance shrink with n", "As the number of qubits increases, both "
+           "metrics decrease upon initialization", WHERE_GRAD, ("NOISE_Z",)),
+    V.Part(CLAIM, "UQC gradient norm and variance show no clear trend in n", "for the UQC models, there is not a clear "
+           "trend in the behavior of the norm of the gradient. Moreover, while the variances across the models with "
+           "different numbers of qubits behave similarly, there is not a clear decrease in the variance unlike what "
+           "is seen for the Skolik models", WHERE_GRAD, ("NOISE_Z",)),
+    V.Part(CLAIM, "UQC cost below Skolik at every n", OUTPERFORMS, WHERE_PERF, ("NOISE_Z",)),
+    V.Part(CLAIM, "UQC accuracy does not fall as n grows", "Moreover, this performance does not decrease as the "
+           "number of qubits increases", WHERE_PERF, ("NOISE_Z",)),
 )
+READ_EPOCHS = (1, 10, 25, 50)  # the paper gives no epoch count: trends are read at these epochs and over the curve
 
 
 def _metrics(results, informative: str = "two") -> dict:
@@ -52,82 +65,133 @@ def panels(results, out, names=None):
 
 
 def claims(results) -> list[Verdict]:
-    """Claim 10's four parts for each data setting present in results (a missing one is its own rows)."""
+    """Claim 10's parts for each data setting present in results (a missing one is its own rows), each row
+    with its threshold sensitivity."""
+    return V.with_sensitivity(lambda: _claims(results))
+
+
+def _claims(results) -> list[Verdict]:
     out = []
     for setting, label in SETTINGS.items():
         runs = {f: r for r in results if r.config.informative == setting for f in r.config.families}
         if not runs:
-            out += [V.unknown(CLAIM, p, label, f"no runs with informative={setting}") for p in PARTS]
+            out += [p.unknown(label, f"no runs with informative={setting}") for p in PARTS]
             continue
         out += judge(runs, label, Resampler(f"{NAME}:{setting}"))
     return out
 
 
 def judge(runs: dict, label: str, rs: Resampler) -> list[Verdict]:
-    """The four parts from family -> run (its metrics hold ``<family>.<metric>`` (n, epochs, models))."""
+    """The parts from family -> run (its metrics hold ``<family>.<metric>`` (n, epochs, models))."""
     stats = {f: _stats(r, f, rs) for f, r in runs.items()}
     qubits = [int(n) for n in next(iter(runs.values())).metrics["qubits"]]
     sk, uq = stats.get("skolik_reuploading"), stats.get("uqc_full")
-    out = [_accuracy(qubits, sk, uq, label), _skolik_12(qubits, sk, label)]
-    for fam, part, want in ((FAMILIES[0], PARTS[2], "decrease"), (FAMILIES[1], PARTS[3], "none")):
-        out.append(_trend(qubits, stats.get(fam), part, want, label))
-    return out
+    return [_above(PARTS[0], qubits, sk, uq, label, ("val", "train"), +1), _skolik_12(qubits, sk, label),
+            _trend(qubits, sk, PARTS[2], "decrease", label), _trend(qubits, uq, PARTS[3], "none", label),
+            _above(PARTS[4], qubits, sk, uq, label, ("val_mse", "mse"), -1), _no_drop(qubits, uq, label)]
+
+
+def _epochs(total: int) -> list[int]:
+    return [e for e in READ_EPOCHS if e <= total]
 
 
 def _stats(r, family: str, rs: Resampler) -> dict[str, np.ndarray]:
-    """Per resample of the models: final train/val accuracy and their standard errors (B, n), mean val
-    accuracy per epoch (B, n, E), first-epoch gradient norm mean and variance over models (B, n)."""
+    """Per resample of the models: final metrics and their standard errors (B, n), mean validation accuracy
+    and its SE per epoch (B, n, E), mean gradient norm per epoch (B, n, E) and the plotted per-step variance
+    over models per epoch (n, E; computed in training, so the same in every resample)."""
     m, p = r.metrics, f"{family}."
     models = m[p + "val_acc"].shape[-1]
     w = rs.weights(r, models)
-    first = np.moveaxis(np.asarray(m[p + "grad_norm"], dtype=float)[:, 0, :], -1, 0)  # (models, n)
-    final = {k: np.moveaxis(np.asarray(m[p + k], dtype=float)[:, -1, :], -1, 0) for k in ("val_acc", "train_acc")}
-    return {
-        "final_val": V.wmean(w, final["val_acc"]),
-        "final_train": V.wmean(w, final["train_acc"]),
-        "final_val_se": np.sqrt(V.wvar(w, final["val_acc"], ddof=1) / models),
-        "final_train_se": np.sqrt(V.wvar(w, final["train_acc"], ddof=1) / models),
-        "val": V.wmean(w, np.moveaxis(np.asarray(m[p + "val_acc"], dtype=float), -1, 0)),
-        "norm": V.wmean(w, first),
-        "var": V.wvar(w, first, ddof=1),
-    }
+    per_model = {k: np.moveaxis(np.asarray(m[p + k], dtype=float), -1, 0) for k in ("val_acc", "train_acc",
+                                                                                      "mse", "val_mse", "grad_norm")}
+    out = {}
+    for k in ("val", "train", "mse", "val_mse"):
+        x = per_model["val_acc" if k == "val" else "train_acc" if k == "train" else k][:, :, -1]
+        out[k], out[k + "_se"] = V.wmean(w, x), np.sqrt(V.wvar(w, x, ddof=1) / models)
+    out["val_curve"] = V.wmean(w, per_model["val_acc"])
+    out["val_curve_se"] = np.sqrt(V.wvar(w, per_model["val_acc"], ddof=1) / models)
+    out["norm"] = V.wmean(w, per_model["grad_norm"])
+    out["var"] = np.asarray(m[p + "grad_norm_var"], dtype=float)
+    out["models"] = models
+    return out
 
 
-def _accuracy(qubits, sk, uq, label: str) -> Verdict:
+def _above(part: V.Part, qubits, sk, uq, label: str, keys: tuple[str, str], sign: int) -> Verdict:
+    """UQC above (sign +1) or below (-1) Skolik beyond the noise at every n on both metrics of ``keys``;
+    against: the reverse beyond the noise at some n; otherwise not enough data."""
     if sk is None or uq is None:
-        return V.unknown(CLAIM, PARTS[0], label, "needs both families")
-    dv, dt = uq["final_val"] - sk["final_val"], uq["final_train"] - sk["final_train"]
-    # "above" and "below" by more than the models' noise (NOISE_SIGMAS standard errors of the difference);
-    # a difference within the noise at some n cannot tell
-    nv = V.NOISE_SIGMAS * np.hypot(uq["final_val_se"], sk["final_val_se"])
-    nt = V.NOISE_SIGMAS * np.hypot(uq["final_train_se"], sk["final_train_se"])
-    ok = (dv > nv).all(-1) & (dt > nt).all(-1)
-    bad = (dv < -nv).any(-1) | (dt < -nt).any(-1)
-    headline = "final validation accuracy UQC - Skolik: " + ", ".join(f"n={n}: {d:+.3f}" for n, d in zip(qubits, dv[0]))
-    return V.decide(CLAIM, PARTS[0], label, V.codes(ok, bad), headline,
-                    {"qubits": qubits, "val_diff": dv[0], "train_diff": dt[0], "val_noise": nv[0],
-                     "train_noise": nt[0]})
+        return part.unknown(label, "needs both families")
+    sides, powers, details = [], [], {"qubits": qubits}
+    for k in keys:
+        d, se = sign * (uq[k] - sk[k]), np.hypot(uq[k + "_se"], sk[k + "_se"])
+        sides.append(V.beyond(d, se))
+        powers += [V.power(x, y, uq["models"], "models per arm") for x, y in zip(d[0], se[0])]
+        details[f"{k}_diff"], details[f"{k}_stderr"] = sign * d[0], se[0]
+    ok = np.all([(s > 0).all(-1) for s in sides], axis=0)
+    bad = np.any([(s < 0).any(-1) for s in sides], axis=0)
+    d0 = details[f"{keys[0]}_diff"]
+    headline = f"final {keys[0]} UQC - Skolik: " + ", ".join(
+        f"n={n}: {d:+.3f} ({'+' if s > 0 else '-' if s < 0 else '='})" for n, d, s in zip(qubits, d0, sides[0][0]))
+    headline += f"; {keys[1]} beyond the noise at {int((sides[1][0] != 0).sum())}/{len(qubits)} n"
+    return part.decide(label, V.codes(ok, bad), headline, details, power=V.weakest(powers))
 
 
 def _skolik_12(qubits, sk, label: str) -> Verdict:
+    """The best epoch's mean validation accuracy at 12 qubits lies below the paper's 70% beyond the noise."""
     if sk is None or 12 not in qubits:
-        return V.unknown(CLAIM, PARTS[1], label, "needs Skolik at n = 12")
-    best = sk["val"][:, qubits.index(12), :].max(-1)
-    ok = best < V.SKOLIK_12Q_ACCURACY
-    return V.decide(CLAIM, PARTS[1], label, V.codes(ok, ~ok), f"best epoch's mean validation accuracy {best[0]:.3f}",
-                    {"best_val_acc": best[0]})
+        return PARTS[1].unknown(label, "needs Skolik at n = 12")
+    i = qubits.index(12)
+    best_epoch = sk["val_curve"][0, i].argmax()
+    best, se = sk["val_curve"][:, i, best_epoch], sk["val_curve_se"][:, i, best_epoch]
+    side = V.beyond(best, se, V.SKOLIK_12Q_ACCURACY)
+    return PARTS[1].decide(label, V.codes(side < 0, side > 0),
+                           f"best epoch ({best_epoch + 1}) mean validation accuracy {best[0]:.3f} +- {se[0]:.3f}",
+                           {"best_val_acc": best[0], "stderr": se[0], "epoch": int(best_epoch) + 1},
+                           power=V.power(best[0] - V.SKOLIK_12Q_ACCURACY, se[0], sk["models"], "models"))
 
 
-def _trend(qubits, s, part: str, want: str, label: str) -> Verdict:
-    """Spearman rho of n with the first-epoch norm and variance; a clear trend is |rho| >= TREND_RHO."""
+def _read(s, key: str) -> dict[str, np.ndarray]:
+    """A per-epoch statistic (B, n, E) or (n, E) at each read epoch and averaged over the curve: name -> (B, n)."""
+    x = np.asarray(s[key], dtype=float)
+    x = x if x.ndim == 3 else np.broadcast_to(x, (len(s["norm"]),) + x.shape)
+    out = {f"epoch {e}": x[:, :, e - 1] for e in _epochs(x.shape[-1])}
+    out["whole curve"] = x.mean(-1)
+    return out
+
+
+def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
+    """Spearman rho of n with the mean gradient norm and the plotted per-step variance, under the noise
+    rule (verdict.rank_trend). "decrease" (Skolik, "upon initialization"): read at epoch 1, the other
+    epochs shown; "none" (UQC, throughout training): no clear norm trend and no clear variance decrease
+    at every read epoch and over the whole curve holds, a clear one at every one is against, mixed
+    (the verdict depends on an epoch the paper does not give) is not enough data."""
     if s is None or len(qubits) < V.SPEARMAN_MIN_POINTS:
-        return V.unknown(CLAIM, part, label, f"needs the family at {V.SPEARMAN_MIN_POINTS}+ values of n")
-    rn, rv = np.asarray(V.spearman(qubits, s["norm"])), np.asarray(V.spearman(qubits, s["var"]))
-    known = np.isfinite(rn) & np.isfinite(rv)
+        return part.unknown(label, f"needs the family at {V.SPEARMAN_MIN_POINTS}+ values of n")
+    norms, vars_ = _read(s, "norm"), _read(s, "var")
+    rho = {w: (V.rank_trend(qubits, norms[w]), V.rank_trend(qubits, vars_[w])) for w in norms}
     if want == "decrease":
-        ok = (rn <= -V.TREND_RHO) & (rv <= -V.TREND_RHO)
-    else:  # no clear trend in the norm and no clear decrease of the variance (paper section 4.8)
-        ok = (np.abs(rn) < V.TREND_RHO) & (rv > -V.TREND_RHO)
-    headline = f"first epoch, Spearman rho with n: norm {rn[0]:+.2f}, variance {rv[0]:+.2f}"
-    details = {"qubits": qubits, "rho_norm": rn[0], "rho_var": rv[0], "norm": s["norm"][0], "var": s["var"][0]}
-    return V.decide(CLAIM, part, label, V.codes(known & ok, known & ~ok), headline, details)
+        (rn, sn), (rv, sv) = rho["epoch 1"]
+        ok, bad = (sn < 0) & (sv < 0), (sn > 0) | (sv > 0)
+    else:
+        clear = np.stack([(sn != 0) | (sv < 0) for (_, sn), (_, sv) in rho.values()])  # (W, B)
+        ok, bad = ~clear.any(0), clear.all(0)
+    headline = "Spearman with n, norm / variance: " + "; ".join(
+        f"{w} {rn[0]:+.2f} / {rv[0]:+.2f}" for w, ((rn, _), (rv, _)) in rho.items())
+    details = {"qubits": qubits, **{f"rho_norm {w}": rn[0] for w, ((rn, _), _) in rho.items()},
+               **{f"rho_var {w}": rv[0] for w, (_, (rv, _)) in rho.items()},
+               "norm epoch 1": norms["epoch 1"][0], "var epoch 1": vars_["epoch 1"][0]}
+    (rn, _), (rv, _) = rho["epoch 1"]
+    power = V.weakest([V.rank_power(r[0], len(qubits), "values of n") for r in (rn, rv)])
+    return part.decide(label, V.codes(ok, bad), headline, details, power=power)
+
+
+def _no_drop(qubits, uq, label: str) -> Verdict:
+    """UQC's final validation accuracy does not fall with n beyond the noise (Spearman, verdict.rank_trend)."""
+    part = PARTS[5]
+    if uq is None or len(qubits) < V.SPEARMAN_MIN_POINTS:
+        return part.unknown(label, f"needs UQC at {V.SPEARMAN_MIN_POINTS}+ values of n")
+    rho, side = V.rank_trend(qubits, uq["val"])
+    headline = f"UQC final validation accuracy, Spearman with n {rho[0]:+.2f}: " + ", ".join(
+        f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0]))
+    return part.decide(label, V.codes(side >= 0, side < 0), headline, {"qubits": qubits, "rho": rho[0],
+                       "val_acc": uq["val"][0]}, power=V.rank_power(rho[0], len(qubits), "values of n"))

@@ -17,10 +17,19 @@ PANELS = {
     "fig6_gradients": lambda results: plots.plot_gradients(results),
     "fig7_loss": lambda results: plots.plot_loss(results),
 }
+WHERE = "Sec. 4.5, Fig. 5"
 PARTS = {
-    "speed": "Larger C -> slower convergence",
-    "small": "C = 1 as good as or better than moderate C",
-    "loss": "Loss more stable (lower peaks) as C grows",
+    "speed": V.Part("6", "Larger C -> slower convergence", "As $C$ increases to substantial values, the models' speed "
+                    "of convergence and performance start to decrease, as expected", WHERE, ("NOISE_Z", "LEARNED_GAP")),
+    "small": V.Part("6", "C = 1 as good as or better than moderate C", "really low values of $C$ (even a value of "
+                    "$C=1$, which corresponds to a model that does not use a target network), achieve a level of "
+                    "performance equal to or even better than moderate values of $C$", WHERE,
+                    ("NOISE_Z", "LEARNED_GAP")),
+    "loss": V.Part("6", "Loss more stable (lower peaks) as C grows", "as $C$ increases, the loss function becomes more "
+                   "stable and the maximum values it achieves start decreasing", WHERE, ("NOISE_Z",)),
+    "gradients": V.Part("6", "Gradient norm and variance peaks fall with C, like the loss", "both the gradients' norm "
+                        "and variance exhibit a similar behavior to the loss functions", "Sec. 4.5, Fig. 6",
+                        ("NOISE_Z",)),
 }
 MIN_PERIODS = 3  # a monotone trend in C needs at least three values of C
 
@@ -31,8 +40,12 @@ def panels(results, out, names=None):
 
 
 def claims(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 6, three parts per environment. The return parts read only environments where some C learned
-    beyond random play; an environment left out is its own "not enough data" row."""
+    """Claim 6, four parts per environment, each row with its threshold sensitivity. The return parts
+    read only environments where some C learned; an environment left out is its own row."""
+    return V.with_sensitivity(lambda: _claims(results, random_returns))
+
+
+def _claims(results, random_returns: dict | None) -> list[Verdict]:
     out = []
     for test in PARTS:
         for env in envs(results):
@@ -44,9 +57,9 @@ def claims(results, random_returns: dict | None = None) -> list[Verdict]:
 def _judge(test: str, env: str, runs, random_returns: dict | None) -> Verdict:
     part = PARTS[test]
     if len(runs) < MIN_PERIODS or not _rl.enough_returns(runs):
-        return V.unknown("6", part, env, f"needs {MIN_PERIODS}+ values of C with {V.MIN_EPISODES}+ episodes")
-    if test != "loss" and not any(_rl.learned_observed(r, random_returns) for r in runs):
-        return V.unknown("6", part, env, "no C learned beyond random play (too short to compare speeds)")
+        return part.unknown(env, f"needs {MIN_PERIODS}+ values of C with {V.MIN_EPISODES}+ episodes")
+    if test in ("speed", "small") and all(_rl.clearly_not_learned(r, random_returns) for r in runs):
+        return part.unknown(env, "every C stayed below the learned line (too short to compare speeds)")
     rs = Resampler(f"6:{test}:{env}")
     cs = [r.config.dqn.target_every for r in runs]
     if test == "speed":
@@ -55,18 +68,37 @@ def _judge(test: str, env: str, runs, random_returns: dict | None) -> Verdict:
     if test == "loss":
         peaks = np.stack([_rl.loss_peaks(r, rs) for r in runs], axis=-1)
         return _trend(part, env, cs, peaks, "loss peak")
-    first, se = _rl.agent_mean_and_se(runs[0], rs, np.nanmean(runs[0].metrics["returns"], axis=1))
-    second = _rl.mean_returns(runs[1], rs)
-    ok = first + se >= second  # noise allowance: one standard error of the C = cs[0] mean over agents
-    headline = f"C={cs[0]}: {first[0]:.1f} +- {se[0]:.1f} vs C={cs[1]}: {second[0]:.1f}"
-    return V.decide("6", part, env, V.codes(ok, ~ok), headline,
-                    {"C": cs[:2], "mean_return": [first[0], second[0]], "stderr": se[0]})
+    if test == "gradients":
+        return _gradient_peaks(part, env, cs, runs)
+    (first, se1), (second, se2) = (_rl.agent_mean_and_se(r, rs, _rl.per_agent_mean(r)) for r in runs[:2])
+    se = np.hypot(se1, se2)
+    side = V.beyond(first - second, se)  # "equal to or even better": not behind beyond the noise
+    headline = (f"C={cs[0]}: {first[0]:.1f} vs C={cs[1]}: {second[0]:.1f}, difference {first[0] - second[0]:+.1f} "
+                f"+- {se[0]:.1f}")
+    return part.decide(env, V.codes(side >= 0, side < 0), headline,
+                       {"C": cs[:2], "mean_return": [first[0], second[0]], "stderr": se[0]},
+                       power=V.power(first[0] - second[0], se[0], len(_rl.per_agent_mean(runs[0]))))
 
 
-def _trend(part: str, env: str, cs: list[int], values: np.ndarray, what: str) -> Verdict:
-    """Holds when Spearman(C, values) < 0; a constant series (rho NaN) is not enough data."""
-    rho = np.asarray(V.spearman(cs, values))
-    ok, bad = rho < 0, rho >= 0  # NaN is neither
+def _trend(part: V.Part, env: str, cs: list[int], values: np.ndarray, what: str) -> Verdict:
+    """Holds when Spearman(C, values) falls beyond the noise (verdict.rank_trend), against when it
+    rises beyond it; a constant series or a rank within the noise is not enough data."""
+    rho, side = V.rank_trend(cs, values)
     headline = f"Spearman(C, {what}) = {rho[0]:+.2f}; " + ", ".join(f"C={c}: {v:.3g}" for c, v in zip(cs, values[0]))
     details = {"C": cs, what.replace(" ", "_"): values[0], "rho": rho[0]}
-    return V.decide("6", part, env, V.codes(ok, bad), headline, details)
+    return part.decide(env, V.codes(side < 0, side > 0), headline, details,
+                       power=V.rank_power(rho[0], len(cs), "values of C"))
+
+
+def _gradient_peaks(part: V.Part, env: str, cs: list[int], runs) -> Verdict:
+    """Like the loss: the peaks of the gradient-norm and variance curves both fall with C beyond the noise."""
+    summaries = _rl.gradient_summaries(runs, f"6:gradients:{env}")
+    if any(summaries[id(r)] is None for r in runs):
+        return part.unknown(env, _rl.TOO_SHORT)
+    out = {c: np.stack([summaries[id(r)][f"{c}.peak"] for r in runs], axis=-1) for c in ("norm", "var")}
+    (rn, sn), (rv, sv) = (V.rank_trend(cs, out[c]) for c in ("norm", "var"))
+    headline = (f"Spearman(C, peak): norm {rn[0]:+.2f}, variance {rv[0]:+.2f}; norm peaks "
+                + ", ".join(f"C={c}: {v:.3g}" for c, v in zip(cs, out["norm"][0])))
+    details = {"C": cs, "norm_peak": out["norm"][0], "var_peak": out["var"][0], "rho_norm": rn[0], "rho_var": rv[0]}
+    power = V.weakest([V.rank_power(rn[0], len(cs), "values of C"), V.rank_power(rv[0], len(cs), "values of C")])
+    return part.decide(env, V.codes((sn < 0) & (sv < 0), (sn > 0) | (sv > 0)), headline, details, power=power)
