@@ -195,4 +195,12 @@ def report(profile: str = "paper", reports: str | os.PathLike = "reports", expor
     path = reproduce(profile, reports=reports, results=folder, notebooks=notebooks or index["notebooks"],
                      progress=progress)
     print(f"[report] redrawn from digests in {time.perf_counter() - t0:.0f} s")
+    if profile == "paper":  # the README's claims table and counts are written from the reference's claims.json
+        from .claims_table import update_readme
+        from .notebook import project_root
+        from .reproduce import notebook_names
+
+        readme = project_root() / "README.md"
+        if update_readme(readme, folder.parent, notebook_names()):
+            print(f"[report] README claims table rewritten from {folder.parent / 'figures'}")
     return path

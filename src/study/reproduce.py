@@ -19,6 +19,7 @@ import platform
 import time
 from pathlib import Path
 
+from .claims_table import OUTCOMES, markdown_rows
 from .digest import MissingDigests
 from .errors import one_line
 from .fileio import write_text
@@ -224,15 +225,6 @@ def _versions() -> dict:
     return meta.get("versions", meta)
 
 
-def _claims_rows(rows: list[dict], counts: dict) -> list[str]:
-    body = ["| claim | numbers | verdict |", "|---|---|---|"]
-    for row in rows:
-        counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
-        numbers = str(row["numbers"]).replace("|", "/").replace("\n", " ")
-        body.append(f"| {row['claim']} | {numbers} | **{row.get('verdict_label', row['verdict'])}** |")
-    return body + [""]
-
-
 def _section(out: Path, status: dict, counts: dict) -> list[str]:
     name = status["notebook"]
     folder = out / "figures" / name
@@ -254,7 +246,7 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
-    return body + (_claims_rows(rows, counts) if rows else [])
+    return body + markdown_rows(rows, counts)
 
 
 def summary_markdown(profile: str, out: Path) -> str:
@@ -263,14 +255,15 @@ def summary_markdown(profile: str, out: Path) -> str:
     stats = statuses(out)
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
              f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')} on {platform.node()} ({platform.machine()}).", ""]
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
+    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0}
     body: list[str] = []
     for s in stats:
         body += _section(out, s, counts)
     bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
     total = sum(s.get("seconds") or 0 for s in stats)
-    lines.append("Verdicts: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+    lines.append("Verdicts on the paper's sentences: " + ", ".join(f"{counts[k]} {k}" for k in OUTCOMES)
+                 + f" ({counts['sensitive']} sensitive); {counts['extension']} rows of this package's extension"
                  + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "")
                  + f"; total run time {total:.0f} s.")

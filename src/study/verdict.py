@@ -150,14 +150,18 @@ class Verdict:
         """True when the verdict flips inside the documented range of one of its thresholds."""
         return any(s["sensitive"] for s in (self.sensitivity or {}).values())
 
-    def verdict_text(self) -> str:
-        """The verdict cell: label, where it flips, and what more data would take, compactly."""
-        bits = [self.label + (" **sensitive**" if self.sensitive else "")]
-        bits += [sensitivity_text(self.sensitivity)] if self.sensitivity else []
-        if self.power:  # what would decide it, where it is undecided or fragile
+    def notes(self) -> str:
+        """Where the verdict flips, and its z (with what would decide it where undecided or fragile)."""
+        bits = [sensitivity_text(self.sensitivity)] if self.sensitivity else []
+        if self.power:
             fragile = self.outcome == UNKNOWN or (self.robustness is not None and self.robustness < FRAGILE)
             bits.append(power_text(self.power, full=fragile))
         return "; ".join(b for b in bits if b)
+
+    def verdict_text(self) -> str:
+        """The verdict cell: label, **sensitive** where it is, then the notes."""
+        notes = self.notes()
+        return self.label + (" **sensitive**" if self.sensitive else "") + (f"; {notes}" if notes else "")
 
     def row(self) -> dict:
         """Table row: claim (number, statement, environment), the paper's words, numbers, verdict."""
@@ -168,8 +172,8 @@ class Verdict:
 
     def record(self, profile: str | None = None) -> dict:
         """claims.json entry: the row plus the outcome, robustness, quote, power, sensitivity and details."""
-        return {**self.row(), "verdict": self.outcome, "verdict_label": self.label, "id": self.claim,
-                "part": self.part, "env": self.env, "quote": self.quote, "where": self.where,
+        return {**self.row(), "verdict": self.outcome, "verdict_label": self.label, "notes": self.notes(),
+                "id": self.claim, "part": self.part, "env": self.env, "quote": self.quote, "where": self.where,
                 "extension": self.extension, "robustness": self.robustness, "power": _plain(self.power),
                 "sensitivity": _plain(self.sensitivity), "sensitive": self.sensitive, "details": self.details,
                 "profile": profile, "paper_settings": paper_settings(profile), "settings": settings_note(profile)}

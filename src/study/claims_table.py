@@ -1,0 +1,104 @@
+"""The claims tables written from claims.json: summary.md's per-notebook rows and the README's block.
+
+The README's table and its counts are generated: :func:`update_readme` rewrites what lies between the
+marker comments ``<!-- claims:begin -->`` / ``<!-- claims:end -->`` and ``<!-- claims-counts:begin -->`` /
+``<!-- claims-counts:end -->`` from ``reports/paper/figures/<notebook>/claims.json`` (wherever in the
+README the markers stand), and a test checks that the committed README equals that rendering.
+"""
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+OUTCOMES = ("holds", "does not hold", "not enough data")
+MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
+           "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->")}
+EXTENSION_HEADING = "This package's extension, not the paper's claim"
+
+
+def _cell(text) -> str:
+    return str(text).replace("|", "/").replace("\n", " ")
+
+
+def _verdict_cell(row: dict) -> str:
+    """The outcome in bold, then where it flips and what would decide it (the row's compact verdict text)."""
+    notes = row.get("notes")
+    return (f"**{row.get('verdict_label', row['verdict'])}**" + (" **sensitive**" if row.get("sensitive") else "")
+            + (f"; {notes}" if notes else ""))
+
+
+def split(rows: list[dict]) -> tuple[list[dict], list[dict]]:
+    """(rows testing the paper's sentences, rows of this package's extension)."""
+    return [r for r in rows if not r.get("extension")], [r for r in rows if r.get("extension")]
+
+
+def markdown_rows(rows: list[dict], counts: dict | None = None, link: str = "") -> list[str]:
+    """A Markdown claims table (claim, the paper's words, numbers, verdict[, figure]) with the extension
+    rows under their own heading; ``counts`` collects the outcomes of the paper's rows."""
+    paper, extension = split(rows)
+    head = ["| claim | the paper's words | numbers | verdict |" + (" notebook |" if link else ""),
+            "|---|---|---|---|" + ("---|" if link else "")]
+
+    def body(rs):
+        return [f"| {_cell(r['claim'])} | {_cell(r.get('paper', ''))} | {_cell(r['numbers'])} | "
+                f"{_cell(_verdict_cell(r))} |" + (f" {link} |" if link else "") for r in rs]
+
+    for r in paper:
+        if counts is not None:
+            counts[r["verdict"]] = counts.get(r["verdict"], 0) + 1
+    out = (head + body(paper) + [""]) if paper else []
+    if extension:
+        out += [f"*{EXTENSION_HEADING}:*", ""] + head + body(extension) + [""]
+    if counts is not None:
+        counts["extension"] = counts.get("extension", 0) + len(extension)
+        counts["sensitive"] = counts.get("sensitive", 0) + sum(bool(r.get("sensitive")) for r in paper)
+    return out
+
+
+def counts_sentence(counts: dict) -> str:
+    """"Of the N rows that test the paper's sentences: a hold, b do not hold, c have not enough data; s are
+    sensitive ...", from markdown_rows' counts."""
+    n = sum(counts.get(k, 0) for k in OUTCOMES)
+    return (f"Of the {n} rows that test the paper's sentences, {counts.get('holds', 0)} hold, "
+            f"{counts.get('does not hold', 0)} do not hold and {counts.get('not enough data', 0)} have not enough "
+            f"data; {counts.get('sensitive', 0)} of them are **sensitive** (their verdict flips inside a threshold's "
+            f"documented range). {counts.get('extension', 0)} more rows are this package's extension.")
+
+
+def load_rows(reports: Path, notebooks: list[str]) -> list[tuple[str, list[dict]]]:
+    """(notebook, its claims.json rows) for every notebook with a claims.json under reports/figures/."""
+    out = []
+    for name in notebooks:
+        path = Path(reports) / "figures" / name / "claims.json"
+        if path.exists():
+            out.append((name, json.loads(path.read_text())))
+    return out
+
+
+def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/paper") -> dict[str, str]:
+    """The README's generated table and counts sentence, from the claims.json files under ``reports``."""
+    counts: dict = {}
+    table: list[str] = []
+    for name, rows in load_rows(reports, notebooks):
+        table += markdown_rows(rows, counts, link=f"[{name}]({prefix}/{name}.ipynb)")
+    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts)}
+
+
+def render_readme(text: str, blocks: dict[str, str]) -> str:
+    """``text`` with every marked block replaced by ``blocks``; text without the markers is unchanged."""
+    for key, (begin, end) in MARKERS.items():
+        block = f"{begin}\n{blocks[key]}\n{end}"
+        text = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S).sub(lambda _, b=block: b, text)
+    return text
+
+
+def update_readme(readme: Path, reports: Path, notebooks: list[str]) -> bool:
+    """Rewrite the README's marked blocks from ``reports``; True when the file changed."""
+    if not readme.exists():
+        return False
+    old = readme.read_text()
+    new = render_readme(old, readme_blocks(reports, notebooks))
+    if new != old:
+        readme.write_text(new)
+    return new != old
