@@ -66,6 +66,7 @@ SAME_ORDER_RATIO = 10.0  # "a similar range of values": max/min over n of the gr
 BP_RATE_VARIANCE = math.log(2.0)
 BP_RATE_NORM = math.log(2.0) / 2
 BP_RATE_SHARE = 1.0
+NO_DECAY_SHARE = 0.25  # claim 8 against "decays exponentially": a rate below a quarter of the BP rate beyond the noise
 CI_LEVEL = 0.95  # confidence level of fitted slopes shown in the tables
 SKOLIK_12Q_ACCURACY = 0.70  # claim 10, the paper's number: Skolik validation accuracy below 70% at 12 qubits
 
@@ -83,6 +84,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "R2_MARGIN": (0.01, 0.05, "a clearly better fit"),
     "SAME_ORDER_RATIO": (5.0, 20.0, "'a similar range of values': 0.5x to 2x one order of magnitude"),
     "BP_RATE_SHARE": (0.25, 1.0, "a quarter of to the whole barren-plateau rate"),
+    "NO_DECAY_SHARE": (0.1, 0.5, "a decay too slow to speak of: a tenth to half the barren-plateau rate"),
 }
 
 

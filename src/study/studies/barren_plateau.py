@@ -54,12 +54,12 @@ WHERE = "Sec. 4.7, Fig. 8"
 ENV = "CartPole-v0 first step"
 GLOBAL = V.Part(CLAIM, "Global-cost gradient variance decays exponentially in n", "When a global cost function is "
                 "used, the variance decays exponentially with the number of qubits", WHERE,
-                ("R2_MIN", "R2_MARGIN", "NOISE_Z"))
+                ("R2_MIN", "R2_MARGIN", "NOISE_Z", "NO_DECAY_SHARE"))
 LOCAL_QUOTE = ("for a local cost function (the one used throughout this work for the QRL agents), it seems to decay "
                "in a regime on the border of polynomial to exponential (as indicated by the R2 error on the fit)")
 SLOWER = V.Part(CLAIM, "Local-cost gradient variance decays more slowly than the global one", LOCAL_QUOTE, WHERE,
                 ("NOISE_Z",))
-BORDER = V.Part(CLAIM, "Local cost on the border of polynomial and exponential decay", LOCAL_QUOTE, WHERE, ("R2_MIN",))
+BORDER = V.Part(CLAIM, "Local cost on the border of polynomial and exponential decay", LOCAL_QUOTE, WHERE, ("NOISE_Z",))
 FIT_NOTE = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
 
 
@@ -77,7 +77,7 @@ def _claims(results) -> list[Verdict]:
     qubits, var = _resampled_variances(runs, rs)
     agents = int(np.shape(runs["global"].metrics["grad_norm"])[1])
     return [global_exponential(qubits, var["global"], agents), local_slower(qubits, var, agents),
-            local_border(qubits, var["local"])]
+            local_border(qubits, var)]
 
 
 def _resampled_variances(runs: dict, rs: Resampler) -> tuple[list[int], dict[str, np.ndarray]]:
@@ -103,15 +103,16 @@ def _fits(qubits, var: np.ndarray):
 
 def global_exponential(qubits: list[int], var: np.ndarray, agents: int) -> Verdict:
     """Holds: the exponential fit has R^2 >= R2_MIN, a slope below zero beyond the noise, and beats the
-    polynomial fit's R^2. Against: a slope above zero beyond the noise, or the polynomial fit clearly
-    better (R2_MARGIN)."""
+    polynomial fit's R^2. Against: a decay rate below NO_DECAY_SHARE of the barren-plateau rate beyond
+    the noise (no decay to speak of), or the polynomial fit clearly better (R2_MARGIN)."""
     if len(qubits) < V.MIN_FIT_POINTS:
         return GLOBAL.unknown(ENV, f"{len(qubits)} n with a positive variance; exponential vs polynomial needs "
                               f"{V.MIN_FIT_POINTS}", qubits=qubits)
     e, p = _fits(qubits, var)
     side = V.beyond(e.slope, e.stderr)
     holds = (e.r2 >= V.R2_MIN) & (side < 0) & (e.r2 > p.r2)
-    fails = (side > 0) | (p.r2 - e.r2 > V.R2_MARGIN)
+    slow = V.beyond(e.slope, e.stderr, -V.NO_DECAY_SHARE * V.BP_RATE_VARIANCE) > 0
+    fails = slow | (p.r2 - e.r2 > V.R2_MARGIN)
     headline = (f"rate {-e.slope[0]:.3f} +- {e.stderr[0]:.3f} per qubit; R^2 exponential {e.r2[0]:.3f} vs "
                 f"polynomial {p.r2[0]:.3f}")
     details = {"qubits": qubits, "variance": var[0], "exp_slope": e.slope[0], "exp_stderr": e.stderr[0],
@@ -137,14 +138,18 @@ def local_slower(qubits: list[int], var: dict[str, np.ndarray], agents: int) -> 
                          power=V.power(gap[0], se[0], agents, "agents", note=FIT_NOTE))
 
 
-def local_border(qubits: list[int], var: np.ndarray) -> Verdict:
-    """"On the border": both the exponential and the polynomial fit describe the local variance (R^2 >=
-    R2_MIN each). Against: one does and the other does not (one regime, not the border); neither: not
-    enough data. Not a comparison of arms: no power figure."""
+def local_border(qubits: list[int], var: dict[str, np.ndarray]) -> Verdict:
+    """"On the border [...] as indicated by the R2 error on the fit": the exponential fit's lead in R^2 over
+    the polynomial one is smaller for the local cost than for the global one, beyond the noise (the spread
+    of its bootstrap resamples); against: larger beyond it. Not a comparison of arms: no power figure."""
     if len(qubits) < V.MIN_FIT_POINTS:
         return BORDER.unknown(ENV, f"{len(qubits)} n with a positive variance (need {V.MIN_FIT_POINTS})")
-    e, p = _fits(qubits, var)
-    ok_e, ok_p = e.r2 >= V.R2_MIN, p.r2 >= V.R2_MIN
-    headline = f"local R^2 exponential {e.r2[0]:.3f}, polynomial {p.r2[0]:.3f} (each needs {V.R2_MIN:g})"
-    return BORDER.decide(ENV, V.codes(ok_e & ok_p, ok_e ^ ok_p), headline,
-                         {"qubits": qubits, "exp_r2": e.r2[0], "poly_r2": p.r2[0]})
+    (ge, gp), (le, lp) = _fits(qubits, var["global"]), _fits(qubits, var["local"])
+    lead = (ge.r2 - gp.r2) - (le.r2 - lp.r2)  # > 0: the local decay sits nearer the polynomial regime
+    se = V.boot_se(lead)
+    side = V.beyond(lead, se)
+    headline = (f"R^2 exponential / polynomial: local {le.r2[0]:.3f} / {lp.r2[0]:.3f}, global {ge.r2[0]:.3f} / "
+                f"{gp.r2[0]:.3f}; exponential lead smaller for local by {lead[0]:+.3f} +- {se:.3f}")
+    return BORDER.decide(ENV, V.codes(side > 0, side < 0), headline,
+                         {"qubits": qubits, "local_exp_r2": le.r2[0], "local_poly_r2": lp.r2[0],
+                          "global_exp_r2": ge.r2[0], "global_poly_r2": gp.r2[0], "lead_gap": lead[0], "stderr": se})
