@@ -10,6 +10,7 @@ import pytest
 from study.config import from_dict, to_dict
 from study.dqn import DQNRunConfig
 from study.studies import _rl, entanglement, qubit_scaling, scaling_ablation, target_period
+from study import verdict as V
 from study.verdict import FAILS, HOLDS, UNKNOWN
 
 RANDOM = {"CartPole-v0": 22.0, "Acrobot-v1": -490.0}
@@ -64,7 +65,7 @@ def test_no_output_scaling_per_environment():
     assert outcomes(scaling_ablation.no_output_scaling(bad + acro, RANDOM)) == [HOLDS, HOLDS]
 
 
-def ablation(in_re=150, out_re=100, in_base=60, out_base=40, env=CART):
+def ablation(in_re=190, out_re=160, in_base=150, out_base=120, env=CART):
     return [
         run(flat(in_re, noise=3), env=env, family="skolik_reuploading", input_scaling=True),
         run(flat(out_re, noise=3, seed=1), env=env, family="skolik_reuploading", input_scaling=False),
@@ -84,11 +85,11 @@ def test_input_scaling_and_reuploading():
 
 
 def test_silent_drop_is_its_own_row():
-    """A pair where neither run learned is reported as "not enough data", never folded into a "holds"."""
-    runs = ablation(in_base=20, out_base=21)  # the baseline pair never beats random play
+    """A pair where both runs stayed below the learned line is "not enough data", never folded into a "holds"."""
+    runs = ablation(in_base=20, out_base=21)  # the baseline pair never learns
     rows = scaling_ablation.input_scaling(runs, RANDOM)
     assert outcomes(rows) == [HOLDS, UNKNOWN]
-    assert "skolik_baseline" in rows[1].headline and "neither run beat random play" in rows[1].headline
+    assert "skolik_baseline" in rows[1].headline and "stayed below the learned line" in rows[1].headline
     # An environment where no pair learned gives only the "not enough data" row.
     acro = ablation(-495, -494, -493, -492, env=ACRO)
     assert outcomes(scaling_ablation.input_scaling(runs + acro, RANDOM), env=ACRO) == [UNKNOWN]
@@ -138,7 +139,7 @@ def test_no_expectation_declared_is_not_enough_data(monkeypatch):
 
 
 def test_reuploading_variance():
-    big, small = hump(seed=1) * 3, hump(seed=1)
+    big, small = hump(seed=1, agents=10) * 3, hump(seed=1, agents=10)
     runs = [run(flat(1), norms=big, family="skolik_reuploading"), run(flat(1), norms=small, family="skolik_baseline")]
     assert outcomes(scaling_ablation.reuploading_variance(runs, _rl.gradient_summaries(runs, "t"))) == [HOLDS]
     runs = [run(flat(1), norms=small, family="skolik_reuploading"), run(flat(1), norms=big, family="skolik_baseline")]
@@ -158,12 +159,15 @@ def target_runs(aucs, loss_peaks, env=CART):
 
 
 def test_target_period():
-    assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM)) == [HOLDS] * 3
-    assert outcomes(target_period.claims(target_runs([50, 100, 140, 150], [2, 3, 5, 9]), RANDOM)) == [FAILS] * 3
-    assert outcomes(target_period.claims(target_runs([1, 2], [1, 2]), RANDOM)) == [UNKNOWN] * 3
-    # No C beat random play: the return parts cannot tell, the loss part still can.
+    """Speed, C = 1, loss, gradients; the gradient series here are too short (10 steps) to read."""
+    assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM)) \
+        == [HOLDS] * 3 + [UNKNOWN]
+    assert outcomes(target_period.claims(target_runs([50, 100, 140, 150], [2, 3, 5, 9]), RANDOM)) \
+        == [FAILS] * 3 + [UNKNOWN]
+    assert outcomes(target_period.claims(target_runs([1, 2], [1, 2]), RANDOM)) == [UNKNOWN] * 4
+    # Every C stayed below the learned line: the return parts cannot tell, the loss part still can.
     assert outcomes(target_period.claims(target_runs([20, 21, 22, 23], [9, 5, 3, 2]), RANDOM)) \
-        == [UNKNOWN, UNKNOWN, HOLDS]
+        == [UNKNOWN, UNKNOWN, HOLDS, UNKNOWN]
 
 
 def test_constant_series_is_not_enough_data():
@@ -204,7 +208,7 @@ def test_full_encoding_rows_per_environment_no_silent_drop():
 
 
 def test_single_qubit_solves():
-    solves = run(flat(195, episodes=300), solved=[110, 105, 119, -1], family="uqc_single", n_qubits=1)
+    solves = run(flat(195, episodes=300), solved=[110, 105, 119, 130], family="uqc_single", n_qubits=1)
     assert entanglement.single_qubit_solves([solves]).outcome == HOLDS
     fails = run(flat(30, episodes=300), family="uqc_single", n_qubits=1)
     assert entanglement.single_qubit_solves([fails]).outcome == FAILS
@@ -223,7 +227,9 @@ def acrobot(single, multi):
 def test_needs_more_qubits_is_not_best_of_many():
     """One multi-qubit run far ahead and the rest level with the single qubit: not "needs more qubits"."""
     best_of = acrobot(-400, [-150, -402, -398, -401])
-    assert entanglement.needs_more_qubits(best_of, RANDOM).outcome == FAILS
+    assert entanglement.needs_more_qubits(best_of, RANDOM).outcome == UNKNOWN
+    behind = acrobot(-400, [-150, -450, -460, -470])  # three trail the single qubit beyond the noise
+    assert entanglement.needs_more_qubits(behind, RANDOM).outcome == FAILS
     clear = acrobot(-400, [-150, -160, -200, -170])
     assert entanglement.needs_more_qubits(clear, RANDOM).outcome == HOLDS
     within_noise = acrobot(-400, [-150, -396, -395, -160])  # two ahead, two a hair ahead: cannot tell
@@ -235,14 +241,20 @@ def test_needs_more_qubits_is_not_best_of_many():
 # --------------------------------------------------------------------------- claim 9
 
 
-def test_same_order_3x_and_9_8x_decline_does_not_hold():
-    """A steady 3x fall in the norm and 9.8x in the variance over n = 2..12 passes a max/min < 10 test
-    but is a barren-plateau-like trend: the fitted log-slope catches it."""
+def test_same_order_barren_plateau_decline_does_not_hold(monkeypatch):
+    """A barren-plateau fall (norm 2^-n/2, variance 2^-n) fails; a steady 3x / 9.8x fall over n = 2..12 passes
+    the max/min < 10 test and the whole-rate bound, and fails at a quarter of the rate (the sensitivity)."""
     qubits = [2, 4, 6, 8, 10, 12]
     n = np.array(qubits, dtype=float)
+    plateau = {"norm": (1.5 * 2.0 ** (-n / 2))[None], "var": (1.3 * 2.0 ** -n)[None]}
+    holds, fails, _ = qubit_scaling.judge_levels(qubits, plateau)
+    assert not holds[0] and fails[0]
     decline = {"norm": (3.0 ** (-(n - 2) / 10))[None], "var": (9.8 ** (-(n - 2) / 10))[None]}
     holds, fails, numbers = qubit_scaling.judge_levels(qubits, decline)
-    assert not holds[0] and fails[0] and numbers["var"]["max_over_min"] < 10
+    assert holds[0] and numbers["var"]["max_over_min"] < 10
+    monkeypatch.setattr(V, "BP_RATE_SHARE", 0.25)
+    holds, fails, _ = qubit_scaling.judge_levels(qubits, decline)
+    assert not holds[0] and fails[0]
     rng = np.random.default_rng(0)
     level = {"norm": (1 + 0.05 * rng.standard_normal(6))[None], "var": (1 + 0.1 * rng.standard_normal(6))[None]}
     holds, fails, _ = qubit_scaling.judge_levels(qubits, level)
@@ -279,7 +291,8 @@ def test_every_verdict_has_robustness_and_is_deterministic():
     close = [run(flat(101, noise=30, seed=4, agents=10), family="skolik_reuploading", input_scaling=True),
              run(flat(100, noise=30, seed=5, agents=10), family="skolik_reuploading", input_scaling=False)]
     shaky = scaling_ablation.input_scaling(close, RANDOM)[0]
-    assert shaky.robustness < 0.9 < a[0].robustness  # ten noisy agents cannot support a 1-point gap
+    assert shaky.outcome == UNKNOWN  # ten noisy agents cannot support a 1-point gap
+    assert shaky.power["n_for_power"] > 100 and "agents per arm for 80% power" in shaky.verdict_text()
 
 
 def test_keeps_the_config_roundtrip():

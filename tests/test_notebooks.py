@@ -78,7 +78,7 @@ def test_smoke_reproduce_writes_notebooks_figures_claims_and_summary(smoke_repor
         status = _status(out, name)
         assert status["ok"] and status["computed"] > 0, status
         assert f"## {name}" in text and f"figures/{name}/{pngs[0].name}" in text
-    assert "| claim | numbers | verdict |" in text
+    assert "| claim | the paper's words | numbers | verdict |" in text
 
 
 def test_executed_notebooks_are_clean(smoke_reports):

@@ -21,7 +21,7 @@ def test_table_never_truncates_and_marks_profiles():
     for text in (str(table), table._repr_html_(), table.to_markdown()):
         assert "END" in text and "holds (97%)" in text and "not the paper's settings" in text
     assert "not the paper" not in str(V.verdict_table(v, "paper"))
-    assert list(table.frame.columns) == ["claim", "numbers", "verdict"]
+    assert list(table.frame.columns) == ["claim", "paper", "numbers", "verdict"]
 
 
 def test_record_keeps_numbers_and_plain_outcome():
@@ -78,7 +78,9 @@ def bp_run(cost, var_of_n, qubits=(2, 4, 6, 8, 10, 12), agents=2000, seed=0):
 
 
 def claim8(local, global_, **kw):
-    return [v.outcome for v in bps.claims([bp_run("local", local, **kw), bp_run("global", global_, seed=1, **kw)])]
+    """Outcomes of claim 8's global and local-slower rows (the border row: tests/test_paper_rules.py)."""
+    rows = bps.claims([bp_run("local", local, **kw), bp_run("global", global_, seed=1, **kw)])
+    return [v.outcome for v in rows[:2]]
 
 
 def test_claim8_holds_when_global_exponential_and_local_slower():
@@ -97,60 +99,38 @@ def test_claim8_against_and_inconclusive():
     assert claim8(lambda n: 0.5 * n**-2.0, lambda n: np.exp(-0.7 * n), qubits=(2, 4, 6))[0] == UNKNOWN
     # Equal rates within the noise: inconclusive, not "does not hold".
     assert claim8(lambda n: np.exp(-0.5 * n), lambda n: np.exp(-0.5 * n), agents=200)[1] == UNKNOWN
-    assert [v.outcome for v in bps.claims([bp_run("local", lambda n: 1 / n)])] == [UNKNOWN, UNKNOWN]
+    assert [v.outcome for v in bps.claims([bp_run("local", lambda n: 1 / n)])] == [UNKNOWN] * 3
 
 
-# --------------------------------------------------------------------------- claim 10
-
-
-def sv_run(family, informative, val, norm, spread, qubits=(2, 4, 6, 8, 10, 12), models=6, epochs=3):
-    cfg = SupervisedConfig(qubits=tuple(qubits), models=models, families=(family,), informative=informative)
-    Q = len(qubits)
-    z = np.linspace(-1, 1, models)
-    acc = np.broadcast_to(np.asarray(val, dtype=float)[:, None, None], (Q, epochs, models)) + 0.001 * z
-    norms = np.asarray(norm, dtype=float)[:, None, None] + np.asarray(spread, dtype=float)[:, None, None] * z
-    metrics = {"qubits": np.array(qubits), f"{family}.val_acc": acc, f"{family}.train_acc": acc + 0.01,
-               f"{family}.grad_norm": np.broadcast_to(norms, (Q, epochs, models)).copy()}
-    return SimpleNamespace(config=cfg, metrics=metrics)
-
-
-PAPER_LIKE = dict(
-    sk_val=[0.85, 0.8, 0.75, 0.72, 0.7, 0.66], uq_val=[0.9, 0.9, 0.92, 0.89, 0.91, 0.9],
-    sk_norm=[0.3, 0.2, 0.15, 0.1, 0.07, 0.05], uq_norm=[0.2, 0.25, 0.18, 0.22, 0.19, 0.24],
-    sk_spread=[0.1, 0.07, 0.04, 0.03, 0.02, 0.01], uq_spread=[0.05, 0.04, 0.06, 0.045, 0.055, 0.05],
-)
-
-
-def sv_runs(informative="two", **kw):
-    d = {**PAPER_LIKE, **kw}
-    return [sv_run("skolik_reuploading", informative, d["sk_val"], d["sk_norm"], d["sk_spread"]),
-            sv_run("uqc_full", informative, d["uq_val"], d["uq_norm"], d["uq_spread"])]
+# --------------------------------------------------------------------------- claim 10 (more in test_paper_rules.py)
 
 
 def test_claim10_both_data_settings_are_their_own_rows():
-    v = svs.claims(sv_runs("two") + sv_runs("all", sk_val=[0.9, 0.9, 0.95, 0.93, 0.92, 0.9]))
-    assert len(v) == 8 and all("leaves the data open" in x.env for x in v)
-    assert [x.outcome for x in v[:4]] == [HOLDS] * 4
-    assert [x.outcome for x in v[4:6]] == [FAILS, FAILS]
-    only_default = svs.claims(sv_runs("two"))
-    assert [x.outcome for x in only_default[4:]] == [UNKNOWN] * 4 and "informative=all" in only_default[4].headline
+    from test_paper_rules import fig10
 
-
-def test_claim10_opposite_and_constant():
-    opposite = dict(sk_norm=PAPER_LIKE["uq_norm"], uq_norm=PAPER_LIKE["sk_norm"], uq_spread=PAPER_LIKE["sk_spread"])
-    assert [x.outcome for x in svs.claims(sv_runs(**opposite))[2:4]] == [FAILS, FAILS]
-    flat = dict(sk_norm=[0.2] * 6, sk_spread=[0.05] * 6)
-    assert svs.claims(sv_runs(**flat))[2].outcome == UNKNOWN  # constant series: no trend to read
+    two = fig10()
+    alls = fig10()
+    for r in alls:
+        r.config = SupervisedConfig(qubits=r.config.qubits, models=r.config.models, families=r.config.families,
+                                    informative="all")
+    v = svs.claims(two + alls)
+    assert len(v) == 2 * len(svs.PARTS) and all("leaves the data open" in x.env for x in v)
+    assert [x.outcome for x in v] == [HOLDS] * len(v)
+    only_default = svs.claims(two)
+    rest = only_default[len(svs.PARTS):]
+    assert [x.outcome for x in rest] == [UNKNOWN] * len(svs.PARTS) and "informative=all" in rest[0].headline
 
 
 def test_claim10_accuracy_within_the_models_noise_is_not_enough_data():
     """UQC a hair below Skolik at one n, well inside the spread over models: inconclusive, not "does not hold"."""
-    runs = sv_runs(sk_val=[0.85, 0.8, 0.75, 0.72, 0.7, 0.901])  # n = 12: UQC 0.9 vs Skolik 0.901
-    z = np.linspace(-1, 1, 6)
-    for r in runs:  # a spread of +-0.05 over the models
+    from test_paper_rules import FIG10, fig10
+
+    near = fig10(sk_val=FIG10["sk_val"][:-1] + [0.931])  # n = 12: UQC 0.93 vs Skolik 0.931
+    z = np.linspace(-1, 1, 10)
+    for r in near:  # a spread of +-0.05 over the models
         for key in (f"{r.config.families[0]}.val_acc", f"{r.config.families[0]}.train_acc"):
             r.metrics[key] = r.metrics[key] + 0.05 * z
-    v = svs.claims(runs)[0]
-    assert v.outcome == UNKNOWN and v.details["val_diff"][-1] < 0 < v.details["val_noise"][-1], v
-    far = sv_runs(sk_val=[0.85, 0.8, 0.75, 0.72, 0.7, 0.95])  # below by 0.05 with a spread of 0.001: against
+    v = svs.claims(near)[0]
+    assert v.outcome == UNKNOWN and v.details["val_diff"][-1] < 0 < v.details["val_stderr"][-1], v
+    far = fig10(sk_val=FIG10["sk_val"][:-1] + [0.98])  # below by 0.05 with a spread of 0.005: against
     assert svs.claims(far)[0].outcome == FAILS
