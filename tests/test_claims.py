@@ -7,10 +7,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from study import verdict as V
 from study.config import from_dict, to_dict
 from study.dqn import DQNRunConfig
 from study.studies import _rl, entanglement, qubit_scaling, scaling_ablation, target_period
-from study import verdict as V
 from study.verdict import FAILS, HOLDS, UNKNOWN
 
 RANDOM = {"CartPole-v0": 22.0, "Acrobot-v1": -490.0}

@@ -87,7 +87,8 @@ def test_claim4_cartpole_peaks_near_10k_acrobot_keeps_rising():
     assert main(rows, claim="4") == [HOLDS, HOLDS, HOLDS]  # CartPole shape, its peak location, Acrobot
     mirrored = ([run(flat(150), norms=hump(T=20_000, rising=True, seed=s)) for s in range(2)]
                 + [run(flat(-300), env=ACRO, norms=hump(T=20_000, peak=0.5, seed=s)) for s in range(2)])
-    shape = [v.outcome for v in scaling_ablation.claims(mirrored, RANDOM) if v.claim == "4" and "peak lies" not in v.part]
+    rows = scaling_ablation.claims(mirrored, RANDOM)
+    shape = [v.outcome for v in rows if v.claim == "4" and "peak lies" not in v.part]
     assert shape == [FAILS, FAILS]
     early = [run(flat(150), norms=hump(T=20_000, peak=0.08, seed=s)) for s in range(2)]  # a peak at 1,600 steps
     assert main(scaling_ablation.claims(early, RANDOM), claim="4")[-1] == FAILS

@@ -33,16 +33,18 @@ def split(rows: list[dict]) -> tuple[list[dict], list[dict]]:
     return [r for r in rows if not r.get("extension")], [r for r in rows if r.get("extension")]
 
 
-def markdown_rows(rows: list[dict], counts: dict | None = None, link: str = "") -> list[str]:
-    """A Markdown claims table (claim, the paper's words, numbers, verdict[, figure]) with the extension
-    rows under their own heading; ``counts`` collects the outcomes of the paper's rows."""
+def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str] | None = None) -> list[str]:
+    """A Markdown claims table (claim, the paper's words, numbers, verdict[, notebook link per row]) with the
+    extension rows under their own heading; ``counts`` collects the outcomes of the paper's rows."""
+    if links is not None:
+        rows = [{**r, "_link": link} for r, link in zip(rows, links)]
     paper, extension = split(rows)
-    head = ["| claim | the paper's words | numbers | verdict |" + (" notebook |" if link else ""),
-            "|---|---|---|---|" + ("---|" if link else "")]
+    head = ["| claim | the paper's words | numbers | verdict |" + (" notebook |" if links else ""),
+            "|---|---|---|---|" + ("---|" if links else "")]
 
     def body(rs):
         return [f"| {_cell(r['claim'])} | {_cell(r.get('paper', ''))} | {_cell(r['numbers'])} | "
-                f"{_cell(_verdict_cell(r))} |" + (f" {link} |" if link else "") for r in rs]
+                f"{_cell(_verdict_cell(r))} |" + (f" {r['_link']} |" if links else "") for r in rs]
 
     for r in paper:
         if counts is not None:
@@ -79,9 +81,10 @@ def load_rows(reports: Path, notebooks: list[str]) -> list[tuple[str, list[dict]
 def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/paper") -> dict[str, str]:
     """The README's generated table and counts sentence, from the claims.json files under ``reports``."""
     counts: dict = {}
-    table: list[str] = []
-    for name, rows in load_rows(reports, notebooks):
-        table += markdown_rows(rows, counts, link=f"[{name}]({prefix}/{name}.ipynb)")
+    loaded = load_rows(reports, notebooks)
+    rows = [r for _, rs in loaded for r in rs]
+    links = [f"[{name}]({prefix}/{name}.ipynb)" for name, rs in loaded for _ in rs]
+    table = markdown_rows(rows, counts, links)
     return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts)}
 
 

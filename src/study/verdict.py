@@ -449,18 +449,22 @@ def rank_power(rho: float, points: int, what: str = "values") -> dict:
     z = math.atanh(abs(rho)) if math.isfinite(rho) and abs(rho) < 1 else (math.inf if math.isfinite(rho) else rho)
     se = rho_se(points)
     out = {"effect": float(rho), "se": se, "z": math.copysign(z / se, rho) if z == z else z, "n": int(points),
-           "unit": what, "more_agents_help": False, "decided": bool(z > NOISE_Z * se)}
+           "unit": what, "more_agents_help": False, "decided": bool(z > NOISE_Z * se),
+           "note": f"a rank over {points} {what.split(' of ')[-1] if ' of ' in what else 'values'}: more values, "
+                   "not more agents, shrink its noise"}
     if math.isfinite(z) and z > 0:
         out["n_for_power"] = int(math.ceil(3 + 1.06 * ((NOISE_Z + _z_power()) / z) ** 2))
     return out
 
 
 def weakest(powers: Sequence[dict]) -> dict | None:
-    """The comparison that needs the most to decide (a row that needs every one of them)."""
+    """The comparison that needs the most to decide, among the undecided ones if any (a row needs all)."""
     powers = [p for p in powers if p]
     if not powers:
         return None
-    return max(powers, key=lambda p: (p.get("n_for_power") is None, p.get("n_for_power") or 0, -abs(p["z"] or 0)))
+    pool = [p for p in powers if not p.get("decided")] or powers
+    return max(pool, key=lambda p: (p.get("n_for_power") is None and not p.get("decided"),
+                                    p.get("n_for_power") or 0, -abs(p["z"]) if p["z"] == p["z"] else 0))
 
 
 def power_text(p: dict, full: bool = True) -> str:

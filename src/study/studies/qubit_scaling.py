@@ -27,7 +27,7 @@ SAME = V.Part("9", "Gradient norm and variance stay in a similar range as n grow
               "similar range of values", WHERE, ("SAME_ORDER_RATIO", "BP_RATE_SHARE", "NOISE_Z"))
 LATE = V.Part("9", "Acrobot: the variance falls with n after 10k training steps", "there seems to be a decrease in "
               "the variance of the gradients for the Acrobot-v1 environment as the number of qubits increases, but "
-              "this seems to be most noticeable after $10000$ training steps", WHERE, ("NOISE_Z",))
+              "this seems to be most noticeable after 10000 training steps", WHERE, ("NOISE_Z",))
 SAYS = "The gradients exhibit a similar behavior to what was previously seen (Table 1)"
 FALLS_LATE = "Acrobot-v1"  # where the paper sees the late decrease
 

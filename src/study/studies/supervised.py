@@ -23,7 +23,7 @@ OUTPERFORMS = ("Interestingly, the Multi-Qubit UQC model consistently outperform
 PARTS = (
     V.Part(CLAIM, "UQC accuracy above Skolik at every n", OUTPERFORMS, WHERE_PERF, ("NOISE_Z",)),
     V.Part(CLAIM, f"Skolik validation accuracy below {V.SKOLIK_12Q_ACCURACY:.0%} at 12 qubits", "unlike what happens "
-           "to the Skolik Model, where for $12$ qubits the validation accuracy does not even reach $70\\%$", WHERE_PERF,
+           "to the Skolik Model, where for 12 qubits the validation accuracy does not even reach 70%", WHERE_PERF,
            ("NOISE_Z",)),
     V.Part(CLAIM, "Skolik gradient norm and its variance shrink with n", "As the number of qubits increases, both "
            "metrics decrease upon initialization", WHERE_GRAD, ("NOISE_Z",)),

@@ -19,13 +19,13 @@ PANELS = {
 }
 WHERE = "Sec. 4.5, Fig. 5"
 PARTS = {
-    "speed": V.Part("6", "Larger C -> slower convergence", "As $C$ increases to substantial values, the models' speed "
+    "speed": V.Part("6", "Larger C -> slower convergence", "As C increases to substantial values, the models' speed "
                     "of convergence and performance start to decrease, as expected", WHERE, ("NOISE_Z", "LEARNED_GAP")),
-    "small": V.Part("6", "C = 1 as good as or better than moderate C", "really low values of $C$ (even a value of "
-                    "$C=1$, which corresponds to a model that does not use a target network), achieve a level of "
-                    "performance equal to or even better than moderate values of $C$", WHERE,
+    "small": V.Part("6", "C = 1 as good as or better than moderate C", "really low values of C (even a value of "
+                    "C=1, which corresponds to a model that does not use a target network), achieve a level of "
+                    "performance equal to or even better than moderate values of C", WHERE,
                     ("NOISE_Z", "LEARNED_GAP")),
-    "loss": V.Part("6", "Loss more stable (lower peaks) as C grows", "as $C$ increases, the loss function becomes more "
+    "loss": V.Part("6", "Loss more stable (lower peaks) as C grows", "as C increases, the loss function becomes more "
                    "stable and the maximum values it achieves start decreasing", WHERE, ("NOISE_Z",)),
     "gradients": V.Part("6", "Gradient norm and variance peaks fall with C, like the loss", "both the gradients' norm "
                         "and variance exhibit a similar behavior to the loss functions", "Sec. 4.5, Fig. 6",
