@@ -308,3 +308,15 @@ def test_power_agents_per_arm(z, need):
     assert p["n_for_power"] == pytest.approx(need, rel=0.02) and p["decided"] is False
     assert V.power(3.0, 1.0, 10)["decided"] is True
     assert V.rank_power(0.5, 6)["more_agents_help"] is False
+
+
+def test_claim10_second_series_without_the_output_weight():
+    """Runs that record grad_norm_body get its trend beside the verdict's; older runs say it is missing."""
+    runs = fig10()
+    assert "not recorded" in supervised.claims(runs)[2].details["without_w_out"]
+    for r in runs:
+        f = r.config.families[0]
+        r.metrics[f + ".grad_norm_body"] = r.metrics[f + ".grad_norm"][::-1].copy()  # rising with n
+        r.metrics[f + ".grad_norm_body_var"] = r.metrics[f + ".grad_norm_var"][::-1].copy()
+    v = supervised.claims(runs)[2]
+    assert v.outcome == HOLDS and v.details["rho_norm_without_w_out epoch 1"] == pytest.approx(1.0)

@@ -156,3 +156,26 @@ def test_work_and_estimate():
     est = sv.estimate_seconds(cfg)
     assert 0 < est < 120
     assert sv.estimate_seconds(tiny(epochs=4)) == pytest.approx(2 * est)
+
+
+def test_gradient_norm_without_the_output_weight():
+    """grad_norm_body leaves w_out out: never above the full norm, its per-step variance per epoch too."""
+    cfg = tiny()
+    m = sv.execute(cfg)
+    for fam in cfg.families:
+        full, body = m[f"{fam}.grad_norm"], m[f"{fam}.grad_norm_body"]
+        assert body.shape == full.shape and np.all(body > 0) and np.all(body < full)
+        assert m[f"{fam}.grad_norm_body_var"].shape == (2, 2) and np.all(m[f"{fam}.grad_norm_body_var"] >= 0)
+
+
+def test_committed_supervised_digests_keep_their_config_hash():
+    """The trainer's new series change no config field: the reference runs keep their keys."""
+    import json
+    from pathlib import Path
+
+    from study.store import config_hash
+
+    folder = Path(__file__).resolve().parents[1] / "reports" / "paper" / "digests"
+    infos = [json.loads(p.read_text()) for p in folder.glob("*.json") if p.name != "index.json"]
+    runs = [i for i in infos if isinstance(i, dict) and i.get("kind") == "supervised"]
+    assert runs and all(config_hash("supervised", i["config"]) == i["key"] for i in runs)

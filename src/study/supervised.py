@@ -35,6 +35,9 @@ Choices the paper leaves open (written down here, and in the notebook):
   ``grad_norm`` (norm over all parameters, mean over the epoch's batches).
   ``grad_norm_var`` is the variance over models of each step's norm (as S5
   does per training step), averaged over the epoch's steps.
+  ``grad_norm_body`` and ``grad_norm_body_var`` are the same without the
+  output weight w_out: each model draws its own batches, so w_out's gradient
+  carries the batch's class imbalance, which does not depend on n.
 - The paper gives no number of epochs; ``epochs`` defaults to 50.
 """
 from __future__ import annotations
@@ -57,7 +60,8 @@ from .runs import Metrics, Progress, available_device
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
 FAMILIES = ("skolik_reuploading", "uqc_full")
-METRICS = ("train_acc", "val_acc", "mse", "val_mse", "grad_norm")  # per (n, epoch, model)
+METRICS = ("train_acc", "val_acc", "mse", "val_mse", "grad_norm", "grad_norm_body")  # per (n, epoch, model)
+PER_EPOCH = ("grad_norm_var", "grad_norm_body_var")  # per (n, epoch): variances over models
 EVAL_CHUNK = 32  # samples per no-grad evaluation call (bounds memory; fastest of 8-128 at 12 qubits)
 
 
@@ -188,10 +192,10 @@ def train(
     shufflers = [torch.Generator().manual_seed(derive_seed(config.seed, 3, fam, n, k)) for k in range(A)]
     N = len(x_tr)
     out = {k: np.zeros((E, A)) for k in METRICS}
-    out["grad_norm_var"] = np.zeros(E)
+    out.update({k: np.zeros(E) for k in PER_EPOCH})
     for epoch in range(E):
         perm = torch.stack([torch.randperm(N, generator=g) for g in shufflers]).to(device)  # (A, N)
-        losses, norms = [], []
+        losses, norms, bodies = [], [], []
         for i in range(0, N, config.batch_size):
             idx = perm[:, i : i + config.batch_size]  # (A, B): each model's own batch
             leaves = {k: v.detach().requires_grad_(True) for k, v in params.items()}
@@ -199,15 +203,18 @@ def train(
             grads = dict(zip(leaves, torch.autograd.grad(loss.sum(), list(leaves.values()))))
             opt.step(params, grads, mask)
             losses.append(loss.detach().double().cpu().numpy())
-            norms.append(grad_norms(model, grads)["total"].double().cpu().numpy())
+            g = {k: v.double() for k, v in grad_norms(model, grads).items()}
+            norms.append(g["total"].cpu().numpy())
+            bodies.append((g["total"] ** 2 - g["output_scaling"] ** 2).clamp(min=0).sqrt().cpu().numpy())
             if not (np.isfinite(losses[-1]).all() and np.isfinite(norms[-1]).all()):  # stop, never store NaN
                 step = epoch * -(-N // config.batch_size) + i // config.batch_size + 1
                 raise DivergedError(
                     step, f"{family} n={n}: loss {losses[-1].max():.3g}, gradient norm {norms[-1].max():.3g}")
-        norms_arr = np.array(norms)  # (steps, A)
         out["mse"][epoch] = np.mean(losses, axis=0)
-        out["grad_norm"][epoch] = norms_arr.mean(0)
-        out["grad_norm_var"][epoch] = norms_arr.var(1, ddof=1).mean() if A > 1 else np.nan
+        for key, series in (("grad_norm", norms), ("grad_norm_body", bodies)):
+            arr = np.array(series)  # (steps, A)
+            out[key][epoch] = arr.mean(0)
+            out[f"{key}_var"][epoch] = arr.var(1, ddof=1).mean() if A > 1 else np.nan
         out["train_acc"][epoch], _ = evaluate(model, params, x_tr, y_tr)
         out["val_acc"][epoch], out["val_mse"][epoch] = evaluate(model, params, x_va, y_va)
         if progress is not None:
@@ -220,7 +227,7 @@ def train(
 
 def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -> Metrics:
     """Every (family, n): keys ``<family>.<metric>`` of shape (len(qubits), epochs, models) and
-    ``<family>.grad_norm_var`` (len(qubits), epochs); plus ``qubits``."""
+    ``<family>.grad_norm_var`` and ``<family>.grad_norm_body_var`` (len(qubits), epochs); plus ``qubits``."""
     config = _as_config(config)
     Q, E, A = len(config.qubits), config.epochs, config.models
     ck = checkpoint.current()  # a killed run resumes after its last saved (family, n)
@@ -238,7 +245,7 @@ def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -
 
             res = train(config, family, n, data, tick)
             for key, value in res.items():
-                shape = (Q, E) if key == "grad_norm_var" else (Q, E, A)
+                shape = (Q, E) if key in PER_EPOCH else (Q, E, A)
                 out.setdefault(f"{family}.{key}", np.full(shape, np.nan))[i] = value
             finished.add((family, n))
             if ck is not None:

@@ -112,6 +112,9 @@ def _stats(r, family: str, rs: Resampler) -> dict[str, np.ndarray]:
     out["val_curve_se"] = np.sqrt(V.wvar(w, per_model["val_acc"], ddof=1) / models)
     out["norm"] = V.wmean(w, per_model["grad_norm"])
     out["var"] = np.asarray(m[p + "grad_norm_var"], dtype=float)
+    if p + "grad_norm_body" in m:  # the norm without w_out (runs recorded after it was added)
+        out["body"] = V.wmean(w, np.moveaxis(np.asarray(m[p + "grad_norm_body"], dtype=float), -1, 0))
+        out["body_var"] = np.asarray(m[p + "grad_norm_body_var"], dtype=float)
     out["models"] = models
     return out
 
@@ -180,6 +183,11 @@ def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
     details = {"qubits": qubits, **{f"rho_norm {w}": rn[0] for w, ((rn, _), _) in rho.items()},
                **{f"rho_var {w}": rv[0] for w, (_, (rv, _)) in rho.items()},
                "norm epoch 1": norms["epoch 1"][0], "var epoch 1": vars_["epoch 1"][0]}
+    if "body" in s:  # the second series, without the output weight: shown, not judged
+        for name, x in (("norm", _read(s, "body")), ("var", _read(s, "body_var"))):
+            details.update({f"rho_{name}_without_w_out {w}": V.rank_trend(qubits, x[w])[0][0] for w in x})
+    else:
+        details["without_w_out"] = "not recorded by these runs (study.supervised grad_norm_body)"
     (rn, _), (rv, _) = rho["epoch 1"]
     power = V.weakest([V.rank_power(r[0], len(qubits), "values of n") for r in (rn, rv)])
     return part.decide(label, V.codes(ok, bad), headline, details, power=power)
