@@ -417,9 +417,9 @@ def rank_trend(x: Sequence[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _z_power() -> float:
-    from scipy.stats import norm
+    from statistics import NormalDist
 
-    return float(norm.ppf(POWER))
+    return NormalDist().inv_cdf(POWER)
 
 
 def power(effect: float, se: float, n: int, unit: str = "agents per arm", agents_help: bool = True,
