@@ -153,11 +153,11 @@ class Verdict:
         return any(s["sensitive"] for s in (self.sensitivity or {}).values())
 
     def notes(self) -> str:
-        """Where the verdict flips, and its z (with what would decide it where undecided or fragile)."""
+        """Where the verdict flips, and, where it is undecided or fragile, its z and what would decide it."""
         bits = [sensitivity_text(self.sensitivity)] if self.sensitivity else []
-        if self.power:
-            fragile = self.outcome == UNKNOWN or (self.robustness is not None and self.robustness < FRAGILE)
-            bits.append(power_text(self.power, full=fragile))
+        fragile = self.outcome == UNKNOWN or (self.robustness is not None and self.robustness < FRAGILE)
+        if self.power and fragile:
+            bits.append(power_text(self.power))
         return "; ".join(b for b in bits if b)
 
     def verdict_text(self) -> str:
@@ -467,12 +467,10 @@ def weakest(powers: Sequence[dict]) -> dict | None:
                                     p.get("n_for_power") or 0, -abs(p["z"]) if p["z"] == p["z"] else 0))
 
 
-def power_text(p: dict, full: bool = True) -> str:
-    """Compact power cell: z, and (``full``) what would decide it ("z 1.32, 46 agents per arm for 80% power")."""
+def power_text(p: dict) -> str:
+    """Compact power cell: z and what would decide it ("z +1.32, 46 agents per arm for 80% power")."""
     z = p.get("z")
     bits = [f"z {z:+.2f}" if isinstance(z, float) and math.isfinite(z) else ""]
-    if not full:
-        return bits[0]
     need = p.get("n_for_power")
     if need is not None:
         bits.append(f"{need} {p['unit']} for 80% power")
@@ -586,4 +584,4 @@ def _scan(check: Callable, name: str, rows: list[tuple], base: dict) -> dict[tup
 def sensitivity_text(sens: dict) -> str:
     """Compact form: "flips at LEARNED_GAP <= 0.27"; thresholds without a flip in range are left out."""
     bits = [f"flips at {name} {f['side']} {f['at']:.3g}" for name, s in sens.items() for f in s["flips"]]
-    return ", ".join(bits) if bits else "stands over every threshold range"
+    return ", ".join(bits) if bits else "stable over its threshold ranges"
