@@ -33,8 +33,12 @@ def test_blocks_render_wherever_the_markers_stand(tmp_path):
     assert "Of the 1 rows" in blocks["counts"] and "1 hold" in blocks["counts"] and "1 of them are **sensitive**" \
         in blocks["counts"] and "1 more rows are this package's extension" in blocks["counts"]
     (t_begin, t_end), (c_begin, c_end) = MARKERS["table"], MARKERS["counts"]
-    doc = f"# Title\n\n{c_begin}\nOLD-COUNTS\n{c_end}\n\nmoved text\n\n## Later\n{t_begin}\nSTALE-TABLE\n{t_end}\ntail\n"
+    doc = (f"# Title\n\n{c_begin}\nOLD-COUNTS\n{c_end}\n\nmoved text\n\n## Later\n{t_begin}\nSTALE-TABLE\n"
+           f"{t_end}\ntail\n")
     out = render_readme(doc, blocks)
     assert "STALE-TABLE" not in out and "OLD-COUNTS" not in out and out.endswith("tail\n") and "moved text" in out
     assert out.index(t_begin) < out.index("Re-uploading") < out.index(t_end)
     assert render_readme(out, blocks) == out and render_readme("no markers\n", blocks) == "no markers\n"
+    first = render_readme("At the paper's settings, <!-- tally -->old<!-- /tally -->; more", blocks)
+    assert first == "At the paper's settings, <!-- tally -->1 of 2 verdicts hold, 1 do not hold, 0 have not " \
+        "enough data<!-- /tally -->; more"

@@ -1,9 +1,9 @@
 """The claims tables written from claims.json: summary.md's per-notebook rows and the README's block.
 
 The README's table and its counts are generated: :func:`update_readme` rewrites what lies between the
-marker comments ``<!-- claims:begin -->`` / ``<!-- claims:end -->`` and ``<!-- claims-counts:begin -->`` /
-``<!-- claims-counts:end -->`` from ``reports/paper/figures/<notebook>/claims.json`` (wherever in the
-README the markers stand), and a test checks that the committed README equals that rendering.
+marker comments of MARKERS (the table, the counts sentence and the first screen's tally) from
+``reports/paper/figures/<notebook>/claims.json``, wherever in the README the markers stand; a test
+checks that the committed README equals that rendering.
 """
 from __future__ import annotations
 
@@ -13,7 +13,9 @@ from pathlib import Path
 
 OUTCOMES = ("holds", "does not hold", "not enough data")
 MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
-           "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->")}
+           "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->"),
+           "tally": ("<!-- tally -->", "<!-- /tally -->")}  # the first screen's tally, inline, over every row
+INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
 
 
@@ -85,13 +87,16 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
     rows = [r for _, rs in loaded for r in rs]
     links = [f"[{name}]({prefix}/{name}.ipynb)" for name, rs in loaded for _ in rs]
     table = markdown_rows(rows, counts, links)
-    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts)}
+    every = {k: sum(r["verdict"] == k for r in rows) for k in OUTCOMES}
+    tally = (f"{every['holds']} of {len(rows)} verdicts hold, {every['does not hold']} do not hold, "
+             f"{every['not enough data']} have not enough data")
+    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally}
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:
     """``text`` with every marked block replaced by ``blocks``; text without the markers is unchanged."""
     for key, (begin, end) in MARKERS.items():
-        block = f"{begin}\n{blocks[key]}\n{end}"
+        block = f"{begin}{blocks[key]}{end}" if key in INLINE else f"{begin}\n{blocks[key]}\n{end}"
         text = re.compile(re.escape(begin) + r".*?" + re.escape(end), re.S).sub(lambda _, b=block: b, text)
     return text
 

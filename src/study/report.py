@@ -209,12 +209,20 @@ def report(profile: str = "paper", reports: str | os.PathLike = "reports", expor
     path = reproduce(profile, reports=reports, results=folder, notebooks=notebooks or index["notebooks"],
                      progress=progress)
     print(f"[report] redrawn from digests in {time.perf_counter() - t0:.0f} s")
-    if profile == "paper":  # the README's claims table and counts are written from the reference's claims.json
-        from .claims_table import update_readme
-        from .notebook import project_root
-        from .reproduce import notebook_names
-
-        readme = project_root() / "README.md"
-        if update_readme(readme, folder.parent, notebook_names()):
-            print(f"[report] README claims table rewritten from {folder.parent / 'figures'}")
+    _update_readme(path.parent)
     return path
+
+
+def _update_readme(out: Path) -> None:
+    """The checkout's README claims table and counts, rewritten when ``out`` is its reports/paper/."""
+    from .claims_table import update_readme
+    from .notebook import project_root
+    from .reproduce import notebook_names
+
+    try:
+        root = project_root()
+    except FileNotFoundError:  # an installed package: no README to keep
+        return
+    if out.resolve() == (root / "reports" / "paper").resolve() and update_readme(root / "README.md", out,
+                                                                                   notebook_names()):
+        print(f"[report] README claims table rewritten from {out / 'figures'}")
