@@ -146,7 +146,8 @@ def local_border(qubits: list[int], var: dict[str, np.ndarray]) -> Verdict:
         return BORDER.unknown(ENV, f"{len(qubits)} n with a positive variance (need {V.MIN_FIT_POINTS})")
     (ge, gp), (le, lp) = _fits(qubits, var["global"]), _fits(qubits, var["local"])
     lead = (ge.r2 - gp.r2) - (le.r2 - lp.r2)  # > 0: the local decay sits nearer the polynomial regime
-    se = V.memoized(("border_se", tuple(qubits), float(lead[0])), lambda: V.boot_se(lead))  # a scan: no resamples
+    key = ("border_se", tuple(qubits), round(float(lead[0]), 6))  # a sensitivity scan has no resamples: keep the SE
+    se = V.memoized(key, lambda: V.boot_se(lead))
     side = V.beyond(lead, se)
     headline = (f"R^2 exponential / polynomial: local {le.r2[0]:.3f} / {lp.r2[0]:.3f}, global {ge.r2[0]:.3f} / "
                 f"{gp.r2[0]:.3f}; exponential lead smaller for local by {lead[0]:+.3f} +- {se:.3f}")
