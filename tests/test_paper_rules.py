@@ -11,7 +11,7 @@ from test_verdict import bp_run
 
 from study import verdict as V
 from study.studies import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
-from study.supervised import SupervisedConfig
+from study.trainers.supervised import SupervisedConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN
 
 

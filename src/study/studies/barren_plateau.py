@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import barren_plateau as bp
 from .. import plots
 from .. import verdict as V
+from ..trainers import barren_plateau as bp
 from ..verdict import Resampler, Verdict
 from ._panels import draw
 
@@ -28,13 +28,13 @@ def by_cost(results) -> dict:
 
 
 def curves(results) -> dict[str, dict]:
-    """cost -> study.barren_plateau.analyse of its run (variance per n and both fits)."""
+    """cost -> study.trainers.barren_plateau.analyse of its run (variance per n and both fits)."""
     return {cost: bp.analyse(r.metrics) for cost, r in by_cost(results).items()}
 
 
 def variance_table(results):
     """Variance over agents of the first-step gradient norm, one column per cost, rows n."""
-    import pandas as pd
+    import pandas as pd  # heavy: loaded only for the notebook's tables
 
     c = curves(results)
     qubits = next(iter(c.values()))["qubits"] if c else []
@@ -43,7 +43,7 @@ def variance_table(results):
 
 def fit_table(results):
     """Exponential and polynomial fit of each cost: slope, intercept, R^2, standard error."""
-    import pandas as pd
+    import pandas as pd  # heavy: loaded only for the notebook's tables
 
     rows = [{"cost": cost, "fit": kind, **vars(v[kind])} for cost, v in curves(results).items()
             for kind in ("exponential", "polynomial") if v[kind] is not None]

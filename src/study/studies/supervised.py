@@ -6,6 +6,7 @@ import numpy as np
 
 from .. import plots
 from .. import verdict as V
+from ..metrics import merge_metrics
 from ..verdict import Resampler, Verdict
 from ._panels import draw
 
@@ -39,8 +40,6 @@ READ_EPOCHS = (1, 10, 25, 50)  # the paper gives no epoch count: trends are read
 
 
 def _metrics(results, informative: str = "two") -> dict:
-    from ..notebook import merge_metrics
-
     return merge_metrics([r for r in results if r.config.informative == informative])
 
 
@@ -187,7 +186,7 @@ def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
         for name, x in (("norm", _read(s, "body")), ("var", _read(s, "body_var"))):
             details.update({f"rho_{name}_without_w_out {w}": V.rank_trend(qubits, x[w])[0][0] for w in x})
     else:
-        details["without_w_out"] = "not recorded by these runs (study.supervised grad_norm_body)"
+        details["without_w_out"] = "not recorded by these runs (study.trainers.supervised grad_norm_body)"
     (rn, _), (rv, _) = rho["epoch 1"]
     power = V.weakest([V.rank_power(r[0], len(qubits), "values of n") for r in (rn, rv)])
     return part.decide(label, V.codes(ok, bad), headline, details, power=power)
