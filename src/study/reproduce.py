@@ -22,6 +22,7 @@ import json
 import time
 from pathlib import Path
 
+from .claims_table import OUTCOMES, markdown_rows
 from .config import ConfigError
 from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
@@ -266,15 +267,6 @@ def _versions() -> dict:
     return meta.get("versions", meta)
 
 
-def _claims_rows(rows: list[dict], counts: dict) -> list[str]:
-    body = ["| claim | numbers | verdict |", "|---|---|---|"]
-    for row in rows:
-        counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
-        numbers = str(row["numbers"]).replace("|", "/").replace("\n", " ")
-        body.append(f"| {row['claim']} | {numbers} | **{row.get('verdict_label', row['verdict'])}** |")
-    return body + [""]
-
-
 def _section(out: Path, status: dict, counts: dict) -> list[str]:
     name = status["notebook"]
     folder = out / "figures" / name
@@ -295,7 +287,7 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
-    return body + (_claims_rows(rows, counts) if rows else [])
+    return body + markdown_rows(rows, counts)
 
 
 def summary_markdown(profile: str, out: Path) -> str:
@@ -306,13 +298,14 @@ def summary_markdown(profile: str, out: Path) -> str:
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
              f"The notebooks' run times on the machine that wrote this are in `{RUN_TIMES}` (not tracked); "
              "[index.html](index.html) links every report and figure.", ""]
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
+    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0}
     body: list[str] = []
     for s in stats:
         body += _section(out, s, counts)
     bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
-    lines.append("Verdicts: " + ", ".join(f"{v} {k}" for k, v in counts.items())
+    lines.append("Verdicts on the paper's sentences: " + ", ".join(f"{counts[k]} {k}" for k in OUTCOMES)
+                 + f" ({counts['sensitive']} sensitive); {counts['extension']} rows of this package's extension"
                  + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")
