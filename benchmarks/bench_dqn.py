@@ -20,7 +20,7 @@ import torch
 
 from study.envs import env_spec, make_env, preprocess
 from study.models import build_model
-from study.notebook import project_root
+from study.paths import project_root
 from study.pennylane_ref import qnode
 from study.sweep import load_sweep
 from study.trainers import packing

@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import torch
 
-from study.notebook import project_root
+from study.paths import project_root
 from study.sweep import load_sweep
 from study.trainers.dqn import train
 

@@ -15,6 +15,7 @@ import sys
 import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from statistics import NormalDist
 from typing import Callable, Literal, Sequence
 
 import numpy as np
@@ -416,8 +417,6 @@ def rank_trend(x: Sequence[float], y: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _z_power() -> float:
-    from statistics import NormalDist
-
     return NormalDist().inv_cdf(POWER)
 
 
