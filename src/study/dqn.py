@@ -229,7 +229,10 @@ class Stack:
         self.target = {k: v.clone() for k, v in self.online.items()}
         self.opt = StackedAMSGrad(self.online, {k: self._per_agent(v) for k, v in settings.lrs.items()})
         self.gamma = self._per_agent(settings.gamma, self.model.dtype, column=True)
-        self.uses_target = bool((settings.target_every > 1).any())  # else the target equals the online net
+        # C = 1 agents read the online net as target (one forward of s and s'); the choice is per agent, so
+        # that an agent computes the same whatever the C of the agents beside it (docs/study.md#s4-layout).
+        self.merged = settings.target_every == 1
+        self.uses_target = bool((~self.merged).any())
         self.rngs = [s[2] for s in seeds]
         self.envs = [make_env(config.env) for _ in seeds]
         obs = [self._features(e.reset(seed=s[1])[0]) for e, s in zip(self.envs, seeds, strict=True)]
@@ -259,9 +262,10 @@ class Stack:
 
     def act(self, act: np.ndarray) -> np.ndarray:
         """Epsilon-greedy: every agent draws from its own stream, explore or not (docs/study.md#s4)."""
+        rows = solo_padded(act)
         with torch.no_grad():
-            x = self._tensor(self.state.obs[act])[:, None, :]
-            greedy = self.model.rows(act)(self._rows(self.online, act), x)[:, 0].argmax(-1).cpu().numpy()
+            x = self._tensor(self.state.obs[rows])[:, None, :]
+            greedy = self.model.rows(rows)(self._rows(self.online, rows), x)[: len(act), 0].argmax(-1).cpu().numpy()
         actions = np.empty(len(act), dtype=np.int64)
         for j, k in enumerate(act):
             explore = self.rngs[k].random() < self.state.eps[k]
@@ -294,26 +298,43 @@ class Stack:
         upd = act[st.training[act] & (st.steps[act] % self.hp.update_every == 0)]
         if not len(upd):
             return
-        positions = np.stack([self.rngs[k].integers(0, self.replay.size[k], self.hp.batch_size) for k in upd])
-        batch = self.replay.sample(upd, positions)
-        # With C = 1 the target copy made after every step equals the online network.
-        target = self._rows(self.target, upd) if self.uses_target else None
-        gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(upd)]
-        loss, grads = loss_and_grads(self.model.rows(upd), self._rows(self.online, upd), target, batch, gamma)
+        positions = {k: self.rngs[k].integers(0, self.replay.size[k], self.hp.batch_size) for k in upd}
+        merged = self.merged[upd]
+        order = np.concatenate([np.nonzero(merged)[0], np.nonzero(~merged)[0]])
+        parts = [self._gradients(group, np.stack([positions[k] for k in group]), m)
+                 for group, m in ((upd[merged], True), (upd[~merged], False)) if len(group)]
+        back = torch.as_tensor(np.argsort(order), device=self.device)  # the groups' rows back in upd order
+        grads = {k: torch.cat([p[0][k] for p in parts])[back] for k in self.online}
+        values = torch.cat([p[1] for p in parts], dim=1)[:, back].cpu().numpy()  # one device sync
         rows = torch.as_tensor(upd, device=self.device)
         mask = torch.zeros(self.A, dtype=torch.bool, device=self.device)
         mask[rows] = True
         self.opt.step(self.online, grads if len(upd) == self.A else _scatter(grads, rows, self.online), mask)
-        per_group = grad_norms(self.model, grads)
-        values = torch.stack([loss, *per_group.values()]).cpu().numpy()  # one device sync
+        per_group = ("loss", *(f"grad_norm_{g}" for g in self.model.groups()), "grad_norm_total")
         if not np.isfinite(values).all():  # a non-finite loss or gradient: stop, never store NaN results
             j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
             raise DivergedError(int(st.steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
                                 f"gradient norm {values[-1, j]:.3g}")
-        st.series["loss"].append(upd, values[0])
-        for name, value in zip(per_group, values[1:], strict=True):
-            st.series[f"grad_norm_{name}"].append(upd, value)
+        for name, value in zip(per_group, values, strict=True):
+            st.series[name].append(upd, value)
         st.series["train_env_step"].append(upd, st.steps[upd].astype(float))
+
+    def _gradients(self, idx: np.ndarray, positions: np.ndarray, merged: bool) -> tuple[dict, torch.Tensor]:
+        """Gradients (len(idx), ...) of agents idx and their loss and gradient norms (1 + groups + 1, len(idx)).
+
+        ``merged``: these agents have C = 1, whose target copy made after every step equals the online
+        network, so s and s' go through one forward. A lone agent is computed as a stack of two (itself
+        twice): torch takes other kernels for one matrix than for a batch of them, and the agent must
+        round as it would beside others (docs/study.md#s4-layout).
+        """
+        n, rows = len(idx), solo_padded(idx)
+        batch = self.replay.sample(rows, np.concatenate([positions, positions]) if n == 1 else positions)
+        target = None if merged else self._rows(self.target, rows)
+        gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(rows)]
+        model = self.model.rows(rows)
+        loss, grads = loss_and_grads(model, self._rows(self.online, rows), target, batch, gamma)
+        values = torch.stack([loss, *grad_norms(model, grads).values()])
+        return {k: g[:n] for k, g in grads.items()}, values[:, :n]
 
     def sync_target(self, act: np.ndarray) -> None:
         """Target copy every C steps of the agent's own counter."""
@@ -362,6 +383,11 @@ class Stack:
         """Wall time of this run so far, earlier sessions included."""
         return self.state.seconds + time.perf_counter() - self.started
 
+
+
+def solo_padded(idx: np.ndarray) -> np.ndarray:
+    """The rows of agents idx as the trainer computes them: a lone agent twice, else idx."""
+    return np.repeat(idx, 2) if len(idx) == 1 else idx
 
 
 def _scatter(grads: dict[str, torch.Tensor], rows: torch.Tensor, like: dict[str, torch.Tensor]) -> dict:

@@ -67,9 +67,13 @@ class StackedAMSGrad:
         if not bool(mask.any()):
             return
         self.steps = torch.where(mask, self.steps + 1, self.steps)
-        t = self.steps.clamp(min=1)
-        bc1 = 1 - self.beta1**t
-        bc2_sqrt = torch.sqrt(1 - self.beta2**t)
+        # The bias corrections come from Python's pow, one agent at a time: a vectorised torch.pow rounds
+        # differently in the lanes of a SIMD register than in the tail, so an agent's value would depend on
+        # its position in the stack (docs/study.md#s4-layout). 1/bc1 * lr is what torch computes for lr / bc1
+        # with lr a number; with lr one value per agent (a pack) it is computed the same way.
+        t = self.steps.clamp(min=1).tolist()
+        bc1 = torch.tensor([1 - self.beta1**s for s in t], dtype=torch.float64, device=self.steps.device)
+        bc2_sqrt = torch.tensor([1 - self.beta2**s for s in t], dtype=torch.float64, device=self.steps.device).sqrt()
         for k, lr in self.lrs.items():
             p, g, s = params[k], grads[k], self.state[k]
             shape = (-1,) + (1,) * (p.dim() - 1)
@@ -77,7 +81,7 @@ class StackedAMSGrad:
             m = torch.where(sel, s["m"] + (g - s["m"]) * (1 - self.beta1), s["m"])
             v = torch.where(sel, s["v"] * self.beta2 + (1 - self.beta2) * g * g, s["v"])
             vmax = torch.where(sel, torch.maximum(s["vmax"], v), s["vmax"])
-            step_size = (lr / bc1).to(p.dtype).view(shape)
+            step_size = (bc1.reciprocal() * lr).to(p.dtype).view(shape)
             denom = vmax.sqrt() / bc2_sqrt.to(p.dtype).view(shape) + self.eps
             p.copy_(torch.where(sel, p - step_size * m / denom, p))
             s["m"], s["v"], s["vmax"] = m, v, vmax
