@@ -254,7 +254,7 @@ class Stack:
         return torch.as_tensor(a, dtype=self.model.dtype, device=self.device)
 
     def _rows(self, params: dict[str, torch.Tensor], idx: np.ndarray) -> dict[str, torch.Tensor]:
-        return params if len(idx) == self.A else {k: v[idx] for k, v in params.items()}
+        return params if every_agent(idx, self.A) else {k: v[idx] for k, v in params.items()}
 
     def active(self) -> np.ndarray:
         """Agents with episodes left to play."""
@@ -383,6 +383,11 @@ class Stack:
         """Wall time of this run so far, earlier sessions included."""
         return self.state.seconds + time.perf_counter() - self.started
 
+
+
+def every_agent(idx: np.ndarray, agents: int) -> bool:
+    """Whether idx lists all ``agents`` agents of a stack, in order."""
+    return len(idx) == agents and bool((np.asarray(idx) == np.arange(agents)).all())
 
 
 def solo_padded(idx: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ import copy
 from dataclasses import dataclass
 from typing import Literal, Sequence
 
+import numpy as np
 import torch
 
 from . import circuits
@@ -91,8 +92,9 @@ class Model:
 
     def rows(self, idx) -> Model:
         """The model of agents ``idx`` of this stack: itself unless its agents differ in entanglement."""
-        if self.family.entangled is None or len(idx) == len(self.family.entangled):  # all agents, in order
-            return self
+        mask = self.family.entangled
+        if mask is None or (len(idx) == len(mask) and (np.asarray(idx) == np.arange(len(mask))).all()):
+            return self  # all agents, in order
         sub, sub.family = copy.copy(self), copy.copy(self.family)
         sub.family.entangled = self.family.entangled[torch.as_tensor(idx, device=self.family.entangled.device)]
         return sub
