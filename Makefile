@@ -12,7 +12,7 @@ STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
 
 .DEFAULT_GOAL := help
-.PHONY: sync help setup lock test lint bench gpu-check validate reproduce report digests plan run ls lab clean
+.PHONY: sync help setup lock test lint bench gpu-check validate verify reproduce report digests plan run ls lab clean
 
 help:  ## list the targets and variables
 	@echo "targets:"
@@ -59,6 +59,9 @@ gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA in
 
 validate: setup  ## learning check: 10 agents, Fig. 4 CartPole re-uploading model, 300 episodes
 	$(PY) -m study validate
+
+verify: setup  ## retrain the first episodes of a sample of reference runs and compare with their digests (~5 min)
+	$(PY) -m study verify
 
 plan: setup  ## runs, agent-steps and estimated wall time of every notebook for PROFILE
 	@for f in params/*.yaml; do $(PY) -m study plan $$f --profile $(PROFILE); done

@@ -265,6 +265,35 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _verify_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--episodes", type=int, default=None,
+                   help="DQN episodes retrained per run (default: 30, about 5 minutes for the sample)")
+    p.add_argument("--reference", default="reports/paper/digests", metavar="DIR",
+                   help="the digests to check (default: reports/paper/digests)")
+    p.add_argument("--run", dest="runs", action="append", default=[], metavar="KEY",
+                   help="check this digest instead of the sample; repeatable")
+
+
+@subcommand("verify", "retrain the beginning of a sample of reference runs and compare with their digests",
+            _verify_arguments)
+def cmd_verify(args: argparse.Namespace) -> int:
+    from .verify import DEFAULT_EPISODES, SAMPLE, verify
+
+    if args.episodes is not None and args.episodes < 1:
+        raise UsageError(f"--episodes {args.episodes}: must be 1 or more")
+    reference = folder(args.reference)
+    if not os.path.isdir(reference) and not os.path.isabs(args.reference):
+        from .notebook import project_root
+
+        reference = str(project_root() / args.reference)  # from anywhere: the checkout's reference
+    if not os.path.isdir(reference):
+        raise UsageError(f"--reference {args.reference}: no such folder")
+    runs = tuple(("run", k) for k in args.runs) or SAMPLE
+    ok = verify(reference, runs, args.episodes or DEFAULT_EPISODES)
+    print("verify: every run matches or is statistically equivalent" if ok else "verify: FAILED (see above)")
+    return EXIT_OK if ok else EXIT_FAILED
+
+
 def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="paper", help="profile of every sweep file (default: paper)")
     p.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu",

@@ -109,8 +109,10 @@ def environment_meta() -> dict:
             dirty = bool(st.stdout.strip()) if st.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):
         pass
+    from .verify import machine  # CPU, SIMD level and BLAS: with the versions, what decides the bits
+
     return {"versions": versions, "git_commit": commit, "git_dirty": dirty,
-            "host": socket.gethostname(), "platform": platform.platform()}
+            "host": socket.gethostname(), "platform": platform.platform(), "machine": machine()}
 
 
 class Result:

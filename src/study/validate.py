@@ -14,6 +14,8 @@ from .dqn import DQNRunConfig
 
 FIG4_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 4 configurations, relative to the project root
 CHECK_EPISODES = 300
+# The same configuration is target_period's C = 1 reference run: its committed digest is what a check matches.
+REFERENCE_KEY, REFERENCE_DIR = "af2597bfd0b8dd09", "reports/paper/digests"
 
 
 def fig4_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
@@ -42,12 +44,47 @@ def learning_report(returns: np.ndarray, solved_episode: np.ndarray, every: int 
     return "\n".join(lines)
 
 
+def reference_report() -> str:
+    """The learning report of the committed reference digest of the learning check (README quotes it)."""
+    from . import digest
+    from .notebook import project_root
+
+    ref = digest.load(project_root() / REFERENCE_DIR / f"{REFERENCE_KEY}.npz")
+    return learning_report(ref["returns"], ref["solved_episode"])
+
+
+def compare_with_reference(returns: np.ndarray) -> str:
+    """One line: do these returns equal the committed reference digest's, bit for bit, over their episodes?"""
+    import json
+
+    from . import digest
+    from .notebook import project_root
+    from .verify import first_difference, same_machine
+
+    folder = project_root() / REFERENCE_DIR
+    ref = digest.load(folder / f"{REFERENCE_KEY}.npz")["returns"]
+    K = min(returns.shape[1], ref.shape[1])
+    first = first_difference(returns[:, :K], ref[:, :K])
+    over = "" if K == ref.shape[1] else f" over its first {K} episodes"
+    head = f"matches the committed reference digest {REFERENCE_KEY}{over}: "
+    if first is None:
+        return head + "yes"
+    why = same_machine(json.loads((folder / f"{REFERENCE_KEY}.json").read_text()).get("meta", {}))
+    where = f"no, the returns differ from episode {first + 1}"
+    return head + where + (f" (the reference ran on another machine: {'; '.join(why)}; make verify compares "
+                           "statistically)" if why else "")
+
+
 def validate(store_root: str = "results", episodes: int | None = None, device: str = "cpu") -> str:
-    """Train (or load from the store) the learning-check configuration and return the report."""
+    """Train (or load from the store) the learning-check configuration; its report, the reference digest's,
+    and whether they match."""
     from .executors import run_sweep
     from .sweep import RunSpec
 
     config = replace(fig4_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
     spec = RunSpec(kind="dqn", group="CartPole-v0", tags={"check": "learning"}, config=config)
     (result,) = run_sweep([spec], store_root, workers=0)
-    return learning_report(result.metrics["returns"], result.metrics["solved_episode"])
+    returns = np.asarray(result.metrics["returns"])
+    return "\n".join([learning_report(returns, result.metrics["solved_episode"]), "",
+                      f"the committed reference digest {REFERENCE_KEY} ({REFERENCE_DIR}/):", reference_report(), "",
+                      compare_with_reference(returns)])
