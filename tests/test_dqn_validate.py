@@ -27,3 +27,24 @@ def test_learning_report_blocks_and_solves():
     returns = np.array([[10.0, 20.0, 200.0], [30.0, 40.0, 100.0]])
     text = validate.learning_report(returns, np.array([2, -1]), every=2)
     assert "1-2" in text and "25.0" in text and "solved: 1/2 agents within 3 episodes (median solve episode 3)" in text
+
+
+def test_readme_quotes_the_reference_digest():
+    """The README's numbers for `make validate` are the committed digest's, not a copy that can drift."""
+    from study.notebook import project_root
+
+    readme = (project_root() / "README.md").read_text()
+    block = readme.split("<!-- validate-reference -->\n```\n", 1)[1].split("\n```\n<!-- /validate-reference -->")[0]
+    assert block == validate.reference_report()
+
+
+def test_compare_with_reference_names_the_first_differing_episode():
+    from study import digest
+    from study.notebook import project_root
+
+    ref = digest.load(project_root() / validate.REFERENCE_DIR / f"{validate.REFERENCE_KEY}.npz")["returns"]
+    assert validate.compare_with_reference(ref.copy()).endswith(": yes")
+    bent = ref[:, :40].copy()
+    bent[3, 17] += 1
+    line = validate.compare_with_reference(bent)
+    assert "over its first 40 episodes: no, the returns differ from episode 18" in line
