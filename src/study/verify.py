@@ -1,4 +1,4 @@
-"""Check the committed reference on this machine (`make verify`, docs/store.md#guarantee).
+"""Check the committed reference on this machine (`make verify`, docs/store.md#one-configuration-one-result).
 
 For a sample of reference runs, at least one per notebook and run kind, retrain the beginning of the
 run (the first ``episodes`` DQN episodes, the first qubit counts and agents of a barren-plateau run,
