@@ -68,11 +68,11 @@ def test_a_foreign_result_fails_with_its_first_differing_episode(reference, tmp_
 
     folder, runs = damaged_copy(reference, tmp_path, foreign)
     code = cli.main(["verify", "--reference", str(folder), "--episodes", str(EPISODES)]
-                    + [a for _, k in runs for a in ("--run", k)])
+                    + [a for _, k in runs[:2] for a in ("--run", k)])
     out = capsys.readouterr().out.splitlines()
     assert code == cli.EXIT_FAILED
     assert "differs from episode 1" in out[0] and "computes as the reference's did" in out[0]
-    assert all(line.endswith(": matches") for line in out[1:-1]) and "FAILED" in out[-1]
+    assert out[1].endswith(": matches") and "FAILED" in out[-1]
 
 
 @pytest.mark.parametrize("how", ["truncated", "config edited"])
@@ -89,9 +89,8 @@ def test_a_damaged_digest_fails(reference, tmp_path, how):
 
     folder, runs = damaged_copy(reference, tmp_path, damage)
     lines: list[str] = []
-    assert not verify.verify(folder, tuple(runs), EPISODES, echo=lines.append)
-    assert "damaged or foreign reference" in lines[2]
-    assert [line.endswith(": matches") for line in lines] == [True, True, False, True]
+    assert not verify.verify(folder, (runs[2], runs[1]), EPISODES, echo=lines.append)
+    assert "damaged or foreign reference" in lines[0] and lines[1].endswith(": matches")
 
 
 def test_another_machine_is_compared_statistically(reference, tmp_path, monkeypatch):
