@@ -5,8 +5,8 @@ import numpy as np
 
 from study import validate
 from study.config import from_dict
-from study.dqn import DQNRunConfig
-from study.store import config_hash
+from study.identity import config_hash
+from study.trainers.dqn import DQNRunConfig
 
 WRITTEN_OUT = {  # what validate.py used to spell out: the stored learning check keeps its hash
     "env": "CartPole-v0", "agents": 10, "seed": 0,
@@ -31,7 +31,7 @@ def test_learning_report_blocks_and_solves():
 
 def test_readme_quotes_the_reference_digest():
     """The README's numbers for `make validate` are the committed digest's, not a copy that can drift."""
-    from study.notebook import project_root
+    from study.paths import project_root
 
     readme = (project_root() / "README.md").read_text()
     block = readme.split("<!-- validate-reference -->\n```\n", 1)[1].split("\n```\n<!-- /validate-reference -->")[0]
@@ -40,7 +40,7 @@ def test_readme_quotes_the_reference_digest():
 
 def test_compare_with_reference_names_the_first_differing_episode():
     from study import digest
-    from study.notebook import project_root
+    from study.paths import project_root
 
     ref = digest.load(project_root() / validate.REFERENCE_DIR / f"{validate.REFERENCE_KEY}.npz")["returns"]
     assert validate.compare_with_reference(ref.copy()).endswith(": yes")

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from study import cli, digest, verify
-from study.barren_plateau import BarrenPlateauConfig
 from study.executors import run_sweep
 from study.report import export_run
 from study.store import Store
-from study.supervised import SupervisedConfig
 from study.sweep import RunSpec
+from study.trainers.barren_plateau import BarrenPlateauConfig
+from study.trainers.supervised import SupervisedConfig
 from study.validate import fig4_config
 
 EPISODES = 4

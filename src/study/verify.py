@@ -137,7 +137,7 @@ def mann_whitney(x: np.ndarray, y: np.ndarray) -> float:
 
 def _dqn(config, ref: dict[str, np.ndarray], episodes: int):
     """Retrain the first episodes; (first differing episode per metric, per-agent summaries here and there, unit)."""
-    from .dqn import train
+    from .trainers.dqn import train
 
     K = min(episodes, config.dqn.episodes)
     got = train(replace(config, dqn=replace(config.dqn, episodes=K)))
@@ -155,7 +155,7 @@ def _dqn(config, ref: dict[str, np.ndarray], episodes: int):
 
 
 def _barren(config, ref: dict[str, np.ndarray], episodes: int):
-    from .barren_plateau import execute
+    from .trainers.barren_plateau import execute
 
     q, a = min(BARREN_QUBITS, len(config.qubits)), min(BARREN_AGENTS, config.agents)
     got = execute(replace(config, qubits=tuple(config.qubits[:q]), agents=a))
@@ -164,7 +164,7 @@ def _barren(config, ref: dict[str, np.ndarray], episodes: int):
 
 
 def _supervised(config, ref: dict[str, np.ndarray], episodes: int):
-    from .supervised import execute
+    from .trainers.supervised import execute
 
     e = min(SUPERVISED_EPOCHS, config.epochs)
     got = execute(replace(config, qubits=tuple(config.qubits[:1]), epochs=e))
