@@ -85,7 +85,23 @@ def environment_meta() -> dict:
     except (OSError, subprocess.SubprocessError):
         pass
     return {"versions": versions, "git_commit": commit, "git_dirty": dirty,
-            "host": socket.gethostname(), "platform": platform.platform()}
+            "host": socket.gethostname(), "platform": platform.platform(), "machine": machine()}
+
+
+def machine() -> dict[str, str]:
+    """What decides the bits besides the versions: CPU model, torch's SIMD level and BLAS."""
+    import torch  # loads only where a run records its machine (torch is already loaded by then)
+
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    blas = "mkl" if torch.backends.mkl.is_available() else "other"
+    return {"cpu": cpu, "simd": torch.backends.cpu.get_cpu_capability(), "blas": blas,
+            "arch": platform.machine()}
+
 
 
 def _reader(path: Path):
