@@ -8,11 +8,15 @@ SCHEDULER ?=
 DEVICE ?= cpu
 NOTEBOOK ?=
 REPORTS ?= reports
+SET ?=
 STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
+SET_ARGS := $(if $(SET),--set '$(SET)')
+# the sweep files of NOTEBOOK (default: all); a misspelt name stops with one line naming the choices
+SWEEPS = $(foreach n,$(or $(NOTEBOOK),$(basename $(notdir $(wildcard params/*.yaml)))),$(if $(wildcard params/$(n).yaml),params/$(n).yaml,$(error NOTEBOOK=$(n): no such notebook; choose from $(basename $(notdir $(wildcard params/*.yaml))))))
 
 .DEFAULT_GOAL := help
-.PHONY: sync help setup lock test lint bench gpu-check validate reproduce report digests plan run ls lab clean
+.PHONY: sync help setup lock test lint bench gpu-check validate reproduce report digests plan run compare ls lab clean
 
 help:  ## list the targets and variables
 	@echo "targets:"
@@ -20,7 +24,8 @@ help:  ## list the targets and variables
 	@echo "variables (make TARGET VAR=value):"
 	@echo "  PYTHON     interpreter that builds .venv (now: $(PYTHON); needs Python >= 3.11)"
 	@echo "  PROFILE    sweep profile: paper (the paper's settings, hours), quick (minutes), smoke (seconds); now: $(PROFILE)"
-	@echo "  NOTEBOOK   reproduce/run only these notebooks, space separated (now: $(or $(NOTEBOOK),all))"
+	@echo "  NOTEBOOK   reproduce/run/plan/ls only these notebooks, space separated (now: $(or $(NOTEBOOK),all))"
+	@echo "  SET        config overrides for run/reproduce/plan/ls/compare, e.g. SET=\"lr.variational=0.01 agents=5\" (now: $(or $(SET),none))"
 	@echo "  DEVICE     cpu, cuda or auto (CUDA for the runs it measures faster; now: $(DEVICE))"
 	@echo "  SCHEDULER  Dask scheduler address such as tcp://127.0.0.1:8786 (now: $(or $(SCHEDULER),local processes))"
 	@echo "  REPORTS    where reproduce writes PROFILE/ (now: $(REPORTS); reports/paper/ holds the committed reference)"
@@ -60,15 +65,19 @@ gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA in
 validate: setup  ## learning check: 10 agents, Fig. 4 CartPole re-uploading model, 300 episodes
 	$(PY) -m study validate
 
-plan: setup  ## runs, agent-steps and estimated wall time of every notebook for PROFILE
-	@for f in params/*.yaml; do $(PY) -m study plan $$f --profile $(PROFILE); done
+plan: setup  ## runs, agent-steps and estimated wall time of every notebook (or NOTEBOOK=...) for PROFILE and SET
+	@for f in $(SWEEPS); do $(PY) -m study plan $$f --profile $(PROFILE) $(SET_ARGS) || exit $$?; done
 
-run: setup  ## run one sweep: make run NOTEBOOK=scaling_ablation PROFILE=quick
+run: setup  ## run one sweep: make run NOTEBOOK=scaling_ablation PROFILE=quick [SET="lr.variational=0.01"]
 	@test -n "$(NOTEBOOK)" || { echo "make run: name the sweep, e.g. make run NOTEBOOK=scaling_ablation PROFILE=quick" >&2; exit 2; }
-	@for n in $(NOTEBOOK); do $(PY) -m study run params/$$n.yaml --profile $(PROFILE) $(STUDY_ARGS) || exit $$?; done
+	@for f in $(SWEEPS); do $(PY) -m study run $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
+
+compare: setup  ## run NOTEBOOK (what is missing) and draw it against the reference: reports/compare/NOTEBOOK/
+	@test -n "$(NOTEBOOK)" || { echo "make compare: name the notebook, e.g. make compare NOTEBOOK=target_period PROFILE=quick SET=\"lr.variational=0.01\"" >&2; exit 2; }
+	@for f in $(SWEEPS); do $(PY) -m study compare $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
 
 reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into REPORTS/PROFILE/ with summary.md
-	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS)
+	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS) $(SET_ARGS)
 
 report: setup  ## redraw reports/PROFILE/ from its committed digests in about a minute, no training
 	$(PY) -m study report --profile $(PROFILE) $(NOTEBOOK_ARGS)
@@ -77,7 +86,7 @@ digests: setup  ## write the digests of PROFILE's stored runs (results/) into re
 	$(PY) -m study report --profile $(PROFILE) --export results $(NOTEBOOK_ARGS)
 
 ls: setup  ## what the results store holds and lacks for PROFILE (every sweep, or NOTEBOOK=...)
-	$(PY) -m study ls $(foreach n,$(NOTEBOOK),params/$(n).yaml) --profile $(PROFILE)
+	$(PY) -m study ls $(if $(NOTEBOOK),$(SWEEPS)) --profile $(PROFILE) $(SET_ARGS)
 
 lab: setup  ## start JupyterLab on the notebooks
 	$(VENV)/bin/jupyter lab notebooks/

@@ -19,38 +19,34 @@
 # Variance over uniformly initialised agents (phi, w, b ~ U[0, 2pi]) of the norm of the DQN-loss gradient at the first training step of CartPole-v0, for the full-encoding UQC with n = 2, 4, ..., 16 qubits (L = 5, batch 16, C = 1), with a local cost (two half Z products) and a global cost (Z0...Z(n-1), X0...X(n-1)). Settings: `params/barren_plateau.yaml` (docs/study.md#s6). The first step samples 16 copies of the one stored transition; their MSE equals that of the single transition, which is what is computed (checked in the tests).
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 16 s here), "paper" (the paper's settings: 4 min, announced first) or "smoke" (seconds)
 agents = None  # uniformly initialised agents per number of qubits
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set); e.g. {"n_layers": 3}
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 9 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/barren_plateau/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"n_layers": 3}
 
 # %%
-from study import notebook as nb
-from study.studies import barren_plateau as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"agents": agents, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("barren_plateau", profile, agents=agents, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuit: full-encoding UQC at initialisation, n = 2 to 16
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 9: variance vs number of qubits
@@ -65,20 +61,20 @@ draw.draw_circuits(sweep);
 # gradients during training stay large.
 
 # %%
-st.panels(results, out)
-st.variance_table(results)
+nb.panels()
+nb.study.variance_table(nb.results)
 
 # %% [markdown]
 # ### Fits
 
 # %%
-st.fit_table(results)
+nb.study.fit_table(nb.results)
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claim 8, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

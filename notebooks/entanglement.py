@@ -19,39 +19,35 @@
 # The universal quantum classifier with one qubit, and with 2 and 4 qubits in full and partial encoding, each with and without the CZ ring between layers (L = 5). Settings: `params/entanglement.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 5 min here), "paper" (the paper's settings: 53 min, announced first) or "smoke" (seconds)
 agents = None  # agents per configuration
-episodes = None  # episodes per agent, every environment
+episodes = None  # episodes per agent, every environment (paper: CartPole 1000, Acrobot 500)
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set), e.g. "model.n_layers=3 agents=5"
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 8 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/entanglement/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"model.n_layers": 3}
 
 # %%
-from study import notebook as nb
-from study.studies import entanglement as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"agents": agents, "dqn.episodes": episodes, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("entanglement", profile, agents=agents, episodes=episodes, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuits: UQC with 1, 2 and 4 qubits, full and partial encoding, CZ ring on and off
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 8: returns
@@ -65,19 +61,19 @@ draw.draw_circuits(sweep);
 # needs more qubits to learn a decent policy. Line style tells the first factor that varies apart, colour the others; the footer names the profile, the number of agents and what the shading is.
 
 # %%
-st.panels(results, out, ["fig8_returns"]);
+nb.panels("fig8_returns")
 
 # %% [markdown]
 # ### Gradients (not in the paper's Fig. 8, shown for completeness)
 
 # %%
-st.panels(results, out, ["fig8_gradients"]);
+nb.panels("fig8_gradients")
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claim 7, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

@@ -19,39 +19,35 @@
 # Full-encoding UQC with n = 2, 4, ..., 12 qubits; CartPole-v0 measures two half products, Acrobot-v1 three groups as in the authors' code. Settings: `params/qubit_scaling.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 13 min here), "paper" (the paper's settings: hours, most of them the 12-qubit runs, announced first) or "smoke" (seconds)
 agents = None  # agents per configuration
-episodes = None  # episodes per agent, every environment
+episodes = None  # episodes per agent, every environment (paper: 500 on both)
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set); e.g. {"lr.variational": 0.01, "dqn.batch_size": 32}
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 10 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/qubit_scaling/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"lr.variational": 0.01}
 
 # %%
-from study import notebook as nb
-from study.studies import qubit_scaling as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"agents": agents, "dqn.episodes": episodes, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("qubit_scaling", profile, agents=agents, episodes=episodes, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuit: full-encoding UQC, n = 2 to 12
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 10: returns
@@ -63,7 +59,7 @@ draw.draw_circuits(sweep);
 # light-green (most qubits).
 
 # %%
-st.panels(results, out, ["fig10_returns"]);
+nb.panels("fig10_returns")
 
 # %% [markdown]
 # ## Fig. 10: gradients
@@ -75,13 +71,13 @@ st.panels(results, out, ["fig10_returns"]);
 # exponentially in n, they remain large as the number of qubits grows.
 
 # %%
-st.panels(results, out, ["fig10_gradients"]);
+nb.panels("fig10_gradients")
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claims 4 and 9, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

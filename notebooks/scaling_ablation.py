@@ -21,39 +21,35 @@
 # The re-uploading circuit starts and ends with a variational layer, as in the authors' code that produced the figures (the paper's Fig. 2 draws the encoding first). Settings: `params/scaling_ablation.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 2 min here), "paper" (the paper's settings: 45 min, announced first) or "smoke" (seconds)
 agents = None  # agents per configuration
-episodes = None  # episodes per agent, every environment
+episodes = None  # episodes per agent, every environment (paper: CartPole 1000, Acrobot 500)
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set); e.g. {"lr.output_scaling": 0.05}
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 4 and 5 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/scaling_ablation/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"lr.output_scaling": 0.05}
 
 # %%
-from study import notebook as nb
-from study.studies import scaling_ablation as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"agents": agents, "dqn.episodes": episodes, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("scaling_ablation", profile, agents=agents, episodes=episodes, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuits: Skolik baseline and data re-uploading, 4 qubits, 5 layers
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 4: returns
@@ -68,7 +64,7 @@ draw.draw_circuits(sweep);
 # mean over agents, rolling mean of 10 episodes, shaded ± one standard deviation. Line style tells the first factor that varies apart, colour the others; the footer names the profile, the number of agents and what the shading is.
 
 # %%
-st.panels(results, out, ["fig4_returns"]);
+nb.panels("fig4_returns")
 
 # %% [markdown]
 # ## Fig. 5: gradients
@@ -81,13 +77,13 @@ st.panels(results, out, ["fig4_returns"]);
 # while the agents learn, and the data re-uploading models have larger gradients than the baselines.
 
 # %%
-st.panels(results, out, ["fig5_gradients"]);
+nb.panels("fig5_gradients")
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claims 1 to 5, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

@@ -19,39 +19,35 @@
 # Skolik re-uploading and full-encoding UQC models on n qubits (L = 5) trained on `make_classification` with n features, n = 2, 4, ..., 12: MSE against the one-hot label, batch 32, AMSGrad with the learning rates of the RL study. Settings: `params/supervised.yaml` (docs/study.md#s8); the data, split, feature scaling and output choices the paper leaves open are listed in `src/study/supervised.py` and docs/study.md#s8.
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 1 min here), "paper" (the paper's settings: 22 min, announced first) or "smoke" (seconds)
 models = None  # independently initialised models per family and n
 epochs = None  # training epochs
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set); e.g. {"batch_size": 16}
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 11 and 12 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/supervised/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"batch_size": 16}
 
 # %%
-from study import notebook as nb
-from study.studies import supervised as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"models": models, "epochs": epochs, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("supervised", profile, models=models, epochs=epochs, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuits: Skolik data re-uploading and full-encoding UQC, n = 2 to 12
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 11: accuracy and MSE
@@ -64,7 +60,7 @@ draw.draw_circuits(sweep);
 # the number of qubits grows. Colour runs from dark (few qubits) to light-green (most qubits).
 
 # %%
-st.panels(results, out, ["fig11_performance", "fig11_performance_informative_all"]);
+nb.panels("fig11_performance", "fig11_performance_informative_all")
 
 # %% [markdown]
 # ## Fig. 12: gradients
@@ -77,13 +73,13 @@ st.panels(results, out, ["fig11_performance", "fig11_performance_informative_all
 # while training the RL agents.
 
 # %%
-st.panels(results, out, ["fig12_gradients", "fig12_gradients_informative_all"]);
+nb.panels("fig12_gradients", "fig12_gradients_informative_all")
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claim 10, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

@@ -19,39 +19,35 @@
 # The Skolik re-uploading model with both scalings trainable, for four target periods C per environment (CartPole-v0: 1, 500, 1000, 2500; Acrobot-v1: 100, 1000, 2500, 5000; 300 episodes). Settings: `params/target_period.yaml` (docs/study.md#s7). Following the authors' code, time-limit truncation counts as a terminal transition and the recorded gradient norm covers every parameter group, trainable or not (docs/study.md#s4).
 
 # %% tags=["parameters"]
-# Parameters (papermill overrides these; None means "the profile's value").
-profile = "quick"  # "paper" (the paper's exact settings, hours, announced with an estimate), "quick" (minutes) or "smoke" (seconds)
+# Parameters (papermill sets these; None means "the profile's value").
+profile = "quick"  # "quick" (about 1.5 min here), "paper" (the paper's settings: 16 min, announced first) or "smoke" (seconds)
 agents = None  # agents per configuration
-episodes = None  # episodes per agent, every environment
+episodes = None  # episodes per agent, every environment (paper: 300 on both)
 seed = None  # base seed
 device = "cpu"  # "cpu", "cuda" or "auto" (CUDA where it measures faster)
+overrides = {}  # any config key, dotted, as a dict or "key=value ..." text (as SET= and --set); naming the C axis replaces it: {"dqn.target_every": [50, 100]}
 scheduler = None  # a Dask scheduler address such as "tcp://127.0.0.1:8786"; None runs local processes
 workers = None  # local worker processes; None uses every core, 0 runs in this kernel
+figures_dir = "figures"  # Fig. 6 and 7 (PNG and PDF), claims.json and run_info.json go to <figures_dir>/target_period/
+reference = None  # runs to judge against, e.g. "reports/paper/digests"; None: those when profile or overrides differ; False: none
 results_dir = "results"  # the results store (shared by all notebooks); relative paths are taken from the project root
-figures_dir = "figures"  # figures, claims.json and run_info.json go to <figures_dir>/<notebook>/
 stored_only = False  # True: never train; draw only what the store holds and list what is missing
-overrides = {}  # any config key, dotted (as --set); naming a sweep axis replaces it. E.g. {"dqn.target_every": [50, 100]}
 
 # %%
-from study import notebook as nb
-from study.studies import target_period as st
+from study import notebook
 
-sweep = nb.load(st.NAME, profile, {"agents": agents, "dqn.episodes": episodes, "seed": seed, "device": device, **overrides})
-print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}")
-results, info = nb.run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
-out = nb.output_folder(figures_dir, st.NAME)
+nb = notebook.setup("target_period", profile, agents=agents, episodes=episodes, seed=seed, overrides=overrides,
+                    reference=reference, device=device, scheduler=scheduler, workers=workers,
+                    results_dir=results_dir, figures_dir=figures_dir, stored_only=stored_only)
 
 # %% [markdown]
-# ## The circuits
+# ## The circuit: Skolik data re-uploading with both scalings
 #
-# One drawing per model family of this notebook (the first two layers; gate names without angles), drawn by
-# PennyLane from `study.pennylane_ref`, the independent gate-by-gate reference the tests compare the fast simulator
-# with. Where `pennylane` is not installed (`pip install "qrl-study[test]"`), this cell says so and draws nothing.
+# The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` (the tests'
+# gate-by-gate reference); without `pennylane` (`pip install "qrl-study[test]"`) this cell draws nothing.
 
 # %%
-from study import draw
-
-draw.draw_circuits(sweep);
+nb.circuits();
 
 # %% [markdown]
 # ## Fig. 6: returns and gradients
@@ -65,7 +61,7 @@ draw.draw_circuits(sweep);
 # controlled. Colour runs from dark (small C) to light (large C).
 
 # %%
-st.panels(results, out, ["fig6_returns", "fig6_gradients"]);
+nb.panels("fig6_returns", "fig6_gradients")
 
 # %% [markdown]
 # ## Fig. 7: loss
@@ -77,13 +73,13 @@ st.panels(results, out, ["fig6_returns", "fig6_gradients"]);
 # the instability of moving targets (small C) drives the loss, and with it the gradients, up.
 
 # %%
-st.panels(results, out, ["fig7_loss"]);
+nb.panels("fig7_loss")
 
 # %% [markdown]
-# ## The paper's claims, checked on this run
+# ## Claim 6, checked on this run
 #
-# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too small to tell.
+# Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the profile is too
+# small to tell. With a reference, its numbers and verdict stand beside this run's.
 
 # %%
-verdicts = st.claims(results)
-nb.finish(out, verdicts, info)
+nb.claims()

@@ -248,14 +248,16 @@ def test_reproduce_exit_status_counts_failures_not_notebooks_without_digests(tmp
     assert main(argv) == code
 
 
-def test_notebooks_show_no_cartpole_v0_warning_whatever_was_imported_first():
-    # study.notebook.load is the first study call of every notebook; gymnasium is imported later, by the trainer.
-    code = ("import warnings; warnings.simplefilter('default')\n"
-            "from study.notebook import load; load('target_period', 'smoke')\n"
-            "import gymnasium as gym; gym.make('CartPole-v0')")
+def test_no_process_prints_the_cartpole_v0_warning():
+    """gymnasium's out-of-date notice for CartPole-v0 comes once per process, sweep workers included, where it
+    split the progress bars: the package's environments never print it, whatever imported gymnasium first."""
+    code = ("import warnings; warnings.simplefilter('default'); import gymnasium\n"
+            "from study.envs import make_env; make_env('CartPole-v0').reset(seed=0)\n"
+            "from multiprocessing import get_context\n"
+            "with get_context('spawn').Pool(1) as pool: pool.map(make_env, ['CartPole-v0'])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert "out of date" not in done.stderr
+    assert "out of date" not in done.stderr and done.stderr == ""
 
 
 def test_summary_says_which_runs_a_partial_notebook_lacks(tmp_path):

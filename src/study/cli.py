@@ -15,10 +15,9 @@ import sys
 from dataclasses import dataclass
 from typing import Any, Callable
 
-import yaml
-
 from .calibrate import fmt_seconds
 from .config import ConfigError
+from .sweep import command
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -63,11 +62,16 @@ def sweep_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="paper", help="profile of the sweep file (default: paper)")
     p.add_argument("--device", choices=["cpu", "cuda", "auto"], default=None,
                    help="set every run's device; auto: CUDA for the runs it measures faster (default: the sweep's)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a (dotted) config key in every run, value parsed as YAML; repeatable")
+    set_argument(p)
     p.add_argument("--only", action="append", default=[], metavar="AXIS=V1,V2",
                    help="only the runs whose axis (or group) has one of these labels, e.g. qubits=2,4; repeatable "
                         "(values of one axis add up, different axes narrow down)")
+
+
+def set_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a (dotted) config key in every run, value parsed as YAML; repeatable, and one "
+                        "--set may hold several: --set 'lr.variational=0.01 dqn.batch_size=32'")
 
 
 def folder(path: str | os.PathLike) -> str:
@@ -77,7 +81,22 @@ def folder(path: str | os.PathLike) -> str:
 
 
 def store_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--results", default="results", metavar="DIR", help="results store (default: results)")
+    p.add_argument("--results", default=None, metavar="DIR", help="results store (default: results)")
+
+
+def default_store() -> str:
+    """``results`` in the current folder, the store a command uses when --results names none; refused inside a
+    checkout's notebooks/, where it would be a second store beside the checkout's own."""
+    from pathlib import Path
+
+    from .notebook import work_root
+
+    here, notebooks = Path.cwd().resolve(), (work_root() / "notebooks").resolve()
+    if here == notebooks or notebooks in here.parents:
+        raise UsageError(f"the current folder is {notebooks.parent.name}/notebooks/, where results/ would be a "
+                         f"second store beside {notebooks.parent.name}/results/; run from the checkout root, or "
+                         "name the store: --results DIR")
+    return "results"
 
 
 def executor_arguments(p: argparse.ArgumentParser) -> None:
@@ -88,19 +107,14 @@ def executor_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_overrides(items: list[str], device: str | None = None) -> dict[str, Any]:
-    """``["a.b=3", "c=[x, y]"]`` -> ``{"a.b": 3, "c": ["x", "y"]}`` (values parsed as YAML)."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise UsageError(f"--set {item!r}: expected KEY=VALUE, e.g. agents=3")
-        from .sweep import load_yaml, yaml_error
+    """``["a.b=3", "c=[x, y] d=1"]`` -> ``{"a.b": 3, "c": ["x", "y"], "d": 1}`` (values parsed as YAML; one
+    ``--set`` may hold several assignments, as make's ``SET="k=v k2=v2"`` passes them)."""
+    from .sweep import SweepError, parse_assignments
 
-        try:
-            out[key] = load_yaml(text) if text.strip() else ""
-        except yaml.YAMLError as e:
-            raise UsageError(f"--set {key}={text!r}: value is not valid YAML ({yaml_error(e)})") from None
+    try:
+        out = parse_assignments(items)
+    except SweepError as e:
+        raise UsageError(str(e)) from None
     if device is not None:
         out["device"] = device
     return out
@@ -232,6 +246,13 @@ def _run_arguments(p: argparse.ArgumentParser) -> None:
     store_arguments(p)
     executor_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    reference_argument(p)
+
+
+def reference_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--reference", default=None, metavar="DIR",
+                   help="also judge the claims on the runs in DIR (a results store or digests, e.g. "
+                        "reports/paper/digests) and show both verdicts side by side")
 
 
 @subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
@@ -242,10 +263,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
     sweep = load_sweep_from_args(args)
-    results = run_sweep(sweep, Store(args.results), scheduler=args.scheduler, workers=args.workers,
+    store = Store(folder(args.results))
+    print(f"results store: {store.root}", flush=True)
+    results = run_sweep(sweep, store, scheduler=args.scheduler, workers=args.workers,
                         progress=not args.no_progress)
     if args.no_progress:
         print(results.summary())
+    if args.reference:
+        from .compare import print_claims
+
+        print_claims(sweep, args.results, args.reference)
     return EXIT_OK
 
 
@@ -274,6 +301,7 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reports", default="reports", metavar="DIR", help="output folder (default: reports)")
     store_arguments(p)
     p.add_argument("--notebook", action="append", default=None, help="only this notebook (repeatable)")
+    set_argument(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bars in the terminal")
 
 
@@ -295,13 +323,15 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             known = ", ".join(sweep_profiles(path))
             raise UsageError(f"--profile {args.profile!r}: not in {path.name} (profiles: {known})")
     summary = reproduce(args.profile, scheduler=args.scheduler, device=args.device, reports=folder(args.reports),
-                        results=folder(args.results), notebooks=names, progress=not args.no_progress)
+                        results=folder(args.results), notebooks=names, progress=not args.no_progress,
+                        overrides=parse_overrides(args.overrides))
     return EXIT_FAILED if failed(statuses(summary.parent)) else EXIT_OK
 
 
 def _ls_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("sweep", nargs="*", help="sweep files, e.g. params/target_period.yaml (default: all in params/)")
     p.add_argument("--profile", default=None, help="only this profile (default: every profile of each file)")
+    set_argument(p)
     store_arguments(p)
 
 
@@ -325,9 +355,7 @@ def _ls_sweep(sweep, store) -> int:
             wall = f"{len(meta['shard_seconds'])} shards, {fmt_seconds(sum(meta['shard_seconds']))} of compute"
         print(f"  stored   {key}  {spec.label}  ({', '.join(x for x in (wall, when) if x)})")
     n = len(sweep.runs)
-    rel = os.path.relpath(sweep.path)
-    path = sweep.path if rel.startswith("..") else rel
-    todo = f"; compute: python -m study run {path} --profile {sweep.profile}" if missing else ""
+    todo = f"; compute: {command(sweep)}" if missing else ""
     print(f"  {n - missing} of {n} stored, {missing} missing{todo}")
     return missing
 
@@ -342,10 +370,11 @@ def cmd_ls(args: argparse.Namespace) -> int:
     store = Store(folder(args.results))
     empty = "" if store.root.is_dir() else " (no such folder: nothing is stored there yet)"
     print(f"results store: {store.root}{empty}")
+    overrides = parse_overrides(args.overrides)
     for path in files:
         profiles = [args.profile] if args.profile else sweep_profiles(path)
         for profile in profiles:
-            _ls_sweep(load_sweep(path, profile), store)
+            _ls_sweep(load_sweep(path, profile, overrides), store)
     return EXIT_OK
 
 
@@ -373,6 +402,7 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
     sweep_arguments(p)
     store_arguments(p)
     p.add_argument("--json", action="store_true", help="print claims.json records (numbers, robustness) instead")
+    reference_argument(p)
 
 
 @subcommand("claims", "print a study's verdict table from stored results or digests (nothing is trained)",
@@ -380,16 +410,14 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
 def cmd_claims(args: argparse.Namespace) -> int:
     import io
     import json
-    from pathlib import Path
 
+    from .compare import load_reference, side_by_side, study_of, wanted
     from .notebook import run
-    from .studies import STUDIES
     from .verdict import verdict_table
 
     sweep = load_sweep_from_args(args)
-    study = next((m for m in STUDIES.values() if Path(m.PARAMS).stem == sweep.name), None)
-    if study is None:
-        raise UsageError(f"{args.sweep}: no study reads this sweep file; studies: {', '.join(STUDIES)}")
+    study = study_of(sweep)
+    reference = load_reference(sweep, wanted(folder(args.reference), sweep)) if args.reference else None
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # the store's progress notes are not the table
             results, info = run(sweep, folder(args.results), stored_only=True)
@@ -398,15 +426,40 @@ def cmd_claims(args: argparse.Namespace) -> int:
     if info.get("missing"):
         missing = info["missing"]
         print(f"python -m study claims: {len(missing)} of {len(sweep.runs)} runs not in {args.results} (first: "
-              f"{missing[0]}); compute them with: python -m study run {args.sweep} --profile {sweep.profile}",
-              file=sys.stderr)
+              f"{missing[0]}); compute them with: {command(sweep)}", file=sys.stderr)
         return EXIT_FAILED
     verdicts = study.claims(results)
     if args.json:
-        print(json.dumps([v.record(sweep.profile) for v in verdicts], indent=2, default=str))
+        records = [v.record(sweep.profile) for v in verdicts]
+        print(json.dumps({"claims": records, "reference": reference.describe(), "reference_claims": reference.records}
+                         if reference else records, indent=2, default=str))
     else:
-        print(f"{study.NAME}, profile {sweep.profile}: {len(verdicts)} verdicts from {args.results}")
-        print(verdict_table(verdicts, sweep.profile))
+        versus = f" against {reference.describe()}" if reference else ""
+        print(f"{study.NAME}, profile {sweep.profile}: {len(verdicts)} verdicts from {args.results}{versus}")
+        print(side_by_side(verdicts, sweep.profile, reference) if reference else verdict_table(verdicts, sweep.profile))
+    return EXIT_OK
+
+
+def _compare_arguments(p: argparse.ArgumentParser) -> None:
+    sweep_arguments(p)
+    store_arguments(p)
+    executor_arguments(p)
+    p.add_argument("--reference", default=None, metavar="DIR",
+                   help="the runs to draw in grey (a results store or digests; default: reports/paper/digests)")
+    p.add_argument("--out", default=os.path.join("reports", "compare"), metavar="DIR",
+                   help="where <sweep>/compare.md and its figures go (default: reports/compare)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+
+
+@subcommand("compare", "run a sweep (what is missing) and draw it against the reference, both verdicts side by side",
+            _compare_arguments)
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare
+
+    sweep = load_sweep_from_args(args)
+    print(f"results store: {folder(args.results)}", flush=True)
+    compare(sweep, folder(args.results), args.reference and folder(args.reference), folder(args.out),
+            scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
     return EXIT_OK
 
 
@@ -466,6 +519,12 @@ def main(argv: list[str] | None = None) -> int:
     debug = "--debug" in argv
     args = build_parser().parse_args([a for a in argv if a != "--debug"])
     prog = f"python -m study {args.command}"
+    try:
+        if getattr(args, "results", "") is None:
+            args.results = default_store()
+    except UsageError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     except ValueError:  # not the main thread: leave signals alone

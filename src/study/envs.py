@@ -11,6 +11,7 @@ is one :data:`ENVS` entry, its feature map included.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -75,9 +76,12 @@ def env_spec(env_id: str) -> EnvSpec:
 def make_env(env_id: str) -> gym.Env:
     """A real gymnasium environment, with its registered time limit."""
     env_spec(env_id)
-    # gymnasium flags CartPole-v0 as out of date (DeprecationWarning, once per process where such warnings
-    # show); v0 is kept on purpose: the paper's 200-step environment, solved at 195 (README, "Environments").
-    return gym.make(env_id, disable_env_checker=True)  # the checker only inspects the first steps
+    # gymnasium flags CartPole-v0 as out of date, once in every process, worker processes included, where it
+    # splits the progress bars; v0 is kept on purpose: the paper's 200-step environment, solved at 195
+    # (README, "Environments and choices"), so the notice is silenced here.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*CartPole-v0 is out of date", category=DeprecationWarning)
+        return gym.make(env_id, disable_env_checker=True)  # the checker only inspects the first steps
 
 
 def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:

@@ -12,12 +12,12 @@ import os
 import site
 import sys
 import sysconfig
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .sweep import RunSpec, Sweep, load_sweep
+from .config import ConfigError
+from .sweep import RunSpec, Sweep, check_overrides, command, describe_overrides, load_sweep, shown_overrides
 from .verdict import Verdict, verdict_table
 
 
@@ -89,22 +89,81 @@ def resolve_dir(path: str | os.PathLike) -> Path:
     return p if p.is_absolute() else work_root() / p
 
 
+KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "epochs": "epochs", "seed": "seed"}
+"""A notebook's named parameters and the config keys they set (None: the profile's value)."""
+
+
+@dataclass
+class Notebook:
+    """A notebook after :func:`setup`: its study, sweep, results and output folder, and the reference."""
+
+    study: Any
+    sweep: Sweep
+    results: list
+    info: dict
+    out: Path
+    reference: Any = None  # study.compare.Reference, or None
+
+    def circuits(self) -> list:
+        """A drawing of each model family of the sweep (empty without PennyLane)."""
+        from .draw import draw_circuits
+
+        return draw_circuits(self.sweep)
+
+    def panels(self, *names: str) -> None:
+        """Draw and save the study's panels ``names`` (default: all) into the output folder."""
+        self.study.panels(self.results, self.out, list(names) or None)
+
+    def claims(self):
+        """Judge the paper's claims on these runs, write claims.json and run_info.json, and return the table:
+        with a reference, its verdict beside each of this run's."""
+        from .compare import side_by_side
+
+        verdicts = self.study.claims(self.results)
+        table = finish(self.out, verdicts, self.info)
+        return side_by_side(verdicts, self.sweep.profile, self.reference) if self.reference else table
+
+
+def setup(name: str, profile: str = "quick", *, overrides: Any = None, reference: Any = None, device: str = "cpu",
+          scheduler: str | None = None, workers: int | None = None, results_dir: str | os.PathLike = "results",
+          figures_dir: str | os.PathLike = "figures", stored_only: bool = False, **knobs) -> Notebook:
+    """Everything a notebook does before its panels, from its parameters: load params/<name>.yaml under
+    ``profile`` with the knobs (:data:`KNOBS`) and ``overrides`` (a dict of dotted keys or ``"k=v ..."`` text),
+    find the reference (:func:`study.compare.wanted`), estimate and compute what is missing (or, with
+    ``stored_only``, load what is stored) and make the output folder."""
+    from . import compare
+    from .studies import study
+
+    unknown = [k for k in knobs if k not in KNOBS]
+    if unknown:
+        raise ConfigError(f"parameter {unknown[0]!r}: unknown; known: {', '.join([*KNOBS, 'overrides'])}")
+    chosen = {KNOBS[k]: v for k, v in knobs.items() if v is not None}
+    sweep = load(name, profile, {**chosen, "device": device, **check_overrides(overrides)})
+    shown = shown_overrides(sweep)
+    print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
+          + (f", overrides {describe_overrides(shown)}" if shown else ""))
+    ref = compare.load_reference(sweep, compare.wanted(reference, sweep))
+    if ref is not None:
+        print(f"reference: {ref.describe()}; the claims table shows its verdicts beside this run's")
+    results, info = run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
+    if ref is not None:
+        info["reference"] = ref.describe()
+    return Notebook(study(name), sweep, results, info, output_folder(figures_dir, name), ref)
+
+
 def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
     """The sweep params/<name>.yaml under ``profile``; None-valued overrides are ignored.
 
     ``overrides`` maps dotted config keys to values, e.g. ``{"lr.variational": 0.01}``; naming a
     sweep axis (``{"dqn.target_every": [50, 100]}``) replaces that axis' values and labels."""
-    from . import envs, plots  # noqa: F401 (envs imports gymnasium, see below)
+    from . import plots
 
-    # The notebook's text explains why CartPole-v0 is kept (README, "Environments"); the terminal still shows
-    # gymnasium's warning, but a report's cells carry no warning output. gymnasium puts its own "once" filter
-    # first when it is imported, so this one goes in after that import.
-    warnings.filterwarnings("ignore", message=r".*CartPole-v0 is out of date", category=DeprecationWarning)
-    clean = {k: v for k, v in (overrides or {}).items() if v is not None}
+    clean = {k: v for k, v in check_overrides(overrides).items() if v is not None}
     sweep = load_sweep(project_root() / "params" / f"{name}.yaml", profile, clean)
     if sweep.note:  # where device auto put the runs, in the notebook's output
         print(sweep.note)
-    plots.set_context(profile)  # every figure's footer names the profile
+    shown = shown_overrides(sweep)
+    plots.set_context(profile, describe_overrides(shown) if shown else "")  # every footer names them
     return sweep
 
 
@@ -130,7 +189,7 @@ def _warn_before_compute(sweep: Sweep, missing: list, store, workers: int | None
     head = "WARNING: profile 'paper' (the paper's settings): " if sweep.profile == "paper" else ""
     print(f"{head}{len(missing)} of {len(sweep.runs)} runs are not stored and will be computed now ({when}). "
           "Interrupt the kernel to stop (finished runs are kept); stored_only=True draws only what is stored; "
-          f"`python -m study run params/{sweep.name}.yaml --profile {sweep.profile}` shows progress bars.",
+          f"`{command(sweep)}` shows progress bars.",
           flush=True)
 
 
@@ -161,8 +220,8 @@ def run(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = No
 
 
 def _info(sweep: Sweep, cached: int, computed: int, wall: float, missing: list | None = None) -> dict:
-    info = {"sweep": sweep.name, "profile": sweep.profile, "runs": len(sweep.runs), "cached": cached,
-            "computed": computed, "wall_seconds": wall}
+    info = {"sweep": sweep.name, "profile": sweep.profile, "overrides": shown_overrides(sweep),
+            "runs": len(sweep.runs), "cached": cached, "computed": computed, "wall_seconds": wall}
     if missing:
         info["missing"] = [s.label for s in missing]
     return info
@@ -172,7 +231,7 @@ def _stored(sweep: Sweep, store, missing: list):
     """The stored runs of ``sweep`` only; prints what is missing and how to compute it."""
     have = [RunResult(s, store.get(s.kind, s.config)) for s in sweep.runs if s not in missing]
     print(f"stored_only: {len(have)} of {len(sweep.runs)} runs of {sweep.name} ({sweep.profile}) are in {store.root}")
-    how = f"compute them with: python -m study run params/{sweep.name}.yaml --profile {sweep.profile}"
+    how = f"compute them with: {command(sweep)}"
     if not have:
         raise LookupError(f"stored_only: none of the {len(sweep.runs)} runs of {sweep.name} ({sweep.profile}) "
                           f"is in {store.root}; {how}")

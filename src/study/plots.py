@@ -22,12 +22,13 @@ from .fileio import atomic_path
 from .metrics import gradient_stats, loss_curve, return_stats, rolling_mean
 
 STYLES = ("-", "--", ":", "-.")
-CONTEXT: dict = {"profile": None}  # set by study.notebook.load, shown in every footer
+CONTEXT: dict = {"profile": None, "overrides": "", "versus": ""}  # set by study.notebook.load, in every footer
 
 
-def set_context(profile: str | None = None) -> None:
-    """The profile named in the footer of every figure drawn from now on."""
-    CONTEXT["profile"] = profile
+def set_context(profile: str | None = None, overrides: str = "", versus: str = "") -> None:
+    """What the footer of every figure drawn from now on names: the profile, the config overrides
+    (``lr.variational=0.01``) and, for a comparison, what the grey dashed lines are."""
+    CONTEXT.update(profile=profile, overrides=overrides, versus=versus)
 
 
 def family_name(family: str) -> str:
@@ -127,10 +128,12 @@ def _agents(results) -> str:
 
 
 def footer(fig: plt.Figure, text: str) -> None:
-    """A one-line footer below the axes: profile, then ``text`` (agents, shading, smoothing)."""
-    profile = CONTEXT.get("profile")
-    line = "; ".join(x for x in (f"profile {profile}" if profile else "", text) if x)
-    fig.text(0.01, 0.0, line, ha="left", va="top", fontsize=7, color="0.35")
+    """A footer below the axes: profile and overrides, then ``text`` (agents, shading, smoothing), then what a
+    comparison draws in grey on a second line."""
+    profile, overrides, versus = (CONTEXT.get(k) for k in ("profile", "overrides", "versus"))
+    line = "; ".join(x for x in (f"profile {profile}" if profile else "",
+                                 f"overrides {overrides}" if overrides else "", text) if x)
+    fig.text(0.01, 0.0, line + (f"\n{versus}" if versus else ""), ha="left", va="top", fontsize=7, color="0.35")
 
 
 def _columns(groups: dict, rows: int = 1, height: float = 3.4):

@@ -19,6 +19,7 @@ import numpy as np
 from . import digest
 from .config import ConfigError
 from .fileio import write_json
+from .sweep import shown_overrides
 
 DIGESTS = "digests"
 
@@ -170,7 +171,8 @@ def results_from_digests(sweep, folder: str | os.PathLike):
             out.append(RunResult(spec, DigestResult(path, spec.config, _read_info(path))))
         else:
             missing.append(spec.label)
-    info = {"sweep": sweep.name, "profile": sweep.profile, "runs": len(sweep.runs), "cached": len(out),
+    info = {"sweep": sweep.name, "profile": sweep.profile, "overrides": shown_overrides(sweep),
+            "runs": len(sweep.runs), "cached": len(out),
             "computed": 0, "wall_seconds": 0.0, "source": "digests"}
     print(f"{sweep.name}: {len(out)} of {len(sweep.runs)} runs from the digests in {folder.name}/")
     if missing:

@@ -50,7 +50,7 @@ def available_notebooks(root: Path) -> list[str]:
 
 
 def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler: str | None,
-                    results: Path, progress: bool) -> dict:
+                    results: Path, progress: bool, overrides: dict | None = None) -> dict:
     """Run the notebook's sweep into the store here, with terminal progress; its run counts."""
     from .digest import is_digest_folder
     from .executors import run_sweep
@@ -60,7 +60,7 @@ def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler:
     path = root / _params_file(name)
     if not path.exists():
         return {"runs": 0, "computed": 0, "cached": 0}
-    sweep = load_sweep(path, profile, {"device": device})  # the notebook's own overrides: same hashes
+    sweep = load_sweep(path, profile, {"device": device, **(overrides or {})})  # the notebook's own: same hashes
     if sweep.note:  # where device auto put the runs
         print(f"[reproduce] {name}: {sweep.note}", flush=True)
     if is_digest_folder(results):  # study report: every run comes from its digest, nothing is computed
@@ -134,30 +134,35 @@ def stderr_outputs(notebook: Path) -> list[str]:
 
 
 def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path, device: str = "cpu",
-                  scheduler: str | None = None, progress: bool = True) -> dict:
-    """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure)."""
+                  scheduler: str | None = None, progress: bool = True, overrides: dict | None = None) -> dict:
+    """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure).
+
+    Ctrl-C leaves the previous report of the notebook as it was: a notebook replaces its files only once it
+    has run to the end (:func:`execute_notebook`)."""
     from .notebook import shown_path, work_root
 
     status: dict = {"notebook": name, "profile": profile, "ok": False, "stage": "sweep"}
     t0 = time.perf_counter()
     stale = (out / f"{name}.ipynb", out / f"{name}.html", out / f"{name}.failed.ipynb")
     try:
-        status.update(run_sweep_first(root, name, profile, device, scheduler, results, progress))
+        status.update(run_sweep_first(root, name, profile, device, scheduler, results, progress, overrides))
         status["stage"] = "notebook"
-        for path in stale:  # only now: a sweep stopped with Ctrl-C leaves the previous report as it was
-            path.unlink(missing_ok=True)
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
         params = {"profile": profile, "device": device, "scheduler": scheduler,
                   "results_dir": shown_path(results, base), "figures_dir": shown_path(out / "figures", base)}
+        if overrides:
+            params["overrides"] = dict(overrides)
         execute_notebook(root, name, out, params, cwd=base)
+        (out / f"{name}.failed.ipynb").unlink(missing_ok=True)
         status["ok"] = True
     except KeyboardInterrupt:
         raise
     except Exception as e:  # one notebook's failure must not stop the others
-        if status["stage"] == "sweep":  # its old notebook would no longer match the status written below
-            for path in stale:
-                path.unlink(missing_ok=True)
+        for path in stale[:2]:  # its old notebook would no longer match the status written below
+            path.unlink(missing_ok=True)
+        if status["stage"] == "sweep":
+            stale[2].unlink(missing_ok=True)
         status["missing"] = isinstance(e, MissingDigests)  # a report of runs not made yet: listed, not failed
         status["error"] = str(e) if status["missing"] else one_line(e)
     status["seconds"] = time.perf_counter() - t0
@@ -176,6 +181,7 @@ def reproduce(
     notebooks: list[str] | None = None,
     root: Path | None = None,
     progress: bool = True,
+    overrides: dict | None = None,
 ) -> Path:
     """Reproduce ``notebooks`` (default: all) for ``profile``; writes reports/<profile>/summary.md, returns it.
 
@@ -188,15 +194,25 @@ def reproduce(
     names = notebooks or available_notebooks(root)
     for i, name in enumerate(names, 1):
         print(f"[reproduce] {i}/{len(names)} {name} (profile {profile}): running its sweep", flush=True)
-        s = reproduce_one(root, name, profile, out, results, device, scheduler, progress)
+        s = reproduce_one(root, name, profile, out, results, device, scheduler, progress, overrides)
         done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
                 if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
     path = out / "summary.md"
     write_text(path, summary_markdown(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
+    print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
+
+
+def tally(out: Path) -> str:
+    """``verdicts: 25 hold, 12 do not hold, 3 not enough data (40 over 6 notebooks)``: the claims.json files of
+    every notebook reported in ``out``."""
+    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []]
+    count = {v: sum(r.get("verdict") == v for r in records) for v in ("holds", "does not hold", "not enough data")}
+    return (f"verdicts: {count['holds']} hold, {count['does not hold']} do not hold, {count['not enough data']} "
+            f"not enough data ({len(records)} over {len(reported_notebooks(out))} notebooks)")
 
 
 def reported_notebooks(out: Path) -> list[str]:

@@ -27,7 +27,9 @@ from __future__ import annotations
 import contextlib
 import copy
 import itertools
+import os
 import re
+import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -405,3 +407,75 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
         runs = [resolved.get(id(s), s) for s in runs]
     return Sweep(name=p.stem, kind=kind_name, description=str(data.get("description") or ""), profile=profile,
                  runs=tuple(runs), groups=tuple(selected), path=p, overrides=requested, note=note)
+
+
+# --------------------------------------------------------------------------- overrides as text
+
+ASSIGNMENT = re.compile(r"\s+(?=[A-Za-z_][\w.]*=)")  # where one "k=v k2=v2" text holds the next assignment
+SET_EXAMPLE = '{"lr.variational": 0.01} or "lr.variational=0.01 dqn.batch_size=32"'
+
+
+def parse_assignments(texts: str | Sequence[str], what: str = "--set") -> dict[str, Any]:
+    """``"a.b=3 c=[x, y]"`` (or several such texts, as repeated ``--set``) -> ``{"a.b": 3, "c": ["x", "y"]}``,
+    values parsed as YAML. A text splits where whitespace precedes ``key=``, so ``SET="k=v k2=v2"`` is
+    two overrides and ``c=[x, y]`` stays one."""
+    out: dict[str, Any] = {}
+    for text in [texts] if isinstance(texts, str) else texts:
+        for item in ASSIGNMENT.split(str(text).strip()):
+            key, sep, value = item.partition("=")
+            key = key.strip()
+            if not sep or not key or not re.fullmatch(r"[A-Za-z_][\w.]*", key):
+                raise SweepError(f"{what} {item!r}: expected KEY=VALUE, e.g. agents=3")
+            try:
+                out[key] = load_yaml(value) if value.strip() else ""
+            except yaml.YAMLError as e:
+                raise SweepError(f"{what} {key}={value!r}: value is not valid YAML ({yaml_error(e)})") from None
+    return out
+
+
+def check_overrides(overrides: Any, what: str = "overrides") -> dict[str, Any]:
+    """A notebook's ``overrides``: a mapping of dotted keys, or ``"key=value ..."`` text as ``SET`` takes;
+    anything else fails in one line naming the value."""
+    if overrides is None:
+        return {}
+    if isinstance(overrides, str):
+        return parse_assignments(overrides, what) if overrides.strip() else {}
+    if not isinstance(overrides, Mapping):
+        raise SweepError(f"{what} = {overrides!r}: expected a dict of dotted config keys or key=value text, "
+                         f"e.g. {SET_EXAMPLE}")
+    bad = [k for k in overrides if not isinstance(k, str) or not k]
+    if bad:
+        raise SweepError(f"{what}: key {bad[0]!r} is not a (dotted) config key name, e.g. {SET_EXAMPLE}")
+    return dict(overrides)
+
+
+def shown_overrides(sweep: Sweep) -> dict[str, Any]:
+    """The overrides that change what ``sweep`` computes, as figures, run_info.json and hints name them (a
+    None value and the default ``device: cpu`` say nothing)."""
+    return {k: v for k, v in sweep.overrides.items() if v is not None and not (k == "device" and v == "cpu")}
+
+
+def assignment(key: str, value: Any) -> str:
+    """``key=value`` with the value in YAML flow style, as ``--set`` reads it back."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    return f"{key}={text.removesuffix('...').strip()}"
+
+
+def describe_overrides(overrides: Mapping[str, Any]) -> str:
+    """``lr.variational=0.01, dqn.batch_size=32``, or ``none``."""
+    return ", ".join(assignment(k, v) for k, v in overrides.items()) or "none"
+
+
+def command(sweep: Sweep, action: str = "run", *extra: str) -> str:
+    """The ``python -m study`` line that does ``action`` on exactly this sweep: its file, profile and overrides."""
+    path = f"params/{sweep.name}.yaml"
+    if sweep.path is not None and sweep.path.parent.name != "params":  # a sweep file of the user's own
+        rel = os.path.relpath(sweep.path)
+        path = str(sweep.path) if rel.startswith("..") else rel
+    over = shown_overrides(sweep)
+    words = ["python", "-m", "study", action, path, "--profile", sweep.profile]
+    if "device" in over:
+        words += ["--device", str(over.pop("device"))]
+    for key, value in over.items():
+        words += ["--set", assignment(key, value)]
+    return shlex.join([*words, *extra])

@@ -1,0 +1,206 @@
+"""The researcher's loop: change one knob (SET, --set, a notebook's overrides), see it named in every hint,
+footer and run_info.json, and draw it against the reference with both verdicts (smoke data, no Jupyter)."""
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+from pathlib import Path
+
+import matplotlib
+import pytest
+
+from study import compare, notebook, plots
+from study.cli import EXIT_OK, EXIT_USAGE, main
+from study.config import ConfigError
+from study.sweep import SweepError, command, load_sweep, parse_assignments, shown_overrides
+
+matplotlib.use("Agg")
+ROOT = Path(__file__).resolve().parents[1]
+TARGET = ROOT / "params" / "target_period.yaml"
+FAST = "agents=1 dqn.episodes=1"  # the target-period smoke sweep, cut to seconds
+CARTPOLE = ["--only", "group=CartPole-v0"]  # its short-episode half
+KNOB = "lr.variational=0.01"
+
+
+# --------------------------------------------------------------------------- overrides as text
+
+
+def test_one_set_text_holds_several_assignments_and_lists_stay_whole():
+    assert parse_assignments("lr.variational=0.01 dqn.target_every=[50, 100]  agents=5") == {
+        "lr.variational": 0.01, "dqn.target_every": [50, 100], "agents": 5}
+    assert parse_assignments(["a=1", "b=x y"]) == {"a": 1, "b": "x y"}
+    with pytest.raises(SweepError, match=r"^--set 'agents': expected KEY=VALUE"):
+        parse_assignments("agents")
+
+
+@pytest.mark.parametrize("bad, match", [
+    (5, r"^overrides = 5: expected a dict of dotted config keys or key=value text"),
+    (["lr=1"], r"^overrides = \['lr=1'\]: expected a dict"),
+    ({1: 2}, r"^overrides: key 1 is not a \(dotted\) config key name"),
+    ("lr.variational", r"^overrides 'lr.variational': expected KEY=VALUE"),
+])
+def test_a_notebook_overrides_of_the_wrong_type_is_one_line(bad, match):
+    with pytest.raises(ConfigError, match=match) as e:
+        notebook.load("target_period", "smoke", bad)
+    assert "\n" not in str(e.value)
+
+
+def test_overrides_as_text_work_in_a_notebook_as_with_papermill_p():
+    """`papermill ... -p overrides "lr.variational=0.01"` passes a string: it means what SET means."""
+    assert notebook.load("target_period", "smoke", "lr.variational=0.01").overrides == {"lr.variational": 0.01}
+
+
+def test_the_command_a_hint_prints_computes_the_same_runs():
+    sweep = load_sweep(TARGET, "smoke", {"lr.variational": 0.01, "dqn.target_every": [50, 100], "device": "cpu"})
+    line = command(sweep)
+    assert line.startswith("python -m study run params/target_period.yaml --profile smoke --set ")
+    assert "device" not in line, "the default device says nothing"
+    args = shlex.split(line)[4:]
+    again = load_sweep(ROOT / args[0], args[2], parse_assignments(args[4::2]))
+    assert [r.config for r in again.runs] == [r.config for r in sweep.runs]
+
+
+def test_hints_carry_the_overrides(tmp_path, capsys):
+    sweep = notebook.load("target_period", "smoke", {"lr.variational": 0.01})
+    with pytest.raises(LookupError, match=r"--set lr\.variational=0\.01"):
+        notebook.run(sweep, tmp_path, stored_only=True)
+    assert main(["ls", str(TARGET), "--profile", "smoke", "--set", KNOB, "--results", str(tmp_path)]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "compute: python -m study run params/target_period.yaml --profile smoke --set lr.variational=0.01" in out
+
+
+# --------------------------------------------------------------------------- make
+
+
+def _make(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(["make", "-C", str(ROOT), "-n", "-o", ".venv/.done", *args], capture_output=True,
+                          text=True, timeout=60)
+
+
+@pytest.mark.parametrize("target", ["run", "plan", "ls", "reproduce", "compare"])
+def test_make_passes_set_to_every_target_of_the_loop(target):
+    dry = _make(target, "NOTEBOOK=target_period", "PROFILE=quick", f"SET={KNOB} agents=5")
+    assert dry.returncode == 0, dry.stderr
+    assert f"--set '{KNOB} agents=5'" in dry.stdout and "--profile quick" in dry.stdout
+    assert "target_period" in dry.stdout
+
+
+def test_make_plan_honours_notebook():
+    dry = _make("plan", "NOTEBOOK=supervised").stdout
+    assert "params/supervised.yaml" in dry and "params/target_period.yaml" not in dry
+
+
+@pytest.mark.parametrize("target", ["run", "ls", "plan", "compare"])
+def test_a_misspelt_notebook_is_one_line_naming_the_choices(target):
+    dry = _make(target, "NOTEBOOK=target_perod")
+    assert dry.returncode != 0
+    assert "NOTEBOOK=target_perod: no such notebook; choose from" in dry.stderr and "target_period" in dry.stderr
+    assert len(dry.stderr.strip().splitlines()) == 1
+
+
+def test_study_run_refuses_a_second_store_inside_notebooks(store, monkeypatch, capsys):
+    monkeypatch.chdir(ROOT / "notebooks")
+    assert main(["run", "target_period", "--profile", "smoke"]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "notebooks/" in err and "--results DIR" in err
+    assert not (ROOT / "notebooks" / "results").exists()
+    assert main(["run", "target_period", "--profile", "smoke", *CARTPOLE, "--results", str(store),
+                 "--workers", "0", "--no-progress"]) == EXIT_OK, "a store named there is used"
+    assert f"results store: {store}" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- smoke runs and the reference
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """The CartPole target-period smoke runs as the profile has them and, cut short, with the knob: computed
+    once in this process."""
+    root = tmp_path_factory.mktemp("results")
+    for extra in ([], ["--set", f"{FAST} {KNOB}"]):
+        assert main(["run", str(TARGET), "--profile", "smoke", *extra, *CARTPOLE, "--results", str(root),
+                     "--workers", "0", "--no-progress"]) == EXIT_OK
+    return root
+
+
+def test_footers_and_run_info_name_the_overrides(store, tmp_path):
+    nb = notebook.setup("target_period", "smoke", overrides=f"{FAST} {KNOB}", reference=False,
+                        results_dir=store, figures_dir=tmp_path, stored_only=True)
+    try:
+        fig = plots.plot_returns(nb.results)
+        footer = " ".join(t.get_text() for t in fig.texts)
+        assert "profile smoke" in footer and "overrides" in footer and KNOB in footer
+    finally:
+        plots.set_context(None)
+    nb.claims()
+    info = json.loads((tmp_path / "target_period" / "run_info.json").read_text())
+    assert info["overrides"] == {"agents": 1, "dqn.episodes": 1, "lr.variational": 0.01}
+
+
+def test_a_notebook_judges_against_the_committed_reference_by_default(store, tmp_path, capsys):
+    nb = notebook.setup("target_period", "smoke", agents=1, episodes=1, overrides={"lr.variational": 0.01},
+                        results_dir=store, figures_dir=tmp_path, stored_only=True)
+    assert nb.reference is not None and nb.reference.profile == "paper"
+    assert "reference: reports/paper/digests (profile paper)" in capsys.readouterr().out
+    table = nb.claims()
+    frame = table.frame
+    assert list(frame.columns) == ["claim", "numbers", "verdict", "reference numbers", "reference verdict"]
+    committed = json.loads((ROOT / "reports/paper/figures/target_period/claims.json").read_text())
+    assert sorted(frame["reference verdict"]) == sorted(r["verdict_label"] for r in committed)
+    assert all("CartPole" in c for c in frame["claim"][:3]) and list(frame["verdict"][3:]) == ["-"] * 3, \
+        "the Acrobot rows only the reference has"
+    assert "Reference: reports/paper/digests (profile paper)" in str(table)
+    assert json.loads((tmp_path / "target_period" / "run_info.json").read_text())["reference"].startswith("reports/")
+    plain = notebook.setup("target_period", "paper", results_dir="reports/paper/digests", figures_dir=tmp_path)
+    assert plain.reference is None, "the reference's own configuration needs no reference"
+
+
+def test_a_reference_that_is_not_a_folder_is_one_line(store, tmp_path):
+    with pytest.raises(ConfigError, match=r"^reference 'nowhere': no such folder"):
+        notebook.setup("target_period", "smoke", reference="nowhere", results_dir=store, figures_dir=tmp_path)
+
+
+def test_claims_with_a_reference_store_show_both_verdicts(store, capsys):
+    """A results store as reference: the same profile without the overrides, judged from its runs."""
+    assert main(["claims", str(TARGET), "--profile", "smoke", "--set", f"{FAST} {KNOB}", *CARTPOLE,
+                 "--results", str(store), "--reference", str(store), "--json"]) == EXIT_OK
+    out = json.loads(capsys.readouterr().out)
+    assert out["claims"] and out["reference_claims"] and "(profile smoke)" in out["reference"]
+    assert len(out["reference_claims"]) == len(out["claims"]) == 3, "claim 6's three parts on CartPole"
+
+
+def test_overlay_draws_the_reference_dashed_grey_under_the_run(store):
+    from study.studies import target_period as st
+
+    mine = load_sweep(TARGET, "smoke", parse_assignments(f"{FAST} {KNOB}"))
+    ref = compare.load_reference(mine, ROOT / "reports" / "paper" / "digests")
+    yours, _ = notebook.run(mine, store, stored_only=True)
+    fig, ref_fig = st.PANELS["fig6_returns"](yours), st.PANELS["fig6_returns"](ref.results)
+    own = [len(ax.get_lines()) for ax in fig.axes]
+    cartpole = [ax for ax in ref_fig.axes if ax.get_title() == "CartPole-v0"]
+    assert compare.overlay(fig, ref_fig) == len(cartpole[0].get_lines()) == 4, "the matching panel's C = 1..2500"
+    for ax, n in zip(fig.axes, own):
+        grey = [ln for ln in ax.get_lines() if ln.get_label() == "_reference"]
+        assert grey and all(ln.get_color() == "0.6" and ln.get_linestyle() == "--" for ln in grey)
+        assert len(ax.get_lines()) - len(grey) == n, "the run's own curves are all still there"
+        assert ax.get_xlim()[1] >= 300, "the axes grew to the reference's 300 episodes"
+
+
+def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, capsys):
+    out = tmp_path / "compare"
+    assert main(["compare", str(TARGET), "--profile", "smoke", "--set", f"{FAST} {KNOB}", *CARTPOLE,
+                 "--results", str(store),
+                 "--out", str(out), "--workers", "0", "--no-progress"]) == EXIT_OK
+    printed = capsys.readouterr().out
+    assert "reference verdict" in printed and "[compare] wrote" in printed
+    folder = out / "target_period"
+    from study.studies import target_period as st
+
+    assert {p.stem for p in folder.glob("*.png")} == set(st.PANELS) == {p.stem for p in folder.glob("*.pdf")}
+    page = (folder / "compare.md").read_text()
+    assert "profile smoke" in page and "lr.variational=0.01" in page and "reports/paper/digests (profile paper)" in page
+    assert "| claim | numbers | verdict | reference numbers | reference verdict |" in page
+    record = json.loads((folder / "compare.json").read_text())
+    assert record["overrides"]["lr.variational"] == 0.01 and len(record["reference_claims"]) == 6
+    assert shown_overrides(load_sweep(TARGET, "smoke", {"device": "cpu"})) == {}
