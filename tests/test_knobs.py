@@ -204,3 +204,95 @@ def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, caps
     record = json.loads((folder / "compare.json").read_text())
     assert record["overrides"]["lr.variational"] == 0.01 and len(record["reference_claims"]) == 6
     assert shown_overrides(load_sweep(TARGET, "smoke", {"device": "cpu"})) == {}
+
+
+# --------------------------------------------------------------------------- reproduce: Ctrl-C, overrides, tally
+
+
+def _previous_report(out: Path, name: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for ext in (".ipynb", ".html"):
+        (out / f"{name}{ext}").write_text(f"the previous {ext}")
+
+
+def test_ctrl_c_in_the_notebook_stage_keeps_the_previous_report(tmp_path, monkeypatch):
+    from study import reproduce as rp
+
+    out = tmp_path / "smoke"
+    _previous_report(out, "barren_plateau")
+    monkeypatch.setattr(rp, "run_sweep_first", lambda *a: {"runs": 1, "computed": 0, "cached": 1})
+
+    def stopped(*args, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rp, "execute_notebook", stopped)
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce_one(ROOT, "barren_plateau", "smoke", out, tmp_path / "results")
+    assert [(out / f"barren_plateau{e}").read_text() for e in (".ipynb", ".html")] == [
+        "the previous .ipynb", "the previous .html"]
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_notebook_is_one_line_and_keeps_the_report(tmp_path):
+    """A real Ctrl-C (SIGINT to the process group, as a terminal sends it) while papermill runs the kernel."""
+    import os
+    import signal
+    import sys
+    import time
+
+    out = tmp_path / "reports" / "smoke"
+    _previous_report(out, "barren_plateau")
+    log = tmp_path / "log"
+    with log.open("w") as f:
+        p = subprocess.Popen([sys.executable, "-m", "study", "reproduce", "--profile", "smoke", "--notebook",
+                              "barren_plateau", "--reports", str(tmp_path / "reports"), "--results",
+                              str(tmp_path / "results"), "--no-progress"], cwd=ROOT, stdout=f, stderr=subprocess.STDOUT,
+                             start_new_session=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        deadline = time.monotonic() + 300
+        while "executing the notebook" not in log.read_text() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        time.sleep(3)  # the kernel is up and running cells
+        os.killpg(p.pid, signal.SIGINT)
+        assert p.wait(timeout=120) == 130
+    text = log.read_text()
+    assert "Traceback" not in text and "zmq" not in text.lower(), text
+    assert text.strip().splitlines()[-1] == "python -m study reproduce: interrupted (completed runs are stored)"
+    assert (out / "barren_plateau.html").read_text() == "the previous .html"
+    assert not list(out.glob(".*partial*"))
+
+
+def test_reproduce_passes_the_overrides_to_the_sweep_and_the_notebook(tmp_path, monkeypatch):
+    from study import reproduce as rp
+
+    seen = {}
+    monkeypatch.setattr(rp, "run_sweep_first", lambda *a: seen.setdefault("sweep", a[-1]) and {"runs": 0})
+    monkeypatch.setattr(rp, "execute_notebook", lambda root, name, out, params, cwd=None: seen.setdefault("nb", params))
+    assert rp.reproduce_one(ROOT, "target_period", "smoke", tmp_path, tmp_path / "r", overrides={"agents": 1})["ok"]
+    assert seen["sweep"] == {"agents": 1} and seen["nb"]["overrides"] == {"agents": 1}
+
+
+def test_the_terminal_prints_the_verdict_tally(tmp_path):
+    from study.reproduce import STATUS, tally
+
+    for name, verdicts in {"target_period": ["holds", "holds", "does not hold"], "supervised": ["not enough data"]}.items():
+        folder = tmp_path / "figures" / name
+        folder.mkdir(parents=True)
+        (folder / "claims.json").write_text(json.dumps([{"verdict": v} for v in verdicts]))
+        (folder / STATUS).write_text(json.dumps({"notebook": name, "ok": True}))
+    assert tally(tmp_path) == "verdicts: 2 hold, 1 do not hold, 1 not enough data (4 over 2 notebooks)"
+
+
+def test_a_finished_task_leaves_one_line_and_no_bar_for_the_closing_line_to_land_on(capsys):
+    from study.executors import _Bars
+
+    bars = _Bars(True, {0: "CartPole-v0 C=1", 1: "CartPole-v0 C=500"}, 2, "target_period")
+    for rid in (0, 1):
+        bars.handle(("progress", rid, 3, 10, {"mean_return": 20.5}))
+    assert all(not b.leave for b in bars.bars.values()), "a running task's bar is cleared when it ends"
+    bars.finished(0, True)
+    bars.finished(1, False)
+    bars.close()
+    err = capsys.readouterr()
+    lines = (err.out + err.err).replace("\r", "\n").splitlines()
+    assert any(line.startswith("CartPole-v0 C=1: done in") and "mean_return=20.5" in line for line in lines)
+    assert any(line.startswith("CartPole-v0 C=500: FAILED in") for line in lines)

@@ -3,6 +3,7 @@ carries no progress bars or warnings, and a second execution is served entirely 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import uuid
 from pathlib import Path
@@ -14,7 +15,7 @@ from study.reproduce import available_notebooks, notebook_names, reproduce, stde
 
 ROOT = Path(__file__).resolve().parents[1]
 VERDICTS = {"holds", "does not hold", "not enough data"}
-PARAMETERS = ("profile", "stored_only", "overrides", "results_dir", "figures_dir")
+PARAMETERS = ("profile", "stored_only", "overrides", "reference", "results_dir", "figures_dir")
 
 
 def _cells(name: str):
@@ -45,7 +46,22 @@ def test_every_figure_section_explains_what_to_look_for():
         for c in cells:
             if c.cell_type == "markdown" and c.source.startswith("## Fig"):
                 assert len(c.source.split()) > 25, f"{name}: bare figure heading {c.source.splitlines()[0]!r}"
-        assert any("draw_circuit" in c.source for c in cells if c.cell_type == "code"), f"{name}: no circuit"
+        assert any("nb.circuits()" in c.source for c in cells if c.cell_type == "code"), f"{name}: no circuit"
+
+
+def test_notebooks_are_thin_a_parameters_cell_one_setup_call_and_calls():
+    """Each notebook holds its parameters, one study.notebook.setup call and a few calls on what it returns:
+    no functions, loops or study internals of its own."""
+    for name in notebook_names():
+        code = [c.source for c in _cells(name) if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])]
+        setup = [s for s in code if "notebook.setup(" in s]
+        assert len(setup) == 1 and setup[0].startswith("from study import notebook\n"), name
+        assert f'notebook.setup("{name}", profile,' in setup[0] and "reference=reference" in setup[0], name
+        for source in code:
+            assert not re.search(r"^\s*(def|for|while|class|with)\b|lambda", source, flags=re.M), f"{name}: {source}"
+        calls = [line for s in code if s is not setup[0] for line in s.splitlines() if line.strip()]
+        assert all(line.startswith("nb.") for line in calls), f"{name}: {calls}"
+        assert calls[-1] == "nb.claims()", f"{name} ends on its claims table"
 
 
 @pytest.fixture(scope="module")

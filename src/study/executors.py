@@ -155,7 +155,8 @@ def _dask_task(task: Task, queue_name: str | None) -> dict:
 
 class _Bars:
     """tqdm bars: one over tasks (a task is a run, or several runs packed together, or a shard of one),
-    one per task while it runs (postfix from the kind)."""
+    one per task while it runs (postfix from the kind). A finished task's bar gives way to one line above the
+    bars, so that nothing printed after the sweep lands on a bar left behind."""
 
     def __init__(self, enabled: bool, labels: dict[int, str], total: int, name: str):
         self.enabled, self.labels, self.bars, self.done = enabled, labels, {}, set()
@@ -174,7 +175,7 @@ class _Bars:
             return
         bar = self.bars.get(rid)
         if bar is None and event != "end":
-            bar = self.bars[rid] = self.tqdm(desc=self.labels[rid], total=total or None, leave=True)
+            bar = self.bars[rid] = self.tqdm(desc=self.labels[rid], total=total or None, leave=False)
         if event == "progress" and bar is not None:
             if total and bar.total != total:
                 bar.total = total
@@ -187,9 +188,10 @@ class _Bars:
         self.done.add(rid)
         bar = self.bars.pop(rid, None)
         if bar is not None:
-            if not ok:
-                bar.set_description(self.labels[rid] + " FAILED")
+            elapsed = fmt_seconds(bar.format_dict.get("elapsed", 0.0))
             bar.close()
+            self.tqdm.write(f"{self.labels[rid]}: {'done' if ok else 'FAILED'} in {elapsed}"
+                            + (f" ({bar.postfix})" if bar.postfix else ""))
         self.overall.update(1)
 
     def close(self) -> None:

@@ -22,6 +22,7 @@ from pathlib import Path
 from .digest import MissingDigests
 from .errors import one_line
 from .fileio import write_text
+from .sweep import describe_overrides
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: seconds, runs, ok / error
 
@@ -85,6 +86,9 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
         pm.execute_notebook(str(root / "notebooks" / f"{name}.ipynb"), str(partial), parameters=parameters,
                             cwd=str(cwd or root), kernel_name="python3", progress_bar=False,
                             extra_arguments=["--log-level=ERROR"])
+    except KeyboardInterrupt:  # stopped: the previous report stays as it was
+        partial.unlink(missing_ok=True)
+        raise
     except Exception:
         if partial.exists():
             partial.replace(out_dir / f"{name}.failed.ipynb")
@@ -120,7 +124,7 @@ def export_html(notebook: Path) -> Path:
     c.TagRemovePreprocessor.remove_cell_tags = ("parameters",)
     html, _ = HTMLExporter(config=c).from_notebook_node(nbformat.read(str(notebook), as_version=4))
     path = notebook.with_suffix(".html")
-    path.write_text(html)
+    write_text(path, html)  # atomic: an interrupted export leaves the previous HTML
     return path
 
 
@@ -264,7 +268,11 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
     body += [f"Notebook: [{name}.ipynb]({name}.ipynb) ([HTML]({name}.html)); run time "
              f"{'?' if seconds is None else f'{seconds:.0f}'} s; runs computed {status.get('computed', '?')}, "
              f"from the {'digests' if status.get('source') == 'digests' else 'store'} {status.get('cached', '?')}.", ""]
-    absent = (_read_json(folder / "run_info.json") or {}).get("missing") or []
+    info = _read_json(folder / "run_info.json") or {}
+    overrides = [i.get("overrides") for i in (info if isinstance(info, list) else [info]) if i.get("overrides")]
+    if overrides:  # the runs are not the profile's own
+        body += [f"Overrides: `{describe_overrides(overrides[0])}`.", ""]
+    absent = (info if isinstance(info, dict) else {}).get("missing") or []
     if absent:  # drawn and judged from the runs there are; say which are not
         body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({'; '.join(absent)}); the "
                  "figures and verdicts below use the others.", ""]
