@@ -13,7 +13,7 @@ import pytest
 from study import compare, notebook, plots
 from study.cli import EXIT_OK, EXIT_USAGE, main
 from study.config import ConfigError
-from study.sweep import SweepError, command, load_sweep, parse_assignments, shown_overrides
+from study.sweep import SweepError, command, load_sweep, parse_assignments
 
 matplotlib.use("Agg")
 ROOT = Path(__file__).resolve().parents[1]
@@ -203,7 +203,7 @@ def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, caps
     assert "| claim | numbers | verdict | reference numbers | reference verdict |" in page
     record = json.loads((folder / "compare.json").read_text())
     assert record["overrides"]["lr.variational"] == 0.01 and len(record["reference_claims"]) == 6
-    assert shown_overrides(load_sweep(TARGET, "smoke", {"device": "cpu"})) == {}
+    assert load_sweep(TARGET, "smoke", {"device": "cpu"}).shown_overrides == {}
 
 
 # --------------------------------------------------------------------------- reproduce: Ctrl-C, overrides, tally
@@ -274,7 +274,8 @@ def test_reproduce_passes_the_overrides_to_the_sweep_and_the_notebook(tmp_path, 
 def test_the_terminal_prints_the_verdict_tally(tmp_path):
     from study.reproduce import STATUS, tally
 
-    for name, verdicts in {"target_period": ["holds", "holds", "does not hold"], "supervised": ["not enough data"]}.items():
+    claims = {"target_period": ["holds", "holds", "does not hold"], "supervised": ["not enough data"]}
+    for name, verdicts in claims.items():
         folder = tmp_path / "figures" / name
         folder.mkdir(parents=True)
         (folder / "claims.json").write_text(json.dumps([{"verdict": v} for v in verdicts]))

@@ -53,7 +53,8 @@ def test_notebooks_are_thin_a_parameters_cell_one_setup_call_and_calls():
     """Each notebook holds its parameters, one study.notebook.setup call and a few calls on what it returns:
     no functions, loops or study internals of its own."""
     for name in notebook_names():
-        code = [c.source for c in _cells(name) if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])]
+        code = [c.source for c in _cells(name)
+                if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])]
         setup = [s for s in code if "notebook.setup(" in s]
         assert len(setup) == 1 and setup[0].startswith("from study import notebook\n"), name
         assert f'notebook.setup("{name}", profile,' in setup[0] and "reference=reference" in setup[0], name

@@ -1,7 +1,7 @@
 """A run next to the reference: the claims with both verdicts side by side, and ``study compare``'s figures.
 
 The reference is a folder of runs of the same sweep file, by default the committed
-``reports/paper/digests`` (:func:`study.report.reference_digests`): its runs are the
+``reports/paper/digests`` (:func:`study.digest.reference_digests`): its runs are the
 sweep's own configurations without the overrides, under the profile a digest folder
 names, or for a results store under the run's own profile. Its verdicts come from
 the report drawn from those digests (``<profile>/figures/<notebook>/claims.json``) when
@@ -19,9 +19,17 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from . import plots
 from .config import ConfigError
-from .digest import is_digest_folder
-from .sweep import Sweep, describe_overrides, load_sweep, shown_overrides
+from .digest import Digests, is_digest_folder, open_results, reference_digests
+from .executors import run_sweep
+from .paths import resolve_dir, shown_path
+from .store import Store
+from .studies import STUDIES
+from .sweep import Sweep, describe_overrides, load_sweep
 from .verdict import VerdictTable, settings_note
 
 GREY = {"color": "0.6", "linestyle": (0, (4, 2)), "linewidth": 1.0, "zorder": 1.5}  # the reference's curves
@@ -38,15 +46,11 @@ class Reference:
 
     def describe(self, root: Path | None = None) -> str:
         """``reports/paper/digests (profile paper)``."""
-        from .notebook import shown_path
-
         return f"{shown_path(self.folder, root)} (profile {self.profile})"
 
 
 def study_of(sweep: Sweep):
     """The study module that reads ``sweep``'s file; a sweep no study reads fails in one line."""
-    from .studies import STUDIES
-
     found = next((m for m in STUDIES.values() if Path(m.PARAMS).stem == sweep.name), None)
     if found is None:
         raise ConfigError(f"{sweep.name}: no study reads this sweep file; studies: {', '.join(STUDIES)}")
@@ -57,13 +61,10 @@ def wanted(reference: Any, sweep: Sweep) -> Path | None:
     """The folder ``reference`` names: None picks the committed reference digests whenever the sweep's profile
     differs from theirs or an override is set; False or "" picks none. A relative folder is taken from the
     checkout root (:func:`study.notebook.resolve_dir`); one that holds no runs fails in one line."""
-    from .notebook import resolve_dir
-    from .report import reference_digests
-
     if reference is False or reference == "":
         return None
     if reference is None:
-        if sweep.profile == "paper" and not shown_overrides(sweep):
+        if sweep.profile == "paper" and not sweep.shown_overrides:
             return None  # the run is the reference's own configuration
         return reference_digests("paper")
     if not isinstance(reference, (str, os.PathLike)):
@@ -78,18 +79,12 @@ def wanted(reference: Any, sweep: Sweep) -> Path | None:
 
 def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
     """The reference runs of ``sweep`` in ``folder`` and their verdict records; None without a folder."""
-    from .notebook import run
-
     if folder is None:
         return None
     digests = is_digest_folder(folder)
     profile = json.loads((folder / "index.json").read_text()).get("profile", "paper") if digests else sweep.profile
     plain = load_sweep(sweep.path, profile) if sweep.path else sweep
-    try:
-        with contextlib.redirect_stdout(io.StringIO()):  # its store notes are not this run's
-            results, _ = run(plain, folder, stored_only=True)
-    except LookupError:
-        results = []
+    results = _stored(plain, folder)
     if not results:
         raise ConfigError(f"reference {folder}: none of the {len(plain.runs)} runs of {sweep.name} "
                           f"(profile {profile}) is there")
@@ -99,6 +94,15 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
     else:
         records = [v.record(profile) for v in study_of(sweep).claims(results)]
     return Reference(folder, profile, results, records)
+
+
+def _stored(sweep: Sweep, folder: Path | str) -> list:
+    """The runs of ``sweep`` in ``folder`` (a store or digests), in sweep order; missing ones are left out."""
+    source = open_results(folder)
+    if isinstance(source, Digests):
+        with contextlib.redirect_stdout(io.StringIO()):  # its serving notes are not this run's
+            return source.serve(sweep)[0]
+    return [source.get(s.kind, s.config).answering(s) for s in sweep.runs if source.contains(s.kind, s.config)]
 
 
 def _key(record: dict) -> tuple:
@@ -112,8 +116,6 @@ class SideBySide(VerdictTable):
     columns = ("claim", "numbers", "verdict", "reference numbers", "reference verdict")
 
     def __init__(self, yours: list[dict], reference: list[dict], profile: str | None, versus: str):
-        import pandas as pd
-
         theirs: dict[tuple, list[dict]] = {}
         for r in reference:
             theirs.setdefault(_key(r), []).append(r)
@@ -137,13 +139,10 @@ def side_by_side(verdicts, profile: str, reference: Reference) -> SideBySide:
 
 def print_claims(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.PathLike) -> SideBySide:
     """Print (and return) the side-by-side claims of the stored runs of ``sweep`` against ``reference``."""
-    from .notebook import run
-
     ref = load_reference(sweep, wanted(os.path.abspath(reference), sweep))
-    with contextlib.redirect_stdout(io.StringIO()):
-        results, _ = run(sweep, os.path.abspath(results_dir), stored_only=True)
+    results = _stored(sweep, os.path.abspath(results_dir))
     table = side_by_side(study_of(sweep).claims(results), sweep.profile, ref)
-    print(f"{sweep.name}, profile {sweep.profile}, overrides {describe_overrides(shown_overrides(sweep))}: "
+    print(f"{sweep.name}, profile {sweep.profile}, overrides {describe_overrides(sweep.shown_overrides)}: "
           f"{len(table)} claims against {ref.describe()}")
     print(table)
     return table
@@ -176,10 +175,6 @@ def overlay(fig, ref_fig) -> int:
 def draw(study, results: list, reference: Reference, out: Path, names=None) -> list[Path]:
     """Each panel of ``study`` (or ``names``) from ``results`` with the reference's curves in grey; saved as PNG
     and PDF into ``out``. A panel the runs cannot draw (a data setting they lack) is left out."""
-    import matplotlib.pyplot as plt
-
-    from . import plots
-
     saved = []
     for name in names or study.PANELS:
         try:
@@ -200,20 +195,15 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
             progress: bool = True) -> Path:
     """Run (or load) ``sweep``, draw its figures against the reference and write ``<out>/<name>/compare.md``
     with the figures and the side-by-side claims; returns that file."""
-    from . import plots
-    from .executors import run_sweep
-    from .notebook import RunResult, shown_path
-    from .store import Store
-
     study = study_of(sweep)
     folder = wanted(reference, sweep) if reference is not None else _default(sweep)
     ref = load_reference(sweep, folder)
     done = run_sweep(sweep, Store(results_dir), scheduler=scheduler, workers=workers, progress=progress)
-    results = [RunResult(s, r) for s, r in zip(sweep.runs, done)]
-    over = describe_overrides(shown_overrides(sweep))
+    results = [r.answering(s) for s, r in zip(sweep.runs, done)]
+    over = describe_overrides(sweep.shown_overrides)
     target = Path(out) / sweep.name
     versus = f"grey dashed: the reference, {ref.describe()}"
-    plots.set_context(sweep.profile, over if shown_overrides(sweep) else "", versus)
+    plots.set_context(sweep.profile, over if sweep.shown_overrides else "", versus)
     try:
         figures = draw(study, results, ref, target)
     finally:
@@ -227,7 +217,7 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
     path = target / "compare.md"
     path.write_text("\n".join(lines))
     (target / "compare.json").write_text(json.dumps(
-        {"profile": sweep.profile, "overrides": shown_overrides(sweep), "reference": ref.describe(),
+        {"profile": sweep.profile, "overrides": sweep.shown_overrides, "reference": ref.describe(),
          "claims": [v.record(sweep.profile) for v in verdicts], "reference_claims": ref.records},
         indent=2, default=str))
     print(table)
@@ -237,8 +227,6 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
 
 def _default(sweep: Sweep) -> Path:
     """The committed reference digests; compare needs one even for the reference's own configuration."""
-    from .report import reference_digests
-
     folder = reference_digests("paper")
     if folder is None:
         raise ConfigError("no reference: reports/paper/digests is not here; name one with --reference DIR")

@@ -37,6 +37,10 @@ from typing import Any, Mapping, Sequence
 import yaml
 
 from .config import ConfigError, from_dict
+from .devices import resolve
+from .paths import project_root
+from .runs import config_class
+from .runs import kind as run_kind
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
@@ -99,10 +103,16 @@ class Sweep:
     def group(self, name: str) -> list[RunSpec]:
         return [r for r in self.runs if r.group == name]
 
+    @property
+    def shown_overrides(self) -> dict[str, Any]:
+        """The overrides that change what this sweep computes, as figures, run_info.json and hints name them
+        (a None value and the default ``device: cpu`` say nothing)."""
+        return {k: v for k, v in self.overrides.items() if v is not None and not (k == "device" and v == "cpu")}
+
 
 def resolve_sweep_path(path: str | Path) -> Path:
     """``path`` as given, else with ``.yaml`` added, else ``params/<path>.yaml`` in cwd or a parent, else (a bare
-    name) in the project's own params/ (study.notebook.project_root)."""
+    name) in the project's own params/ (study.paths.project_root)."""
     p = Path(path)
     candidates = [p, p.with_name(p.name + ".yaml")]
     if not p.is_absolute():
@@ -112,8 +122,6 @@ def resolve_sweep_path(path: str | Path) -> Path:
         if c.is_file():
             return c
     if not p.is_absolute() and len(p.parts) == 1:  # a bare name: the project's own params/ (checkout or installed)
-        from .notebook import project_root
-
         with contextlib.suppress(FileNotFoundError):
             for c in (project_root() / "params" / p.name, project_root() / "params" / (p.name + ".yaml")):
                 if c.is_file():
@@ -282,8 +290,6 @@ def _axis_overrides(vary: dict, overrides: Mapping[str, Any], where: str) -> tup
 
 
 def _kind_name(p: Path, data: dict) -> str:
-    from .runs import kind as run_kind
-
     if "kind" not in data:
         raise SweepError(f"{p.name}: missing key kind (one of the run kinds)")
     kind_name = data["kind"]
@@ -358,8 +364,6 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
                only: Sequence[str] = ()) -> Sweep:
     """Expand sweep file ``path`` under ``profile`` into typed runs, or those ``only`` selects (:func:`select`);
     all validation happens here."""
-    from .runs import config_class
-
     p, data = _read(path)
     kind_name = _kind_name(p, data)
     requested = dict(overrides or {})
@@ -400,8 +404,6 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     pending = [s for s in runs if id(s) in on_auto]
     note = ""
     if pending:  # after the selection: only the runs that will run are timed
-        from .devices import resolve
-
         chosen, note = resolve(pending)
         resolved = dict(zip(map(id, pending), chosen, strict=True))
         runs = [resolved.get(id(s), s) for s in runs]
@@ -449,12 +451,6 @@ def check_overrides(overrides: Any, what: str = "overrides") -> dict[str, Any]:
     return dict(overrides)
 
 
-def shown_overrides(sweep: Sweep) -> dict[str, Any]:
-    """The overrides that change what ``sweep`` computes, as figures, run_info.json and hints name them (a
-    None value and the default ``device: cpu`` say nothing)."""
-    return {k: v for k, v in sweep.overrides.items() if v is not None and not (k == "device" and v == "cpu")}
-
-
 def assignment(key: str, value: Any) -> str:
     """``key=value`` with the value in YAML flow style, as ``--set`` reads it back."""
     text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
@@ -472,7 +468,7 @@ def command(sweep: Sweep, action: str = "run", *extra: str) -> str:
     if sweep.path is not None and sweep.path.parent.name != "params":  # a sweep file of the user's own
         rel = os.path.relpath(sweep.path)
         path = str(sweep.path) if rel.startswith("..") else rel
-    over = shown_overrides(sweep)
+    over = sweep.shown_overrides
     words = ["python", "-m", "study", action, path, "--profile", sweep.profile]
     if "device" in over:
         words += ["--device", str(over.pop("device"))]
