@@ -60,7 +60,7 @@ def study_of(sweep: Sweep):
 def wanted(reference: Any, sweep: Sweep) -> Path | None:
     """The folder ``reference`` names: None picks the committed reference digests whenever the sweep's profile
     differs from theirs or an override is set; False or "" picks none. A relative folder is taken from the
-    checkout root (:func:`study.notebook.resolve_dir`); one that holds no runs fails in one line."""
+    checkout root (:func:`study.paths.resolve_dir`); one that is not a folder fails in one line."""
     if reference is False or reference == "":
         return None
     if reference is None:

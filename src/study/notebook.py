@@ -74,7 +74,13 @@ def setup(name: str, profile: str = "quick", *, overrides: Any = None, reference
     shown = sweep.shown_overrides
     print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
           + (f", overrides {describe_overrides(shown)}" if shown else ""))
-    ref = load_reference(sweep, wanted(reference, sweep))
+    try:
+        ref = load_reference(sweep, wanted(reference, sweep))
+    except ConfigError as e:
+        if reference is not None:  # the one named must be there
+            raise
+        ref = None  # the default reference lacks these runs: judge without it
+        print(f"reference: none ({e})")
     if ref is not None:
         print(f"reference: {ref.describe()}; the claims table shows its verdicts beside this run's")
     results, info = run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
