@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any, Callable, Iterable, Sequence
 
-from tqdm.auto import tqdm
+from tqdm import tqdm  # the terminal's bars: tqdm.auto in a notebook kernel warns on stderr (no ipywidgets)
 
 from . import checkpoint, scheduling
 from . import runs as runs_mod
