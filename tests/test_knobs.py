@@ -148,8 +148,9 @@ def test_a_notebook_judges_against_the_committed_reference_by_default(store, tmp
     assert list(frame.columns) == ["claim", "numbers", "verdict", "reference numbers", "reference verdict"]
     committed = json.loads((ROOT / "reports/paper/figures/target_period/claims.json").read_text())
     assert sorted(frame["reference verdict"]) == sorted(r["verdict_label"] for r in committed)
-    assert all("CartPole" in c for c in frame["claim"][:3]) and list(frame["verdict"][3:]) == ["-"] * 3, \
-        "the Acrobot rows only the reference has"
+    only_theirs = frame[frame["verdict"] == "-"]
+    assert len(only_theirs) and all("Acrobot" in c for c in only_theirs["claim"]), "rows only the reference has"
+    assert all("CartPole" in c for c in frame[frame["verdict"] != "-"]["claim"])
     assert "Reference: reports/paper/digests (profile paper)" in str(table)
     assert json.loads((tmp_path / "target_period" / "run_info.json").read_text())["reference"].startswith("reports/")
     plain = notebook.setup("target_period", "paper", results_dir="reports/paper/digests", figures_dir=tmp_path)
@@ -167,7 +168,8 @@ def test_claims_with_a_reference_store_show_both_verdicts(store, capsys):
                  "--results", str(store), "--reference", str(store), "--json"]) == EXIT_OK
     out = json.loads(capsys.readouterr().out)
     assert out["claims"] and out["reference_claims"] and "(profile smoke)" in out["reference"]
-    assert len(out["reference_claims"]) == len(out["claims"]) == 3, "claim 6's three parts on CartPole"
+    assert len(out["reference_claims"]) == len(out["claims"]), "the same claim 6 rows on CartPole"
+    assert all("CartPole" in r["claim"] for r in out["reference_claims"])
 
 
 def test_overlay_draws_the_reference_dashed_grey_under_the_run(store):
@@ -202,7 +204,8 @@ def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, caps
     assert "profile smoke" in page and "lr.variational=0.01" in page and "reports/paper/digests (profile paper)" in page
     assert "| claim | numbers | verdict | reference numbers | reference verdict |" in page
     record = json.loads((folder / "compare.json").read_text())
-    assert record["overrides"]["lr.variational"] == 0.01 and len(record["reference_claims"]) == 6
+    committed = json.loads((ROOT / "reports/paper/figures/target_period/claims.json").read_text())
+    assert record["overrides"]["lr.variational"] == 0.01 and record["reference_claims"] == committed
     assert load_sweep(TARGET, "smoke", {"device": "cpu"}).shown_overrides == {}
 
 
