@@ -29,12 +29,13 @@ def test_learning_report_blocks_and_solves():
     assert "1-2" in text and "25.0" in text and "solved: 1/2 agents within 3 episodes (median solve episode 3)" in text
 
 
-def test_readme_quotes_the_reference_digest():
-    """The README's numbers for `make validate` are the committed digest's, not a copy that can drift."""
+def test_the_docs_quote_the_reference_digest():
+    """The numbers docs/performance.md gives for `make validate` are the committed digest's, not a copy that can
+    drift."""
     from study.paths import project_root
 
-    readme = (project_root() / "README.md").read_text()
-    block = readme.split("<!-- validate-reference -->\n```\n", 1)[1].split("\n```\n<!-- /validate-reference -->")[0]
+    page = (project_root() / "docs" / "performance.md").read_text()
+    block = page.split("<!-- validate-reference -->\n```\n", 1)[1].split("\n```\n<!-- /validate-reference -->")[0]
     assert block == validate.reference_report()
 
 

@@ -27,7 +27,7 @@ import numpy as np
 from .fileio import atomic_path
 from .identity import config_hash, resolve_config
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
-from .paths import shown_path
+from .paths import project_root, shown_path
 from .results import Result
 from .store import Store
 
@@ -165,13 +165,23 @@ class Digests:
                 missing.append(spec.label)
             else:
                 out.append(result)
-        info = {"sweep": sweep.name, "profile": sweep.profile, "runs": len(sweep.runs), "cached": len(out),
-                "computed": 0, "wall_seconds": 0.0, "source": "digests"}
+        info = {"sweep": sweep.name, "profile": sweep.profile, "overrides": sweep.shown_overrides,
+                "runs": len(sweep.runs), "cached": len(out), "computed": 0, "wall_seconds": 0.0, "source": "digests"}
         print(f"{sweep.name}: {len(out)} of {len(sweep.runs)} runs from the digests in {self.root.name}/")
         if missing:
             info["missing"] = missing
             print(f"no digest ({len(missing)}): " + "; ".join(missing))
         return out, info
+
+
+def reference_digests(profile: str = "paper", default: Path | None = None) -> Path | None:
+    """The committed digests of ``profile``: the checkout's reports/<profile>/digests, else the copy that
+    `pip install` puts next to params/ (pyproject data-files); ``default`` when neither holds any."""
+    try:
+        folder = project_root() / "reports" / profile / "digests"
+    except FileNotFoundError:
+        return default
+    return folder if is_digest_folder(folder) else default
 
 
 def open_results(path: str | os.PathLike) -> Store | Digests:

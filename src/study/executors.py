@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any, Callable, Iterable, Sequence
 
+from tqdm import tqdm  # the terminal's bars: tqdm.auto in a notebook kernel warns on stderr (no ipywidgets)
+
 from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
@@ -157,17 +159,13 @@ def _dask_task(task: Task, queue_name: str | None) -> dict:
 
 class _Bars:
     """tqdm bars: one over tasks (a task is a run, or several runs packed together, or a shard of one),
-    one per task while it runs (postfix from the kind)."""
+    one per task while it runs (postfix from the kind). A finished task's bar gives way to one line above the
+    bars, so that nothing printed after the sweep lands on a bar left behind."""
 
     def __init__(self, enabled: bool, labels: dict[int, str], total: int, name: str):
         self.enabled, self.labels, self.bars, self.done = enabled, labels, {}, set()
         self.overall = None
         if enabled:
-            # loaded only when bars are drawn: in a notebook kernel without ipywidgets, importing tqdm.auto
-            # prints a TqdmWarning to stderr, which every executed notebook would then carry
-            from tqdm.auto import tqdm
-
-            self.tqdm = tqdm
             self.overall = tqdm(total=total, desc=f"{name or 'sweep'}: tasks", unit="task", position=0)
 
     def handle(self, msg: tuple) -> None:
@@ -178,7 +176,7 @@ class _Bars:
             return
         bar = self.bars.get(rid)
         if bar is None and event != "end":
-            bar = self.bars[rid] = self.tqdm(desc=self.labels[rid], total=total or None, leave=True)
+            bar = self.bars[rid] = tqdm(desc=self.labels[rid], total=total or None, leave=False)
         if event == "progress" and bar is not None:
             if total and bar.total != total:
                 bar.total = total
@@ -191,9 +189,10 @@ class _Bars:
         self.done.add(rid)
         bar = self.bars.pop(rid, None)
         if bar is not None:
-            if not ok:
-                bar.set_description(self.labels[rid] + " FAILED")
+            elapsed = fmt_seconds(bar.format_dict.get("elapsed", 0.0))
             bar.close()
+            tqdm.write(f"{self.labels[rid]}: {'done' if ok else 'FAILED'} in {elapsed}"
+                            + (f" ({bar.postfix})" if bar.postfix else ""))
         self.overall.update(1)
 
     def close(self) -> None:

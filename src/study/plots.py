@@ -27,12 +27,13 @@ from .metrics import gradient_stats, loss_curve, return_stats, rolling_mean
 STYLES = ("-", "--", ":", "-.")
 NO_DATES = {"png": {}, "pdf": {"CreationDate": None, "ModDate": None}}  # savefig metadata: matplotlib dates PDFs only
 FOOTER_WIDTH = 190  # characters per footer line
-CONTEXT: dict = {"profile": None}  # set by study.notebook.load, shown in every footer
+CONTEXT: dict = {"profile": None, "overrides": "", "versus": ""}  # set by study.notebook.load, in every footer
 
 
-def set_context(profile: str | None = None) -> None:
-    """The profile named in the footer of every figure drawn from now on."""
-    CONTEXT["profile"] = profile
+def set_context(profile: str | None = None, overrides: str = "", versus: str = "") -> None:
+    """What the footer of every figure drawn from now on names: the profile, the config overrides
+    (``lr.variational=0.01``) and, for a comparison, what the grey dashed lines are."""
+    CONTEXT.update(profile=profile, overrides=overrides, versus=versus)
 
 
 def family_name(family: str) -> str:
@@ -147,10 +148,13 @@ def _agents(results) -> str:
 
 
 def footer(fig: plt.Figure, text: str) -> None:
-    """A footer below the axes: profile, then ``text`` (agents, shading, smoothing; a second line, after a
-    newline, says what the figure leaves out of or adds to the paper's)."""
-    profile = CONTEXT.get("profile")
-    line = "; ".join(x for x in (f"profile {profile}" if profile else "", text) if x)
+    """A footer below the axes: profile and overrides, then ``text`` (agents, shading, smoothing; a second line,
+    after a newline, says what the figure leaves out of or adds to the paper's), then what a comparison draws
+    in grey."""
+    profile, overrides, versus = (CONTEXT.get(k) for k in ("profile", "overrides", "versus"))
+    line = "; ".join(x for x in (f"profile {profile}" if profile else "",
+                                 f"overrides {overrides}" if overrides else "", text) if x)
+    line += f"\n{versus}" if versus else ""
     line = "\n".join(textwrap.fill(part, FOOTER_WIDTH) for part in line.split("\n"))
     fig.text(0.01, 0.0, line, ha="left", va="top", fontsize=7, color="0.35", linespacing=1.5)
 

@@ -31,7 +31,7 @@ from .fileio import write_text
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
 from .studies import names, study
-from .sweep import load_sweep
+from .sweep import describe_overrides, load_sweep
 from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
@@ -59,12 +59,12 @@ def available_notebooks(root: Path) -> list[str]:
 
 
 def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler: str | None,
-                    results: Path, progress: bool) -> dict:
+                    results: Path, progress: bool, overrides: dict | None = None) -> dict:
     """Run the notebook's sweep into the store here, with terminal progress; its run counts."""
     path = root / _params_file(name)
     if not path.exists():
         return {"runs": 0, "computed": 0, "cached": 0}
-    sweep = load_sweep(path, profile, {"device": device})  # the notebook's own overrides: same hashes
+    sweep = load_sweep(path, profile, {"device": device, **(overrides or {})})  # the notebook's own: same hashes
     if sweep.note:  # where device auto put the runs
         print(f"[reproduce] {name}: {sweep.note}", flush=True)
     store = open_results(results)
@@ -88,6 +88,9 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
         pm.execute_notebook(str(root / "notebooks" / f"{name}.ipynb"), str(partial), parameters=parameters,
                             cwd=str(cwd or root), kernel_name="python3", progress_bar=False,
                             extra_arguments=["--log-level=ERROR"])
+    except KeyboardInterrupt:  # stopped: the previous report stays as it was
+        partial.unlink(missing_ok=True)
+        raise
     except Exception:
         if partial.exists():
             partial.replace(out_dir / f"{name}.failed.ipynb")
@@ -150,7 +153,7 @@ def export_html(notebook: Path) -> Path:
     c.TagRemovePreprocessor.remove_cell_tags = ("parameters",)
     html, _ = HTMLExporter(config=c).from_notebook_node(nbformat.read(str(notebook), as_version=4))
     path = notebook.with_suffix(".html")
-    path.write_text(html)
+    write_text(path, html)  # atomic: an interrupted export leaves the previous HTML
     return path
 
 
@@ -164,30 +167,35 @@ def stderr_outputs(notebook: Path) -> list[str]:
 
 
 def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path, device: str = "cpu",
-                  scheduler: str | None = None, progress: bool = True) -> dict:
-    """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure)."""
+                  scheduler: str | None = None, progress: bool = True, overrides: dict | None = None) -> dict:
+    """Sweep in the terminal, then the notebook; writes and returns its status (never raises on failure).
+
+    Ctrl-C leaves the previous report of the notebook as it was: a notebook replaces its files only once it
+    has run to the end (:func:`execute_notebook`)."""
     status: dict = {"notebook": name, "profile": profile, "ok": False, "stage": "sweep"}
     t0 = time.perf_counter()
     stale = (out / f"{name}.ipynb", out / f"{name}.html", out / f"{name}.failed.ipynb")
     try:
-        status.update(run_sweep_first(root, name, profile, device, scheduler, results, progress))
+        status.update(run_sweep_first(root, name, profile, device, scheduler, results, progress, overrides))
         status["stage"] = "notebook"
-        for path in stale:  # only now: a sweep stopped with Ctrl-C leaves the previous report as it was
-            path.unlink(missing_ok=True)
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
         params = {"profile": profile, "device": device, "scheduler": scheduler,
                   "results_dir": shown_path(results, base), "figures_dir": shown_path(out / "figures", base)}
+        if overrides:
+            params["overrides"] = dict(overrides)
         started = time.time()
         execute_notebook(root, name, out, params, cwd=base)
         _remove_older_figures(out / "figures" / name, started)
+        (out / f"{name}.failed.ipynb").unlink(missing_ok=True)
         status["ok"] = True
     except KeyboardInterrupt:
         raise
     except Exception as e:  # one notebook's failure must not stop the others
-        if status["stage"] == "sweep":  # its old notebook would no longer match the status written below
-            for path in stale:
-                path.unlink(missing_ok=True)
+        for path in stale[:2]:  # its old notebook would no longer match the status written below
+            path.unlink(missing_ok=True)
+        if status["stage"] == "sweep":
+            stale[2].unlink(missing_ok=True)
         status["missing"] = isinstance(e, MissingDigests)  # a report of runs not made yet: listed, not failed
         status["error"] = str(e) if status["missing"] else one_line(e)
     folder = out / "figures" / name
@@ -222,6 +230,7 @@ def reproduce(
     notebooks: list[str] | None = None,
     root: Path | None = None,
     progress: bool = True,
+    overrides: dict | None = None,
 ) -> Path:
     """Reproduce ``notebooks`` (default: all) for ``profile``; writes reports/<profile>/summary.md, returns it.
 
@@ -232,7 +241,7 @@ def reproduce(
     names = notebooks or available_notebooks(root)
     for i, name in enumerate(names, 1):
         print(f"[reproduce] {i}/{len(names)} {name} (profile {profile}): running its sweep", flush=True)
-        s = reproduce_one(root, name, profile, out, results, device, scheduler, progress)
+        s = reproduce_one(root, name, profile, out, results, device, scheduler, progress, overrides)
         done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
                 if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
@@ -240,8 +249,18 @@ def reproduce(
     write_text(path, summary_markdown(profile, out))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
+    print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
+
+
+def tally(out: Path) -> str:
+    """``verdicts: 25 hold, 12 do not hold, 3 not enough data (40 over 6 notebooks)``: the claims.json files of
+    every notebook reported in ``out``."""
+    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []]
+    count = {v: sum(r.get("verdict") == v for r in records) for v in ("holds", "does not hold", "not enough data")}
+    return (f"verdicts: {count['holds']} hold, {count['does not hold']} do not hold, {count['not enough data']} "
+            f"not enough data ({len(records)} over {len(reported_notebooks(out))} notebooks)")
 
 
 def reported_notebooks(out: Path) -> list[str]:
@@ -281,7 +300,11 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
     body += [f"Notebook: [{name}.ipynb]({name}.ipynb) ([HTML]({name}.html)); runs computed "
              f"{status.get('computed', '?')}, from the {'digests' if status.get('source') == 'digests' else 'store'} "
              f"{status.get('cached', '?')}.", ""]
-    absent = (_read_json(folder / "run_info.json") or {}).get("missing") or []
+    info = _read_json(folder / "run_info.json") or {}
+    overrides = [i.get("overrides") for i in (info if isinstance(info, list) else [info]) if i.get("overrides")]
+    if overrides:  # the runs are not the profile's own
+        body += [f"Overrides: `{describe_overrides(overrides[0])}`.", ""]
+    absent = (info if isinstance(info, dict) else {}).get("missing") or []
     if absent:  # drawn and judged from the runs there are; say which are not
         body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({'; '.join(absent)}); the "
                  "figures and verdicts below use the others.", ""]
