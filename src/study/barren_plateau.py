@@ -159,6 +159,18 @@ def first_step_gradients(
 # --------------------------------------------------------------------------- run kind
 
 
+def _chunks(config: BarrenPlateauConfig) -> list[slice]:
+    A = config.agents
+    return [slice(i, min(i + config.chunk, A)) for i in range(0, A, config.chunk)]
+
+
+def check_state(config: BarrenPlateauConfig | dict, state) -> None:
+    """Raise ValueError unless a saved (metrics, chunks done) fits this run: its qubits, chunks and shapes."""
+    config = _as_config(config)
+    checkpoint.check_item_state(state, config.qubits, {(n, r.start) for n in config.qubits for r in _chunks(config)},
+                                lambda key: (len(config.qubits), config.agents))
+
+
 def execute(config: BarrenPlateauConfig | dict, progress: Progress | None = None) -> Metrics:
     """Per n the per-agent gradient norm (and per-group norms and loss) of the first step.
 
@@ -170,9 +182,10 @@ def execute(config: BarrenPlateauConfig | dict, progress: Progress | None = None
     transitions = first_transitions(config.seed, config.agents)
     copies = 1 if config.dedupe else config.batch_size
     N, A = len(config.qubits), config.agents
-    ck = checkpoint.current()  # a killed run resumes after its last saved chunk
-    out, finished = (ck and ck.load_state()) or ({"qubits": np.array(config.qubits, dtype=np.int64)}, set())
-    chunks = [slice(i, min(i + config.chunk, A)) for i in range(0, A, config.chunk)]
+    chunks = _chunks(config)
+    ck = checkpoint.current()  # a killed run resumes after its last saved chunk, if it fits this run
+    fits = partial(check_state, config)
+    out, finished = (ck and ck.load_state(fits)) or ({"qubits": np.array(config.qubits, dtype=np.int64)}, set())
     total, done = N * len(chunks), len(finished)
     for i, n in enumerate(config.qubits):
         model = Model(model_config(config, n))

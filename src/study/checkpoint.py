@@ -8,25 +8,38 @@ run ends with the same metrics as an uninterrupted one. Kinds that loop over ind
 (supervised: each (family, n); barren plateau: each chunk of agents) save the items done so far
 with :meth:`Checkpoint.tick_state`. A checkpoint lives inside the results store at
 ``<root>/.partial/<kind>-<hash>/checkpoint.pt`` (a dot folder, never read as a result), is written
-atomically (:mod:`study.fileio`), and is removed once the run has finished.
+atomically (:mod:`study.fileio`), and is removed once the run has finished. Next to it,
+``config.json`` records the run's kind and config, so that ``study store check`` can verify a checkpoint
+against its run without the sweep.
+
+A checkpoint is an optimisation: one that cannot be read, or does not fit its run (other agents,
+other shapes), is moved to ``<root>/.quarantine/`` with one warning naming the file, and the run starts
+again from its beginning, its last good state; a save that fails (a full disk) warns once and training
+goes on.
 """
 from __future__ import annotations
 
 import contextlib
 import contextvars
+import importlib
+import json
 import os
 import pickle
 import random
+import secrets
 import shutil
+import sys
 import time
+import zipfile
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from .fileio import atomic_path
+from .errors import one_line
+from .fileio import atomic_path, write_json
 
-PARTIAL_DIR, CHECKPOINT_FILE = ".partial", "checkpoint.pt"
+PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
 DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
 FORMAT = 1
 
@@ -38,6 +51,89 @@ def path_for(root: str | os.PathLike, kind: str, config: Any) -> Path:
     from .store import config_hash
 
     return Path(root) / PARTIAL_DIR / f"{kind}-{config_hash(kind, config)}" / CHECKPOINT_FILE
+
+
+def warn(message: str) -> None:
+    print(f"warning: {message}", file=sys.stderr, flush=True)
+
+
+def quarantine(path: str | os.PathLike, why: str, quiet: bool = False) -> Path | None:
+    """Move a damaged file of ``<root>/.partial/`` to ``<root>/.quarantine/`` with one warning naming it.
+
+    Where it cannot be moved (a read-only store) it is left in place, never read, and the warning says so."""
+    path = Path(path)
+    partial = next((p for p in path.parents if p.name == PARTIAL_DIR), None)
+    root = partial.parent if partial is not None else path.parent
+    name = "-".join(path.relative_to(partial).parts) if partial is not None else path.name
+    dest = root / ".quarantine" / f"partial-{name}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
+    try:
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(path, dest)
+    except FileNotFoundError:  # another process moved it meanwhile
+        return None
+    except OSError as e:
+        if not quiet:
+            warn(f"{path}: {why}; cannot be moved aside ({one_line(e)}), not used")
+        return None
+    if not quiet:
+        warn(f"{path}: {why}; moved to {dest}, the run starts again from its last good state")
+    return dest
+
+
+def read_file(path: Path) -> Any:
+    """The object in a checkpoint file: torch's zip format (stacks) or a plain pickle (item loops)."""
+    if zipfile.is_zipfile(path):
+        import torch
+
+        return torch.load(path, map_location="cpu", weights_only=False)
+    with open(path, "rb") as f:
+        return pickle.load(f)
+
+
+STACK_KEYS = ("format", "agents", "seconds", "online", "target", "opt_steps", "opt_state", "replay", "rngs", "envs",
+              "state", "torch_rng", "numpy_rng", "python_rng")
+
+
+def check_stack_blob(blob: Any, agents: list, episodes: int, like: dict | None = None) -> None:
+    """Raise ValueError unless ``blob`` is a :func:`stack_state` of a stack of ``agents`` ((seed, k) pairs)
+    playing ``episodes`` episodes; ``like`` (a fresh stack's parameters) also fixes every parameter's shape."""
+    if not isinstance(blob, dict) or set(STACK_KEYS) - set(blob):
+        raise ValueError("not a checkpoint of a DQN stack")
+    if blob["format"] != FORMAT:
+        raise ValueError(f"checkpoint format {blob['format']!r}, this package writes {FORMAT}")
+    got = [tuple(a) for a in blob["agents"]]
+    if got != [tuple(a) for a in agents]:
+        raise ValueError(f"checkpoint of the agents {got[:4]}, the run has {list(agents)[:4]} "
+                         f"({len(got)} and {len(agents)} agents)")
+    A = len(agents)
+    for name in ("online", "target"):
+        for k, v in blob[name].items():
+            if v.shape[0] != A or (like is not None and (k not in like or v.shape != like[k].shape)):
+                raise ValueError(f"{name} parameter {k} has shape {tuple(v.shape)}, the run needs "
+                                 f"{tuple(like[k].shape) if like is not None and k in like else (A, '...')}")
+        if like is not None and set(blob[name]) != set(like):
+            raise ValueError(f"{name} parameters {sorted(blob[name])}, the run has {sorted(like)}")
+    for k, v in blob["replay"].items():
+        if getattr(v, "shape", (A,))[0] != A:
+            raise ValueError(f"replay buffer {k} has {v.shape[0]} rows, the run has {A} agents")
+    returns = getattr(blob["state"], "returns", None)
+    if len(blob["rngs"]) != A or len(blob["envs"]) != A or getattr(returns, "shape", None) != (A, episodes):
+        raise ValueError(f"environments, streams or returns do not fit {A} agents of {episodes} episodes")
+
+
+def check_item_state(state: Any, qubits: tuple, items: set, shape: Any) -> None:
+    """Raise ValueError unless ``state`` is the (metrics so far, items done) of an item loop over ``qubits``:
+    ``shape(key)`` is each array's shape, ``items`` the items the run has."""
+    if not (isinstance(state, tuple) and len(state) == 2 and isinstance(state[0], dict) and isinstance(state[1], set)):
+        raise ValueError("not the (metrics, items done) of an item loop")
+    out, finished = state
+    if list(np.asarray(out.get("qubits", [])).tolist()) != list(qubits):
+        raise ValueError(f"qubits {out.get('qubits')!r}, the run has {list(qubits)}")
+    if finished - items:
+        raise ValueError(f"items {sorted(finished - items)[:3]} are not items of the run")
+    for k, v in out.items():
+        if k != "qubits" and np.shape(v) != shape(k):
+            raise ValueError(f"array {k} has shape {np.shape(v)}, the run needs {shape(k)}")
 
 
 def stack_state(stack) -> dict:
@@ -58,8 +154,7 @@ def load_stack_state(stack, blob: dict) -> None:
     """Put a :func:`stack_state` back into a freshly built stack of the same run."""
     import torch
 
-    if blob.get("format") != FORMAT or blob["agents"] != list(stack.settings.agents):
-        raise ValueError("checkpoint belongs to another run or format")
+    check_stack_blob(blob, stack.settings.agents, stack.hp.episodes, like=stack.online)
     dev = stack.device
     move = lambda d: {k: v.to(dev) for k, v in d.items()}  # noqa: E731
     stack.online.update(move(blob["online"]))  # in place: the optimiser holds this dict
@@ -80,21 +175,47 @@ def load_stack_state(stack, blob: dict) -> None:
 
 
 class Checkpoint:
-    """Saves a stack every ``interval_s`` seconds to ``path`` (atomically) and resumes from it."""
+    """Saves a stack every ``interval_s`` seconds to ``path`` (atomically) and resumes from it.
 
-    def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S):
-        self.path, self.interval_s = Path(path), float(interval_s)
+    ``record`` (the run's kind and config) is written next to the first save as config.json."""
+
+    def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S, record: dict | None = None):
+        self.path, self.interval_s, self.record = Path(path), float(interval_s), record
         self.last, self.saves, self.save_seconds = time.monotonic(), 0, 0.0
+        self.failed = False  # a save failed (warned once); later ones are still tried
+        self.resumed = False  # this run went on from a checkpoint that fitted it
 
     def resume(self, stack) -> bool:
-        """Load the checkpoint into ``stack`` if there is one; True if it did."""
-        import torch
-
+        """Load the checkpoint into ``stack`` if there is one that fits it; True if it did."""
         self.last = time.monotonic()
         if not self.path.is_file():
             return False
-        load_stack_state(stack, torch.load(self.path, map_location="cpu", weights_only=False))
+        try:
+            blob = read_file(self.path)
+            check_stack_blob(blob, stack.settings.agents, stack.hp.episodes, like=stack.online)
+        except Exception as e:  # unreadable or another run's: the run starts again (a checkpoint is an optimisation)
+            quarantine(self.path, f"cannot be resumed ({one_line(e)})")
+            return False
+        load_stack_state(stack, blob)
+        self.resumed = True
         return True
+
+    def _write(self, write: Callable[[Path], None]) -> None:
+        """One atomic save; a failure (a full disk) warns once and the run goes on without it."""
+        t0 = time.perf_counter()
+        try:
+            if self.record is not None and not (self.path.parent / CONFIG_FILE).is_file():
+                write_json(self.path.parent / CONFIG_FILE, self.record, sort_keys=True)
+            with atomic_path(self.path) as tmp:
+                write(tmp)
+        except Exception as e:
+            if not self.failed:
+                warn(f"{self.path}: checkpoint not saved ({one_line(e)}); the run goes on without it")
+            self.failed = True
+        else:
+            self.saves += 1
+        self.save_seconds += time.perf_counter() - t0
+        self.last = time.monotonic()
 
     def tick(self, stack) -> None:
         """Save if the interval has passed since the last save (or the start)."""
@@ -104,35 +225,98 @@ class Checkpoint:
     def save(self, stack) -> None:
         import torch
 
-        t0 = time.perf_counter()
-        with atomic_path(self.path) as tmp:
-            torch.save(stack_state(stack), tmp)
-        self.saves += 1
-        self.save_seconds += time.perf_counter() - t0
-        self.last = time.monotonic()
+        self._write(lambda tmp: torch.save(stack_state(stack), tmp))
 
-    def load_state(self) -> Any | None:
-        """The object of the last :meth:`tick_state` of this run (kinds that loop over items), or None."""
+    def load_state(self, check: Callable[[Any], None] | None = None) -> Any | None:
+        """The object of the last :meth:`tick_state` of this run (kinds that loop over items), or None;
+        ``check(state)`` raises ValueError where it does not fit the run (it is then moved aside)."""
         self.last = time.monotonic()
         if not self.path.is_file():
             return None
-        with open(self.path, "rb") as f:
-            return pickle.load(f)
+        try:
+            with open(self.path, "rb") as f:
+                state = pickle.load(f)
+            if check is not None:
+                check(state)
+        except Exception as e:  # unreadable or another run's: the run starts again
+            quarantine(self.path, f"cannot be resumed ({one_line(e)})")
+            return None
+        self.resumed = True
+        return state
 
     def tick_state(self, state: Any) -> None:
         """Save a picklable ``state`` (metrics of the items done so far) if the interval has passed."""
         if time.monotonic() - self.last < self.interval_s:
             return
-        t0 = time.perf_counter()
-        with atomic_path(self.path) as tmp, open(tmp, "wb") as f:
-            pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
-        self.saves += 1
-        self.save_seconds += time.perf_counter() - t0
-        self.last = time.monotonic()
+
+        def dump(tmp: Path) -> None:
+            with open(tmp, "wb") as f:
+                pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
+
+        self._write(dump)
 
     def remove(self) -> None:
         """Drop the checkpoint (its run is complete)."""
         shutil.rmtree(self.path.parent, ignore_errors=True)
+
+
+def check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
+    """(files intact, [(file, why)] damaged) of one run's folder ``<root>/.partial/<kind>-<hash>/``: its
+    config.json hashes to the folder name, and its checkpoint and agent slices load and fit that config."""
+    from . import runs, scheduling
+    from .store import _plain_hash, resolve_config
+
+    kind, _, key = folder.name.rpartition("-")
+    intact, damaged, config = 0, [], None
+    record = folder / CONFIG_FILE
+    if record.is_file():
+        try:
+            rec = json.loads(record.read_text())
+            if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
+                raise ValueError(f"not {{kind: {kind}, config: ...}}")
+            if _plain_hash(kind, rec["config"]) != key:
+                raise ValueError("does not hash to the folder name")
+            config = resolve_config(kind, rec["config"])
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    ck = folder / CHECKPOINT_FILE
+    if ck.is_file():
+        try:
+            state = read_file(ck)
+            check = getattr(importlib.import_module(runs.kind(kind).module), "check_state", None)
+            if config is not None and check is not None:
+                check(config, state)
+            intact += 1
+        except Exception as e:
+            damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
+    slices = folder / scheduling.SLICES_FILE
+    if slices.is_file():
+        try:
+            scheduling.read_slices(slices, config.agents if config is not None else None)
+            intact += 1
+        except Exception as e:
+            damaged.append((slices, one_line(e)))
+    return intact, damaged
+
+
+def check_partial(root: str | os.PathLike) -> tuple[int, list[tuple[Path, str]]]:
+    """(files intact, [(file, why)] damaged) of everything under ``<root>/.partial/``: checkpoints, agent
+    slices and pack records."""
+    from . import scheduling
+
+    partial = Path(root) / PARTIAL_DIR
+    intact, damaged = 0, []
+    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != scheduling.PACKS_DIR):
+        n, bad = check_folder(folder)
+        intact, damaged = intact + n, damaged + bad
+    for record in sorted((partial / scheduling.PACKS_DIR).glob("*.json")):
+        try:
+            scheduling.read_pack_record(record)
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    return intact, damaged
 
 
 def current() -> Checkpoint | None:
@@ -144,7 +328,9 @@ def current() -> Checkpoint | None:
 def running(root: str | os.PathLike, kind: str, config: Any,
             interval_s: float = DEFAULT_INTERVAL_S) -> Iterator[Checkpoint]:
     """Make the checkpoint of run (kind, config) current; remove it when the block ends without error."""
-    ck = Checkpoint(path_for(root, kind, config), interval_s)
+    from .config import to_dict
+
+    ck = Checkpoint(path_for(root, kind, config), interval_s, {"kind": kind, "config": to_dict(config)})
     token = _CURRENT.set(ck)
     try:
         yield ck

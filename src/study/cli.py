@@ -350,9 +350,11 @@ def cmd_ls(args: argparse.Namespace) -> int:
 
 
 def _store_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", choices=["check"], help="check: verify every stored run and remove stale temp folders")
+    p.add_argument("action", choices=["check"], help="check: verify every stored run (every file, digests included) "
+                   "and every checkpoint and record of runs in progress (.partial/), and remove stale temp folders")
     p.add_argument("--repair", action="store_true",
-                   help="move damaged runs to <DIR>/.quarantine/ (a sweep recomputes them)")
+                   help="move damaged runs and .partial/ files to <DIR>/.quarantine/ (a sweep recomputes them) and "
+                        "make damaged digests again from metrics.npz")
     store_arguments(p)
 
 
@@ -366,7 +368,7 @@ def cmd_store(args: argparse.Namespace) -> int:
     report = Store(args.results).check(repair=args.repair)
     for line in report.lines():
         print(line)
-    return EXIT_FAILED if len(report.damaged) > len(report.quarantined) else EXIT_OK
+    return EXIT_FAILED if report.left() else EXIT_OK
 
 
 def _claims_arguments(p: argparse.ArgumentParser) -> None:

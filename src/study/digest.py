@@ -16,11 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .errors import one_line
 from .fileio import atomic_path
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
 
@@ -71,9 +74,14 @@ def write(run_dir: str | os.PathLike, metrics: Mapping[str, Any], meta: Mapping 
 
 
 def load(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The arrays of one digest file; refuses another format version."""
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    """The arrays of one digest file; refuses another format version, and one that cannot be read names its file."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        raise DigestError(f"{path}: cannot be read ({one_line(e)})") from None
     version = int(arrays.get("digest_version", -1))
     if version != DIGEST_VERSION:
         raise DigestError(f"{path}: digest format version {version}; this package reads version {DIGEST_VERSION}")

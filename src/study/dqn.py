@@ -415,6 +415,12 @@ def execute(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
     return train(config, progress)
 
 
+def check_state(config: DQNRunConfig, blob) -> None:
+    """Raise ValueError unless a checkpoint is of this run's agents and episodes (``study store check``)."""
+    agents = [(config.seed, k) for k in range(config.first_agent, config.first_agent + config.agents)]
+    checkpoints.check_stack_blob(blob, agents, config.dqn.episodes)
+
+
 def work(config: DQNRunConfig) -> dict:
     """Upper bound of the work of a run: agents, episodes and environment steps."""
     spec = env_spec(config.env)

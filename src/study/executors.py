@@ -106,8 +106,9 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         done = store.get(task.kind, task.config)
         if done is None:
             started, t0 = _now(), time.perf_counter()
-            resumed = checkpoint.path_for(task.root, task.kind, task.config).is_file()
-            metrics = checkpoint.run(task.root, task.kind, task.config, execute, progress)  # resumes a killed run
+            with checkpoint.running(task.root, task.kind, task.config) as ck:  # resumes a killed run
+                metrics = execute(task.config, progress)
+            resumed = ck.resumed
             wall = time.perf_counter() - t0
             meta = {"started": started, "ended": _now(), "wall_seconds": wall, "executor": task.backend,
                     "worker": f"{socket.gethostname()}:{os.getpid()}", "torch_threads": task.torch_threads}

@@ -135,6 +135,13 @@ def execute(pack: PackConfig, progress: Progress | None = None) -> Metrics:
     return train(stack_config(pack), progress, settings=settings(pack))
 
 
+def check_state(pack: PackConfig, blob) -> None:
+    """Raise ValueError unless a checkpoint is of this pack's agents and episodes (``study store check``)."""
+    from .checkpoint import check_stack_blob
+
+    check_stack_blob(blob, settings(pack).agents, pack.members[0].dqn.episodes)
+
+
 def work(pack: PackConfig) -> dict:
     parts = [dqn.work(m) for m in pack.members]
     return {"members": len(parts), **{k: sum(p[k] for p in parts) for k in parts[0]}}

@@ -18,6 +18,7 @@ import numpy as np
 
 from . import digest
 from .config import ConfigError
+from .errors import one_line
 from .fileio import write_json
 
 DIGESTS = "digests"
@@ -151,7 +152,13 @@ def digest_counts(sweep, folder: str | os.PathLike) -> dict:
 
 def _read_info(path: Path) -> dict:
     """The json sidecar of a digest; refuses another format version."""
-    info = json.loads(path.with_suffix(".json").read_text())
+    sidecar = path.with_suffix(".json")
+    try:
+        info = json.loads(sidecar.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise digest.DigestError(f"{sidecar}: cannot be read ({one_line(e)})") from None
+    if not isinstance(info, dict):
+        raise digest.DigestError(f"{sidecar}: not a mapping")
     if info.get("digest_version") != digest.DIGEST_VERSION:
         raise digest.DigestError(f"{path.with_suffix('.json')}: digest format version {info.get('digest_version')}; "
                                  f"this package reads version {digest.DIGEST_VERSION}")

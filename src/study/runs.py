@@ -32,18 +32,27 @@ class RunKind:
     execute: str = "execute"
     work: str = "work"  # work(config) -> dict: runs, agents, steps... for `study plan`
     estimate: str = "estimate_seconds"  # estimate_seconds(config) -> float, from a short calibration
+    arrays: tuple[str, ...] = ()  # the metrics every run of the kind holds: an entry without one is damaged
 
     def load(self, attr: str) -> Any:
         return getattr(importlib.import_module(self.module), getattr(self, attr))
 
 
+DQN_ARRAYS = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "loss", "train_env_step",
+              "wall_seconds")  # study.dqn.stack_metrics
 KINDS: dict[str, RunKind] = {
-    "dqn": RunKind("study.dqn", "DQNRunConfig"),
-    "dqn_shard": RunKind("study.dqn", "DQNRunConfig"),  # a slice of agents of a dqn run (study.scheduling)
-    "dqn_pack": RunKind("study.packing", "PackConfig"),  # dqn runs of one structure trained as one stack
-    "barren_plateau": RunKind("study.barren_plateau", "BarrenPlateauConfig"),
-    "supervised": RunKind("study.supervised", "SupervisedConfig"),
+    "dqn": RunKind("study.dqn", "DQNRunConfig", arrays=DQN_ARRAYS),
+    "dqn_shard": RunKind("study.dqn", "DQNRunConfig", arrays=DQN_ARRAYS),  # agents of a dqn run (study.scheduling)
+    "dqn_pack": RunKind("study.packing", "PackConfig", arrays=DQN_ARRAYS),  # dqn runs of one structure, one stack
+    "barren_plateau": RunKind("study.barren_plateau", "BarrenPlateauConfig", arrays=("qubits", "grad_norm", "loss")),
+    "supervised": RunKind("study.supervised", "SupervisedConfig", arrays=("qubits",)),
 }
+
+
+def required_arrays(name: str) -> tuple[str, ...]:
+    """The metrics every stored run of kind ``name`` holds (none for a kind not registered here)."""
+    entry = KINDS.get(name)
+    return entry.arrays if entry is not None else ()
 
 
 def kind(name: str) -> RunKind:

@@ -16,12 +16,14 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
 from . import checkpoint, runs
+from .errors import one_line
 from .fileio import remove, write_json
 from .runs import Metrics
 from .store import Store
@@ -30,6 +32,7 @@ from .sweep import RunSpec
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
 MAX_PACK_AGENTS = 80  # past about 40 agents a 4-qubit stack gains little per agent (README, Performance)
 SHARD_SHARE = 0.25  # no task above this share of total / workers
+SLICES_FILE, PACKS_DIR = "shards.json", "packs"  # in <root>/.partial/<kind>-<hash>/ and <root>/.partial/
 
 
 @dataclass
@@ -116,20 +119,53 @@ def agent_slices(agents: int, shards: int) -> list[tuple[int, int]]:
 
 
 def _slices_file(store: Store, config: Any):
-    return checkpoint.path_for(store.root, "dqn", config).with_name("shards.json")
+    return checkpoint.path_for(store.root, "dqn", config).with_name(SLICES_FILE)
+
+
+def read_slices(path, agents: int | None) -> list[tuple[int, int]]:
+    """The (first, count) agent slices recorded in ``path``; ValueError unless they are contiguous slices
+    from 0 that cover ``agents`` agents exactly (any number where None)."""
+    data = json.loads(path.read_text())
+    ok = isinstance(data, list) and data and all(
+        isinstance(x, list) and len(x) == 2 and all(type(v) is int for v in x) for x in data)
+    if not ok:
+        raise ValueError("not a list of [first, count] agent slices")
+    slices = [(a, n) for a, n in data]
+    ends = np.cumsum([0] + [n for _, n in slices])
+    if any(n < 1 for _, n in slices) or [a for a, _ in slices] != ends[:-1].tolist():
+        raise ValueError(f"slices {slices} are not contiguous from agent 0")
+    if agents is not None and ends[-1] != agents:
+        raise ValueError(f"slices {slices} cover {ends[-1]} agents, the run has {agents}")
+    return slices
 
 
 def shard_configs(store: Store, config: Any, shards: int, record: bool = True) -> list[Any]:
     """The slice configs of a run: the ones planned before if a sweep was killed, else ``shards`` new ones
-    (recorded in the store unless ``record`` is false)."""
+    (recorded in the store unless ``record`` is false). A record that does not fit the run is moved aside."""
+    from .config import to_dict
+
     path = _slices_file(store, config)
+    slices = None
     if path.is_file():
-        slices = json.loads(path.read_text())
-    else:
+        try:
+            slices = read_slices(path, config.agents)
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            _damaged(path, one_line(e), record)
+    if slices is None:
         slices = agent_slices(config.agents, shards)
         if record:
+            write_json(path.with_name(checkpoint.CONFIG_FILE), {"kind": "dqn", "config": to_dict(config)},
+                       sort_keys=True)
             write_json(path, slices)
     return [replace(config, first_agent=config.first_agent + a, agents=n) for a, n in slices]
+
+
+def _damaged(path, why: str, record: bool) -> None:
+    """A record of .partial/ that cannot be used: moved aside by a sweep, only named by a forecast."""
+    if record:
+        checkpoint.quarantine(path, why)
+    else:
+        checkpoint.warn(f"{path}: {why}; not used")
 
 
 def balance(items: list, weights: Sequence[float], bins: int) -> list[list]:
@@ -163,7 +199,7 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     est = [estimate(s) for s in specs]
     total = sum(est) or 1.0
     out, todo = Plan([]), []
-    buckets = _recorded_packs(store, specs)  # packs of an interrupted sweep: their checkpoints still match
+    buckets = _recorded_packs(store, specs, record)  # packs of an interrupted sweep: their checkpoints still match
     taken = {i for b in buckets for i in b}
     groups: dict[str, list[int]] = {}
     for i, s in enumerate(specs):
@@ -187,19 +223,39 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
 
 
 def _pack_record(store: Store, pack: Any):
-    return store.root / checkpoint.PARTIAL_DIR / "packs" / f"{store.key('dqn_pack', pack)}.json"
+    return store.root / checkpoint.PARTIAL_DIR / PACKS_DIR / f"{store.key('dqn_pack', pack)}.json"
 
 
-def _recorded_packs(store: Store, specs: list[RunSpec]) -> list[list[int]]:
-    """Packs planned by an earlier sweep whose members are all still missing (indices into specs)."""
-    folder = store.root / checkpoint.PARTIAL_DIR / "packs"
+def read_pack_record(path) -> list[str]:
+    """The member keys recorded in a pack record; ValueError unless it is a list of run keys."""
+    keys = json.loads(path.read_text())
+    if not (isinstance(keys, list) and keys and all(isinstance(k, str) and re.fullmatch("[0-9a-f]{16}", k)
+                                                    for k in keys)):
+        raise ValueError("not a list of run keys")
+    return keys
+
+
+def _recorded_packs(store: Store, specs: list[RunSpec], record: bool) -> list[list[int]]:
+    """Packs planned by an earlier sweep whose members are all still missing (indices into specs); a record
+    that cannot be read, or is not the pack of its members, is moved aside."""
+    from . import packing
+
+    folder = store.root / checkpoint.PARTIAL_DIR / PACKS_DIR
     if not folder.is_dir():
         return []
     index = {store.key(s.kind, s.config): i for i, s in enumerate(specs) if s.kind == "dqn"}
     out, used = [], set()
     for f in sorted(folder.glob("*.json")):
-        members = [index.get(k) for k in json.loads(f.read_text())]
-        if None not in members and not used & set(members):
+        try:
+            members = [index.get(k) for k in read_pack_record(f)]
+            if None in members:
+                continue
+            if store.key("dqn_pack", packing.PackConfig(tuple(specs[i].config for i in members))) != f.stem:
+                raise ValueError("its members are not the pack it is named after")
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            _damaged(f, one_line(e), record)
+            continue
+        if not used & set(members):
             out.append(members)
             used |= set(members)
     return out

@@ -22,6 +22,7 @@ import io
 import json
 import os
 import platform
+import re
 import secrets
 import shutil
 import socket
@@ -45,6 +46,7 @@ except ImportError:  # not POSIX
     fcntl = None
 
 HASH_CHARS = 16
+_KEY = re.compile(f"[0-9a-f]{{{HASH_CHARS}}}")  # the name of an entry's folder
 TMP_PREFIX = ".tmp-"
 CONFIG_FILE, META_FILE, METRICS_FILE = "config.json", "meta.json", "metrics.npz"
 QUARANTINE, LOCKS = ".quarantine", ".locks"  # damaged entries moved aside; one lock file per run key
@@ -218,8 +220,19 @@ def _check_metrics(path: Path, meta: dict) -> dict | None:
     return None
 
 
-def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
-    """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong."""
+def _check_arrays(kind: str, names: list[str]) -> None:
+    from .runs import required_arrays
+
+    lacking = [a for a in required_arrays(kind) if a not in names]
+    if lacking:
+        raise Damaged(f"{METRICS_FILE} lacks {', '.join(lacking)}, which every {kind} run holds")
+
+
+def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[dict, dict]:
+    """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong.
+
+    ``full`` verifies the files again even where this process verified them before, and leaves digest.npz
+    to the caller (study store check reports it; a read removes an unreadable one)."""
     if not path.is_dir():
         raise Damaged("not a folder")
     missing = [n for n in (CONFIG_FILE, META_FILE, METRICS_FILE) if not (path / n).is_file()]
@@ -235,28 +248,39 @@ def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
         raise Damaged(f"{CONFIG_FILE} does not hash to the folder name (edited by hand?)")
     if not isinstance(meta, dict):
         raise Damaged(f"{META_FILE} is not a mapping")
-    if stamp not in _VERIFIED:
+    if full or stamp not in _VERIFIED:
         record = _check_metrics(path, meta)
+        _check_arrays(kind, (record or meta["metrics_file"])["arrays"])
         if record is not None:  # upgrade a legacy entry in place; best effort
             meta = {**meta, "metrics_file": record}
             with contextlib.suppress(OSError):
                 write_json(path / META_FILE, meta, sort_keys=True, default=str)
-        _check_digest(path)
+        if not full:
+            _check_digest(path)
         _VERIFIED.add(_stamp(path))
     return stored, meta
 
 
-def _check_digest(path: Path) -> None:
-    """Remove an unreadable digest.npz: it is derived from metrics.npz, which study.digest reads instead."""
+def digest_problem(path: Path) -> str | None:
+    """Why the digest.npz of entry ``path`` cannot be used (every array read, CRCs checked), or None."""
     file = path / digest.DIGEST_FILE
     if not file.is_file():
-        return
+        return None
     try:
-        _npz_arrays(file)
-    except (OSError, zipfile.BadZipFile) as e:
+        digest.load(file)
+    except digest.DigestError as e:
+        return str(e).removeprefix(f"{file}: ")
+    return None
+
+
+def _check_digest(path: Path) -> None:
+    """Remove an unreadable digest.npz: it is derived from metrics.npz, which study.digest reads instead."""
+    why = digest_problem(path)
+    if why is not None:
+        file = path / digest.DIGEST_FILE
         with contextlib.suppress(OSError):
             file.unlink()
-        _warn(f"{file}: cannot be read ({one_line(e)}); removed, the digest is made again from {METRICS_FILE}")
+        _warn(f"{file}: {why}; removed, the digest is made again from {METRICS_FILE}")
 
 
 def _warn(message: str) -> None:
@@ -265,19 +289,31 @@ def _warn(message: str) -> None:
 
 @dataclasses.dataclass
 class CheckReport:
-    """What `store check` found: intact entries, damaged ones (path, why) and stale temp dirs."""
+    """What `store check` found: intact entries, damaged files (path, why), what repair did, intact files of
+    runs in progress (.partial/), files that are not runs, and stale temp dirs."""
 
     intact: int = 0
     damaged: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
-    quarantined: list[Path] = dataclasses.field(default_factory=list)
+    quarantined: list[Path] = dataclasses.field(default_factory=list)  # moved to .quarantine/
+    rewritten: list[Path] = dataclasses.field(default_factory=list)  # digests made again from metrics.npz
+    partial: int = 0
+    ignored: list[Path] = dataclasses.field(default_factory=list)
     temp_removed: list[Path] = dataclasses.field(default_factory=list)
 
+    def left(self) -> int:
+        """Damaged files that repair has not dealt with."""
+        return len(self.damaged) - len(self.quarantined) - len(self.rewritten)
+
     def lines(self) -> list[str]:
-        out = [f"{p}: {why}" + (" (moved aside)" if p in self.quarantined else "") for p, why in self.damaged]
+        done = {**{p: " (moved aside)" for p in self.quarantined},
+                **{p: f" (made again from {METRICS_FILE})" for p in self.rewritten}}
+        out = [f"{p}: {why}{done.get(p, '')}" for p, why in self.damaged]
+        out += [f"{p}: not a run (ignored)" for p in self.ignored]
         out += [f"{p}: stale temporary folder removed" for p in self.temp_removed]
-        left = len(self.damaged) - len(self.quarantined)
+        left = self.left()
         out.append(f"{self.intact} intact, {len(self.damaged)} damaged"
                    + (f" ({left} left in place; --repair moves them aside)" if left else "")
+                   + f", {self.partial} files of runs in progress intact"
                    + f", {len(self.temp_removed)} stale temporary folders removed")
         return out
 
@@ -343,8 +379,9 @@ class Store:
             os.rename(path, dest)
         except FileNotFoundError:
             return None
-        except OSError as e:
-            raise StoreError(f"{path}: damaged ({why}) and cannot be moved aside: {one_line(e)}") from None
+        except OSError as e:  # a read-only store: left in place, never served; the healthy entries still are
+            _warn(f"{path}: {why}; cannot be moved aside ({one_line(e)}), not served")
+            return None
         _warn(f"{path}: {why}; moved to {dest}, not served (a sweep computes it again)")
         return dest
 
@@ -358,6 +395,10 @@ class Store:
             if arr.dtype == object:
                 raise StoreError(f"metric {name!r} of {kind}/{key} is not a numeric array")
             arrays[str(name)] = arr
+        try:
+            _check_arrays(kind, list(arrays))
+        except Damaged as e:
+            raise StoreError(f"{kind}/{key}: {e}") from None
         full_meta = {"kind": kind, "key": key, "seed": getattr(config, "seed", None),
                      **environment_meta(), "pid": os.getpid(), **dict(meta or {})}
         final = self.root / kind / key
@@ -380,11 +421,15 @@ class Store:
             raise StoreError(f"{final}: written but does not verify")
         return r
 
-    def _entries(self, kind: str | None = None) -> Iterator[tuple[str, Path]]:
+    def _entries(self, kind: str | None = None, strays: list[Path] | None = None) -> Iterator[tuple[str, Path]]:
+        """(kind, path) of every entry; names that are not run keys go to ``strays`` (never read, never moved)."""
         kinds = [kind] if kind else [p.name for p in _children(self.root) if p.is_dir()]
         for k in kinds:
             for p in _children(self.root / k):
-                yield k, p
+                if _KEY.fullmatch(p.name):
+                    yield k, p
+                elif strays is not None:
+                    strays.append(p)
 
     def results(self, kind: str | None = None) -> Iterator[Result]:
         """Every complete, intact run in the store (of one kind, or all)."""
@@ -394,17 +439,36 @@ class Store:
                 yield r
 
     def check(self, repair: bool = False, min_age_s: float = STALE_TEMP_S) -> CheckReport:
-        """Verify every entry and remove stale temp dirs; ``repair`` moves damaged entries aside."""
+        """Verify every file of every entry (digests included) and everything under .partial/, and remove
+        stale temp dirs; ``repair`` moves damaged entries and .partial/ files aside and makes damaged
+        digests again from metrics.npz."""
+        from . import checkpoint
+
         report = CheckReport(temp_removed=self.clean_temp(min_age_s))
-        for k, p in self._entries():
+        for k, p in self._entries(strays=report.ignored):
             try:
-                verify_entry(p, k, p.name)
-                report.intact += 1
+                verify_entry(p, k, p.name, full=True)
             except (Damaged, OSError) as e:
                 report.damaged.append((p, str(e) if isinstance(e, Damaged) else one_line(e)))
                 with contextlib.redirect_stderr(io.StringIO()):
                     if repair and self._quarantine(p, k, p.name, str(e)) is not None:
                         report.quarantined.append(p)
+                continue
+            why = digest_problem(p)
+            if why is None:
+                report.intact += 1
+                continue
+            report.damaged.append((p / digest.DIGEST_FILE, why))
+            if repair:
+                with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
+                        np.load(p / METRICS_FILE, allow_pickle=False) as z:
+                    digest.write(p, {name: z[name] for name in z.files})
+                    report.rewritten.append(p / digest.DIGEST_FILE)
+        report.partial, damaged = checkpoint.check_partial(self.root)
+        for path, why in damaged:
+            report.damaged.append((path, why))
+            if repair and checkpoint.quarantine(path, why, quiet=True) is not None:
+                report.quarantined.append(path)
         return report
 
     def lock(self, kind: str, key: str) -> contextlib.AbstractContextManager:
@@ -441,13 +505,30 @@ def _flock(path: Path) -> Iterator[None]:
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:  # another process computes this run: say who, then wait for it
+                _warn(f"{path.stem}: {_holder(fd)}; waiting for it to finish")
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError):  # who holds it, for the next process that waits
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                          "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode(), 0)
         except OSError as e:  # a shared filesystem without locks: go on unlocked rather than fail the run
             if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
                 raise
         yield
     finally:
         os.close(fd)
+
+
+def _holder(fd: int) -> str:
+    """Who holds a lock, from what its holder wrote into the lock file."""
+    try:
+        info = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        return f"locked by pid {info['pid']} on {info['host']} since {info['since']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "locked by another process"
 
 
 def _children(folder: Path, hidden: bool = False) -> list[Path]:

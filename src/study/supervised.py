@@ -218,13 +218,22 @@ def train(
 # --------------------------------------------------------------------------- run kind
 
 
+def check_state(config: SupervisedConfig | dict, state) -> None:
+    """Raise ValueError unless a saved (metrics, items done) fits this run: its qubits, families and shapes."""
+    config = _as_config(config)
+    Q, E, A = len(config.qubits), config.epochs, config.models
+    checkpoint.check_item_state(state, config.qubits, {(f, n) for f in config.families for n in config.qubits},
+                                lambda key: (Q, E) if key.endswith(".grad_norm_var") else (Q, E, A))
+
+
 def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -> Metrics:
     """Every (family, n): keys ``<family>.<metric>`` of shape (len(qubits), epochs, models) and
     ``<family>.grad_norm_var`` (len(qubits), epochs); plus ``qubits``."""
     config = _as_config(config)
     Q, E, A = len(config.qubits), config.epochs, config.models
-    ck = checkpoint.current()  # a killed run resumes after its last saved (family, n)
-    out, finished = (ck and ck.load_state()) or ({"qubits": np.array(config.qubits, dtype=np.int64)}, set())
+    ck = checkpoint.current()  # a killed run resumes after its last saved (family, n), if it fits this run
+    fits = partial(check_state, config)
+    out, finished = (ck and ck.load_state(fits)) or ({"qubits": np.array(config.qubits, dtype=np.int64)}, set())
     total = len(config.families) * Q * E
     done = len(finished) * E
     for i, n in enumerate(config.qubits):
