@@ -18,9 +18,11 @@ import pytest
 from study import notebook, plots
 from study.cli import main
 from study.reproduce import reproduce, summary_markdown
+from study.runs import DQN_ARRAYS
 from study.sweep import SweepError, load_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
+FAKE_DQN = {name: np.zeros((2, 3)) for name in DQN_ARRAYS}  # a stored dqn run holds every one of these arrays
 
 
 # --------------------------------------------------------------------------- install
@@ -125,7 +127,7 @@ def test_ls_lists_stored_and_missing_runs_with_labels(tmp_path, capsys):
     sweep = load_sweep(ROOT / "params" / "target_period.yaml", "smoke")
     store = Store(tmp_path / "results")
     first = sweep.runs[0]
-    store.put(first.kind, first.config, {"returns": np.zeros((2, 3))}, {"wall_seconds": 1.5})
+    store.put(first.kind, first.config, FAKE_DQN, {"wall_seconds": 1.5})
     assert main(["ls", str(ROOT / "params" / "target_period.yaml"), "--profile", "smoke",
                  "--results", str(tmp_path / "results")]) == 0
     out = capsys.readouterr().out
@@ -134,9 +136,9 @@ def test_ls_lists_stored_and_missing_runs_with_labels(tmp_path, capsys):
     assert out.count("missing  ") == 7 and "1 of 8 stored, 7 missing" in out
     # A run merged from agent shards shows its shards' compute; a resumed one, that its wall time is a part.
     second, third = sweep.runs[1:3]
-    store.put(second.kind, second.config, {"returns": np.zeros((2, 3))}, {"shards": ["a", "b"],
+    store.put(second.kind, second.config, FAKE_DQN, {"shards": ["a", "b"],
                                                                           "shard_seconds": [60.0, 120.0]})
-    store.put(third.kind, third.config, {"returns": np.zeros((2, 3))}, {"wall_seconds": 30.0, "resumed": True})
+    store.put(third.kind, third.config, FAKE_DQN, {"wall_seconds": 30.0, "resumed": True})
     main(["ls", str(ROOT / "params" / "target_period.yaml"), "--profile", "smoke",
           "--results", str(tmp_path / "results")])
     out = capsys.readouterr().out
@@ -341,7 +343,7 @@ def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
     from study.store import Store
 
     first = sweep.runs[0]
-    Store(tmp_path / "results").put(first.kind, first.config, {"returns": np.zeros((2, 3))}, {})
+    Store(tmp_path / "results").put(first.kind, first.config, FAKE_DQN, {})
     results, info = notebook.run(sweep, tmp_path / "results", stored_only=True)
     assert len(results) == 1 and info["computed"] == 0 and len(info["missing"]) == 7
     assert "missing (7): CartPole-v0 target_every=500" in capsys.readouterr().out

@@ -292,7 +292,7 @@ def test_put_over_a_damaged_entry_replaces_it(tmp_path):
     np.testing.assert_array_equal(r2["loss"], _metrics(1)["loss"])
 
 
-def test_read_only_store_with_a_damaged_entry_is_one_store_error(tmp_path):
+def test_read_only_store_with_a_damaged_entry_serves_it_as_missing(tmp_path, capsys):
     store = Store(tmp_path)
     r = store.put(KIND, ToyConfig(), _metrics())
     _truncate(r.path)
@@ -301,8 +301,8 @@ def test_read_only_store_with_a_damaged_entry_is_one_store_error(tmp_path):
     try:
         if os.access(tmp_path / KIND, os.W_OK):
             pytest.skip("running as a user who can write anywhere")
-        with pytest.raises(StoreError, match="cannot be moved aside"):
-            store.get(KIND, ToyConfig())
+        assert store.get(KIND, ToyConfig()) is None
+        assert "cannot be moved aside" in capsys.readouterr().err and r.path.exists()
     finally:
         os.chmod(tmp_path / KIND, 0o755)
         os.chmod(tmp_path, 0o755)
