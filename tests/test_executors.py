@@ -100,18 +100,16 @@ def test_progress_bars_carry_the_kinds_postfix(sweep, tmp_path, capsys):
 
 
 def test_pool_worker_killed_mid_run_then_rerun_completes(sweep, local_results, tmp_path, monkeypatch):
-    crash = tmp_path / "crash-once"
-    crash.touch()
-    monkeypatch.setenv(toykind.CRASH_ENV, str(crash))
+    monkeypatch.setenv(toykind.CRASH_SEED_ENV, "1")  # the runs with seed 1 kill their worker, every time
     store = Store(tmp_path / "results")
     with pytest.raises(SweepRunError, match="rerun to complete"):
         run_sweep(sweep, store, workers=2, progress=False)
-    assert not crash.exists()  # a worker did die halfway
     partial = list(store.results())
-    assert len(partial) < 6
+    assert len(partial) == 4  # every other run went on
     by_key = {r.key: r for r in local_results}
     for r in partial:  # whatever was completed is whole and correct
         np.testing.assert_array_equal(r["loss"], by_key[r.key]["loss"])
+    monkeypatch.delenv(toykind.CRASH_SEED_ENV)
     out = run_sweep(sweep, store, workers=2, progress=False)
     assert (out.cached, out.computed) == (len(partial), 6 - len(partial))
     assert_same(out, local_results)

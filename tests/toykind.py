@@ -4,7 +4,8 @@ Each agent fits a random linear target with minibatch SGD in numpy (elementwise
 ops only, so results are bit-identical across processes and thread counts).
 Setting the environment variable STUDY_TOY_CRASH_FILE to an existing file makes
 the first run that reaches half its steps delete that file and os._exit(),
-which is how the tests kill a worker mid-run without changing any config hash.
+which is how the tests kill a worker mid-run without changing any config hash;
+STUDY_TOY_CRASH_SEED=N makes every run with seed N do the same, every time.
 STUDY_TOY_FAIL="execute:message" (or "estimate:message") makes every run (or
 time estimate) raise RuntimeError(message).
 """
@@ -22,6 +23,7 @@ from study.runs import KINDS, RunKind
 
 NAME = "toy"
 CRASH_ENV = "STUDY_TOY_CRASH_FILE"
+CRASH_SEED_ENV = "STUDY_TOY_CRASH_SEED"
 FAIL_ENV = "STUDY_TOY_FAIL"
 IGNORES_DEVICE = True  # numpy only: the preflight check of the device does not apply
 
@@ -69,7 +71,9 @@ def _maybe_fail(where: str) -> None:
         raise RuntimeError(spec.split(":", 1)[1])
 
 
-def _maybe_crash() -> None:
+def _maybe_crash(seed: int) -> None:
+    if os.environ.get(CRASH_SEED_ENV) == str(seed):
+        os._exit(13)
     path = os.environ.get(CRASH_ENV)
     if not path:
         return
@@ -93,7 +97,7 @@ def execute(config: ToyConfig, progress=None) -> dict[str, np.ndarray]:
     t0 = time.perf_counter()
     for s in range(S):
         if s == S // 2:
-            _maybe_crash()
+            _maybe_crash(config.seed)
         x = np.stack([r.normal(size=(B, W)) for r in rngs])  # (A, B, W)
         eps = np.stack([r.normal(size=B) for r in rngs]) * noise
         y = (x * target[:, None, :]).sum(-1) + eps

@@ -309,7 +309,7 @@ class Stack:
         if not np.isfinite(values).all():  # a non-finite loss or gradient: stop, never store NaN results
             j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
             raise DivergedError(int(st.steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
-                                f"gradient norm {values[-1, j]:.3g}")
+                                f"gradient norm {values[-1, j]:.3g}", agent=int(upd[j]))
         st.series["loss"].append(upd, values[0])
         for name, value in zip(per_group, values[1:], strict=True):
             st.series[f"grad_norm_{name}"].append(upd, value)

@@ -7,12 +7,24 @@ import re
 class DivergedError(RuntimeError):
     """A run's loss or parameters became non-finite; it stops instead of storing a NaN result."""
 
-    def __init__(self, step: int, what: str):
-        self.step, self.what = step, what
+    def __init__(self, step: int, what: str, agent: int | None = None):
+        self.step, self.what, self.agent = step, what, agent  # agent: its row in the stack, where one diverged
         super().__init__(f"diverged at step {step}: {what} (lower the learning rates or check the config)")
 
-    def __reduce__(self):  # rebuilt from (step, what) when it crosses a process boundary
-        return type(self), (self.step, self.what)
+    def __reduce__(self):  # rebuilt from (step, what, agent) when it crosses a process boundary
+        return type(self), (self.step, self.what, self.agent)
+
+
+class RunsFailed(RuntimeError):
+    """Some runs of one task failed (members of a pack), each with its label and one-line reason; the task's
+    other runs are stored."""
+
+    def __init__(self, failures: list[tuple[str, str]]):
+        self.failures = list(failures)
+        super().__init__("; ".join(f"{label}: {why}" for label, why in self.failures))
+
+    def __reduce__(self):
+        return type(self), (self.failures,)
 
 
 def one_line(e: BaseException) -> str:
@@ -30,7 +42,7 @@ def one_line(e: BaseException) -> str:
     text = " ".join(text.split())
     from .config import ConfigError
 
-    if isinstance(e, (ConfigError, DivergedError)) or type(e).__name__ in ("StoreError", "SweepRunError"):
+    if isinstance(e, (ConfigError, DivergedError, RunsFailed)) or type(e).__name__ in ("StoreError", "SweepRunError"):
         return text
     return f"{type(e).__name__}: {text}"
 

@@ -15,19 +15,23 @@ import contextlib
 import multiprocessing as mp
 import os
 import queue as queue_mod
+import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
 import uuid
 from dataclasses import dataclass
 from datetime import datetime, timezone
+from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
 from .errors import one_line
+from .fileio import remove
 from .preflight import check_runs, check_worker
 from .store import Result, Store
 from .sweep import RunSpec, Sweep
@@ -51,6 +55,7 @@ class Task:
     label: str
     torch_threads: int | None
     backend: str
+    members: tuple[str, ...] = ()  # a pack's member labels: a failing member is reported by its own
 
 
 class SweepResults(list):
@@ -102,26 +107,91 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         sink(("start", task.run_id, 0, 0, {}))
     store = Store(task.root)
     key = store.key(task.kind, task.config)
-    with store.lock(task.kind, key):  # another sweep on this store may be computing it
-        done = store.get(task.kind, task.config)
-        if done is None:
-            started, t0 = _now(), time.perf_counter()
-            with checkpoint.running(task.root, task.kind, task.config) as ck:  # resumes a killed run
-                metrics = execute(task.config, progress)
-            resumed = ck.resumed
-            wall = time.perf_counter() - t0
-            meta = {"started": started, "ended": _now(), "wall_seconds": wall, "executor": task.backend,
-                    "worker": f"{socket.gethostname()}:{os.getpid()}", "torch_threads": task.torch_threads}
-            if resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
-                meta["resumed"] = True
-            store.put(task.kind, task.config, metrics, meta)
+    if task.kind == "dqn_pack":
+        computed = _run_pack(task, store, execute, progress)
+    else:
+        with store.lock(task.kind, key):  # another sweep on this store may be computing it
+            computed = store.get(task.kind, task.config) is None
+            if computed:
+                store.put(task.kind, task.config, *_execute(task, task.config, execute, progress))
     if sink is not None:
         sink(("end", task.run_id, 0, 0, {}))
-    return {"run_id": task.run_id, "key": key, "computed_here": done is None}
+    return {"run_id": task.run_id, "key": key, "computed_here": computed}
+
+
+def _execute(task: Task, config: Any, execute: Callable, progress: Callable) -> tuple[dict, dict]:
+    """(metrics, meta) of one run of ``task``'s kind, resumed from its checkpoint if it has one."""
+    started, t0 = _now(), time.perf_counter()
+    with checkpoint.running(task.root, task.kind, config) as ck:  # resumes a killed run
+        metrics = execute(config, progress)
+    meta = {"started": started, "ended": _now(), "wall_seconds": time.perf_counter() - t0,
+            "executor": task.backend, "worker": f"{socket.gethostname()}:{os.getpid()}",
+            "torch_threads": task.torch_threads}
+    if ck.resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
+        meta["resumed"] = True
+    return metrics, meta
+
+
+def _run_pack(task: Task, store: Store, execute: Callable, progress: Callable) -> bool:
+    """Train a pack's missing members as one stack and store each under its own hash, as if it ran alone.
+
+    Each member run is locked, as it would be alone, so that overlapping sweeps compute it once; a member
+    that diverges fails by its own label and the others are trained again without it and stored. A pack
+    that fails is not planned again as recorded (scheduling._pack_record)."""
+    from .errors import DivergedError, RunsFailed
+    from .packing import PackConfig, split
+
+    pack, labels = task.config, list(task.members) or [f"{task.label} member {i}" for i in range(len(
+        task.config.members))]
+    keys = [store.key("dqn", m) for m in pack.members]
+    failures: list[tuple[str, str]] = []
+    with contextlib.ExitStack() as locks:
+        for key in sorted(set(keys)):  # one order for every process: no deadlock between overlapping packs
+            locks.enter_context(store.lock("dqn", key))
+        todo = [i for i, m in enumerate(pack.members) if store.get("dqn", m) is None]
+        computed = bool(todo)
+        try:
+            while todo:
+                sub = PackConfig(tuple(pack.members[i] for i in todo))
+                try:
+                    metrics, meta = _execute(task, sub, execute, progress)
+                except DivergedError as e:
+                    if e.agent is None:
+                        raise
+                    j, first = _member_of(sub, e.agent)
+                    member = sub.members[j]
+                    local = member.first_agent + e.agent - first
+                    failures.append((labels[todo[j]], str(DivergedError(e.step, f"agent {local}:"
+                                                                        f" {e.what.split(': ', 1)[-1]}"))))
+                    remove(checkpoint.path_for(task.root, "dqn_pack", sub).parent)  # it would diverge again
+                    todo.pop(j)
+                    continue
+                meta = {**meta, "packed_in": store.key("dqn_pack", sub), "packed_members": len(todo)}
+                for i, part in zip(todo, split(sub, metrics), strict=True):
+                    store.put("dqn", pack.members[i], part, meta)
+                break
+        except Exception as e:  # every member still to train fails with the pack, each by its own label
+            scheduling.forget_pack(store, pack)
+            raise RunsFailed(failures + [(labels[i], one_line(e)) for i in todo]) from e
+    if failures:
+        scheduling.forget_pack(store, pack)
+        raise RunsFailed(failures)
+    return computed
+
+
+def _member_of(pack: Any, agent: int) -> tuple[int, int]:
+    """(member index, its first row) of stack row ``agent`` of a pack."""
+    first = 0
+    for j, m in enumerate(pack.members):
+        if agent < first + m.agents:
+            return j, first
+        first += m.agents
+    raise ValueError(f"agent {agent} is not in the pack")
 
 
 PARENT_POLL_S = 0.2  # how often a pool worker checks that its parent is alive
 _PROGRESS_QUEUE: Any = None  # set in each pool worker by its initializer
+_RUNNING: Path = Path(".")  # the pool's folder of marks of the runs its workers are running (initializer)
 
 
 def _watch_parent(parent_pid: int) -> None:
@@ -131,9 +201,9 @@ def _watch_parent(parent_pid: int) -> None:
     os._exit(1)
 
 
-def _init_pool_worker(sys_path: list[str], q: Any, parent_pid: int) -> None:
-    global _PROGRESS_QUEUE
-    _PROGRESS_QUEUE = q
+def _init_pool_worker(sys_path: list[str], q: Any, parent_pid: int, running: str) -> None:
+    global _PROGRESS_QUEUE, _RUNNING
+    _PROGRESS_QUEUE, _RUNNING = q, Path(running)
     for p in reversed(sys_path):
         if p not in sys.path:
             sys.path.insert(0, p)
@@ -141,7 +211,12 @@ def _init_pool_worker(sys_path: list[str], q: Any, parent_pid: int) -> None:
 
 
 def _pool_task(task: Task) -> dict:
-    return run_task(task, _PROGRESS_QUEUE.put if _PROGRESS_QUEUE is not None else None)
+    mark = _RUNNING / f"{task.run_id}-{os.getpid()}"  # tells the sweep which run a worker that dies was running
+    mark.touch()
+    try:
+        return run_task(task, _PROGRESS_QUEUE.put if _PROGRESS_QUEUE is not None else None)
+    finally:
+        mark.unlink(missing_ok=True)
 
 
 def _dask_task(task: Task, queue_name: str | None) -> dict:
@@ -208,7 +283,7 @@ def _run_serial(tasks: list[Task], bars: _Bars, errors: dict) -> BaseException |
         try:
             run_task(t, bars.handle if bars.enabled else None)
         except Exception as e:
-            errors[t.run_id] = one_line(e)
+            errors[t.run_id] = e
             first = first or e
         bars.finished(t.run_id, t.run_id not in errors)
     return first
@@ -225,21 +300,56 @@ def _drain(q: Any, bars: _Bars) -> None:
 
 
 def _run_pool(tasks: list[Task], workers: int, bars: _Bars, errors: dict) -> None:
+    """On a spawn pool; a worker that dies (killed, out of memory) is named, the run it was running is
+    retried once in a fresh pool, and the runs it took down with the pool go on there."""
+    retried: set[int] = set()
+    with tempfile.TemporaryDirectory(prefix="study-pool-") as running:
+        while tasks:
+            crashed = _pool_round(tasks, workers, bars, errors, Path(running))
+            again = []
+            for t in tasks:
+                if t.run_id not in crashed:
+                    continue
+                why = crashed[t.run_id]
+                if why is None and any(crashed.values()):  # not the one that crashed: the broken pool took it down
+                    again.append(t)
+                    continue
+                why = why or "died"  # no worker named: each run the pool left undone counts it
+                if t.run_id in retried:
+                    errors[t.run_id] = f"its pool worker {why}, also when retried"
+                    bars.finished(t.run_id, False)
+                else:
+                    print(f"warning: {t.label}: its pool worker {why}; retrying it once (the other runs go on)",
+                          file=sys.stderr, flush=True)
+                    retried.add(t.run_id)
+                    again.append(t)
+            tasks = again
+
+
+def _pool_round(tasks: list[Task], workers: int, bars: _Bars, errors: dict, running: Path) -> dict[int, str | None]:
+    """Run ``tasks`` on one pool; returns the tasks a broken pool left undone, with how its worker died for the
+    ones that were running in a worker that died (None for the others)."""
     ctx = mp.get_context("spawn")
     q = ctx.Queue() if bars.enabled else None  # handed over at worker start: no manager process
-    ex = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_pool_worker,
-                                initargs=(list(sys.path), q, os.getpid()))
+    ex = cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx,
+                                initializer=_init_pool_worker, initargs=(list(sys.path), q, os.getpid(), str(running)))
+    broken: dict[int, str | None] = {}
+    procs: dict[int, Any] = {}
     try:
         futures = {ex.submit(_pool_task, t): t for t in tasks}
         pending = set(futures)
         while pending:
+            procs.update(getattr(ex, "_processes", None) or {})
             done, pending = cf.wait(pending, timeout=0.1, return_when=cf.FIRST_COMPLETED)
             _drain(q, bars)
             for f in done:
                 t = futures[f]
                 exc = f.exception()
+                if isinstance(exc, cf.process.BrokenProcessPool):
+                    broken[t.run_id] = None
+                    continue
                 if exc is not None:
-                    errors[t.run_id] = one_line(exc)
+                    errors[t.run_id] = exc
                 bars.finished(t.run_id, exc is None)
         _drain(q, bars)
     except BaseException:
@@ -251,6 +361,14 @@ def _run_pool(tasks: list[Task], workers: int, bars: _Bars, errors: dict) -> Non
         if q is not None:
             q.close()
             q.cancel_join_thread()
+    for mark in running.iterdir():  # <run id>-<pid>: what each worker was running when the pool broke
+        rid, pid = (int(x) for x in mark.name.split("-"))
+        code = procs[pid].exitcode if pid in procs else None
+        if rid in broken and code not in (None, 0, -signal.SIGTERM):
+            how = f"was killed by signal {-code}" if code < 0 else f"exited with code {code}"
+            broken[rid] = f"(pid {pid}) {how}"
+        mark.unlink()
+    return broken
 
 
 def _client(scheduler: Any):
@@ -316,7 +434,7 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                     f.result()
                     ok = True
                 except Exception as e:
-                    errors[t.run_id] = one_line(e)
+                    errors[t.run_id] = e
                     ok = False
                 bars.finished(t.run_id, ok)
             if pending:
@@ -352,10 +470,11 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
         store.clean_temp()
     root = str(store.root.resolve())
     tasks = [Task(i, specs[i].kind, runs_mod.kind(specs[i].kind), specs[i].config, root,
-                  specs[i].label, torch_threads if backend != "serial" else None, backend)
+                  specs[i].label, torch_threads if backend != "serial" else None, backend,
+                  getattr(specs[i], "members", ()))
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
-    errors: dict[int, str] = {}
+    errors: dict[int, BaseException | str] = {}
     cause = None
     try:
         if backend == "dask":
@@ -367,10 +486,21 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
     finally:
         bars.close()
     if errors:
-        lines = [f"  {specs[i].label}: {msg}" for i, msg in sorted(errors.items())]
-        others = " (the others are stored)" if len(errors) < len(missing) else ""
-        raise SweepRunError(f"{len(errors)} of {len(missing)} runs failed{others}; rerun to complete the sweep "
+        failed = [pair for i, e in sorted(errors.items()) for pair in _failures(specs[i].label, e)]
+        runs = sum(max(1, len(t.members)) for t in tasks)
+        others = " (the others are stored)" if len(failed) < runs else ""
+        lines = [f"  {label}: {msg}" for label, msg in failed]
+        raise SweepRunError(f"{len(failed)} of {runs} runs failed{others}; rerun to complete the sweep "
                             f"once the cause below is fixed:\n" + "\n".join(lines)) from cause
+
+
+def _failures(label: str, error: BaseException | str) -> list[tuple[str, str]]:
+    """(label, one line) of each run a failed task leaves undone: a pack names its failed members."""
+    from .errors import RunsFailed
+
+    if isinstance(error, RunsFailed):
+        return error.failures
+    return [(label, error if isinstance(error, str) else one_line(error))]
 
 
 def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os.PathLike = "results",

@@ -45,17 +45,9 @@ class Plan:
 
     def finish(self, store: Store) -> None:
         """Store the members of finished packs and the merge of fully finished shards."""
-        from . import packing
-        for pack, members in self.packs:
-            r = store.get("dqn_pack", pack)
-            if r is None:
-                continue
-            for spec, metrics in zip(members, packing.split(pack, r.metrics), strict=True):
-                if store.get("dqn", spec.config) is None:
-                    store.put("dqn", spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
-                                                            "packed_members": len(members)})
-            remove(r.path)
-            remove(_pack_record(store, pack))
+        for pack, members in self.packs:  # a pack's task stores its members (study.executors)
+            if all(store.get("dqn", s.config) is not None for s in members):
+                forget_pack(store, pack)
         for spec, slices in self.shards:
             parts = [store.get("dqn_shard", c) for c in slices]
             if any(p is None for p in parts):
@@ -205,7 +197,9 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     for i, s in enumerate(specs):
         if i in taken:
             continue
-        if s.kind == "dqn":
+        if s.kind == "dqn" and _started_alone(store, s.config):
+            buckets.append([i])
+        elif s.kind == "dqn":
             groups.setdefault(packing.structure_key(s.config), []).append(i)
         else:
             todo.append((s, est[i]))
@@ -261,6 +255,19 @@ def _recorded_packs(store: Store, specs: list[RunSpec], record: bool) -> list[li
     return out
 
 
+@dataclass(frozen=True)
+class PackSpec(RunSpec):
+    """The task of a pack: a run spec that also carries its members' labels (a failing member is named)."""
+
+    members: tuple[str, ...] = ()
+
+
+def forget_pack(store: Store, pack: Any) -> None:
+    """Drop a pack's record and checkpoint: it finished, or it failed and must not be planned again as it was."""
+    remove(_pack_record(store, pack))
+    remove(checkpoint.path_for(store.root, "dqn_pack", pack).parent)
+
+
 def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: bool) -> tuple:
     """The pack task of ``members``, recorded so that a rerun packs them the same way and resumes it."""
     from . import packing
@@ -269,7 +276,13 @@ def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: b
     out.packs.append((pack, members))
     if record:
         write_json(_pack_record(store, pack), [store.key("dqn", s.config) for s in members])
-    return RunSpec("dqn_pack", members[0].group, {"packed": len(members)}, pack), est
+    return PackSpec("dqn_pack", members[0].group, {"packed": len(members)}, pack, tuple(s.label for s in members)), est
+
+
+def _started_alone(store: Store, config: Any) -> bool:
+    """A run with a checkpoint or agent slices of its own: planned alone again, so that it resumes from them."""
+    own = checkpoint.path_for(store.root, "dqn", config)
+    return own.is_file() or own.with_name(SLICES_FILE).is_file()
 
 
 def _shard(out: Plan, store: Store, spec: RunSpec, est: float, cap: float, parallel: bool,
