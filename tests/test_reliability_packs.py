@@ -36,7 +36,7 @@ def pack_all(monkeypatch):
 
 
 def records(root):
-    return sorted((root / checkpoint.PARTIAL_DIR / scheduling.PACKS_DIR).glob("*.json"))
+    return sorted((root / ".partial" / "packs").glob("*.json"))
 
 
 def test_a_diverging_member_fails_by_its_own_label_and_its_pack_mates_are_stored(tmp_path, pack_all):
