@@ -339,7 +339,9 @@ def running(root: str | os.PathLike, kind: str, config: Any,
     ck.remove()
 
 
-def run(root: str | os.PathLike, kind: str, config: Any, execute: Callable, progress: Any = None) -> Any:
-    """``execute(config, progress)`` with the run's checkpoint current (what the executor calls)."""
-    with running(root, kind, config):
-        return execute(config, progress)
+def run(root: str | os.PathLike, kind: str, config: Any, execute: Callable, progress: Any = None) -> tuple[Any, bool]:
+    """(``execute(config, progress)``, whether it resumed from a checkpoint) with the run's checkpoint current
+    (what the executor calls)."""
+    with running(root, kind, config) as ck:
+        out = execute(config, progress)
+    return out, ck.resumed

@@ -6,7 +6,8 @@ dies mid-run leaves at most a temp dir and rerunning the sweep completes it.
 Runs already in the store are loaded, never recomputed, and a lock per run key
 makes concurrent sweeps on one store compute each run once. Before anything is
 computed the folder, devices, scheduler and memory are checked
-(:mod:`study.preflight`); a failing run is reported in one line.
+(:mod:`study.preflight`); a failing run is reported in one line. A local worker that dies is named
+and its run retried once; the runs it took down with the pool go on.
 """
 from __future__ import annotations
 
@@ -122,12 +123,11 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
 def _execute(task: Task, config: Any, execute: Callable, progress: Callable) -> tuple[dict, dict]:
     """(metrics, meta) of one run of ``task``'s kind, resumed from its checkpoint if it has one."""
     started, t0 = _now(), time.perf_counter()
-    with checkpoint.running(task.root, task.kind, config) as ck:  # resumes a killed run
-        metrics = execute(config, progress)
+    metrics, resumed = checkpoint.run(task.root, task.kind, config, execute, progress)  # resumes a killed run
     meta = {"started": started, "ended": _now(), "wall_seconds": time.perf_counter() - t0,
             "executor": task.backend, "worker": f"{socket.gethostname()}:{os.getpid()}",
             "torch_threads": task.torch_threads}
-    if ck.resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
+    if resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
         meta["resumed"] = True
     return metrics, meta
 

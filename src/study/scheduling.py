@@ -5,11 +5,13 @@ DQN runs of one circuit structure (:func:`study.packing.structure_key`) are pack
 stacks as their share of the workers (at most ``MAX_PACK_AGENTS`` agents each). A DQN run
 estimated at more than ``SHARD_SHARE`` of one worker's fair share of the sweep is split into agent
 slices (run kind ``dqn_shard``; agent k draws from (seed, k) whatever the slice) so that the
-makespan approaches total / workers. Derived runs are stored as they finish; :meth:`Plan.finish`
-then stores every member of a pack and every fully sharded run under its own hash and drops the
-derived entries. The slices of a run and the members of a pack are recorded in ``<root>/.partial/``,
-so that a killed sweep resumes at shard granularity, and a killed pack from its checkpoint, even
-where the estimates would now plan differently.
+makespan approaches total / workers. A pack's task stores each member under its own hash (see
+:func:`study.executors.run_task`); shards are stored as they finish and :meth:`Plan.finish` stores
+every fully sharded run under its own hash and drops the derived entries. The slices of a run and
+the members of a pack are recorded in ``<root>/.partial/``, so that a killed sweep resumes at shard
+granularity, and a killed pack from its checkpoint, even where the estimates would now plan
+differently; a record that cannot be read or does not fit its run is moved aside, and a run that
+has a checkpoint or slices of its own is never packed away from them.
 """
 from __future__ import annotations
 
@@ -44,7 +46,7 @@ class Plan:
     shards: list[tuple[RunSpec, list[Any]]] = field(default_factory=list)
 
     def finish(self, store: Store) -> None:
-        """Store the members of finished packs and the merge of fully finished shards."""
+        """Drop the records of finished packs and store the merge of fully finished shards."""
         for pack, members in self.packs:  # a pack's task stores its members (study.executors)
             if all(store.get("dqn", s.config) is not None for s in members):
                 forget_pack(store, pack)

@@ -8,7 +8,8 @@ so a process killed while writing leaves only a temp dir, which is never read
 and is removed once stale. Every read verifies the entry; a damaged one is moved
 to ``<root>/.quarantine/`` and reads as missing. ``<root>/.locks/`` holds one
 lock file per run key, so that concurrent sweeps compute a run once, and
-``<root>/.partial/`` the checkpoints of runs in progress (study.checkpoint).
+``<root>/.partial/`` the checkpoints of runs in progress (study.checkpoint) and the records of packs
+and shards (study.scheduling). :meth:`Store.check` verifies all of it, digests included.
 """
 from __future__ import annotations
 
