@@ -15,7 +15,7 @@ import nbformat
 import numpy as np
 import pytest
 
-from study import notebook, plots
+from study import notebook, paths, plots, report
 from study.cli import main
 from study.reproduce import reproduce, summary_markdown
 from study.runs import DQN_ARRAYS
@@ -61,17 +61,30 @@ def test_project_root_falls_back_to_the_installed_copy(tmp_path, monkeypatch):
     elsewhere = tmp_path / "work"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)
-    monkeypatch.setattr(notebook, "_checkout", lambda: None)
+    monkeypatch.setattr(paths, "_checkout", lambda: None)
     monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
-    assert notebook.project_root() == share
-    assert notebook.work_root() == elsewhere
-    assert notebook.resolve_dir("results") == elsewhere / "results"
+    assert paths.project_root() == share
+    assert paths.work_root() == elsewhere
+    assert paths.resolve_dir("results") == elsewhere / "results"
+
+
+def test_the_installed_copy_carries_the_reference_digests(tmp_path, monkeypatch):
+    share = tmp_path / "prefix" / "share" / "qrl-study"
+    (share / "params").mkdir(parents=True)
+    monkeypatch.setattr(paths, "_checkout", lambda: None)
+    monkeypatch.setattr(sys, "prefix", str(tmp_path / "prefix"))
+    assert report.reference_digests("paper") is None
+    (share / "reports" / "paper" / "digests").mkdir(parents=True)
+    (share / "reports" / "paper" / "digests" / "index.json").write_text("{}")
+    assert report.reference_digests("paper") == share / "reports" / "paper" / "digests"
+    shipped = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["data-files"]
+    assert shipped["share/qrl-study/reports/paper/digests"] == ["reports/paper/digests/*"]
 
 
 def test_relative_dirs_resolve_from_the_checkout_not_the_cwd(monkeypatch):
     monkeypatch.chdir(ROOT / "notebooks")  # where Jupyter starts a kernel
-    assert notebook.resolve_dir("results") == ROOT / "results"
-    assert notebook.resolve_dir("/abs/x") == Path("/abs/x")
+    assert paths.resolve_dir("results") == ROOT / "results"
+    assert paths.resolve_dir("/abs/x") == Path("/abs/x")
 
 
 # --------------------------------------------------------------------------- Makefile
@@ -315,11 +328,10 @@ def test_a_sweep_stopped_with_ctrl_c_leaves_the_previous_report(tmp_path, monkey
 
 
 def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys, monkeypatch):
-    from study import scheduling
     from study.store import Store
 
     sweep = notebook.load("target_period", "paper")
-    monkeypatch.setattr(scheduling, "forecast", lambda specs, store, workers: (7200.0, 8))
+    monkeypatch.setattr(notebook, "forecast", lambda specs, store, workers: (7200.0, 8))
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=2)
     out = capsys.readouterr().out
     assert out.startswith("WARNING: profile 'paper'") and "8 of 8 runs" in out and "about 2 h 0 min on 2" in out

@@ -16,6 +16,7 @@ from study import checkpoint, scheduling
 from study import store as store_mod
 from study.cli import main
 from study.config import from_dict, to_dict
+from study.digest import store_run
 from study.dqn import DQNRunConfig, train
 from study.executors import Task, run_task
 from study.runs import KINDS
@@ -181,7 +182,7 @@ def test_store_check_sees_partial_files_and_digests_and_repair_acts_on_them(tmp_
 
     store = Store(tmp_path)
     store.put(toykind.NAME, toykind.ToyConfig(seed=1), _toy_metrics())
-    dig = store.put(toykind.NAME, toykind.ToyConfig(seed=2), _toy_metrics())
+    dig = store_run(store, toykind.NAME, toykind.ToyConfig(seed=2), _toy_metrics())
     digest_file = _damage_digest(dig.path)
     (tmp_path / toykind.NAME / "notes.txt").write_text("a stray file, not a run")
     c = dqn_cfg(agents=2)
@@ -249,7 +250,7 @@ def test_damaged_digest_in_an_entry_is_named_once_and_made_again(tmp_path, capsy
     from study import digest
 
     store = Store(tmp_path)
-    r = store.put(toykind.NAME, toykind.ToyConfig(), _toy_metrics())
+    r = store_run(store, toykind.NAME, toykind.ToyConfig(), _toy_metrics())
     f = _damage_digest(r.path)
     with pytest.raises(digest.DigestError, match=str(f)):
         digest.load(f)
@@ -273,12 +274,12 @@ def test_damaged_exported_digest_names_its_file(tmp_path):
     (npz,) = folder.glob("*.npz")
     data = npz.read_bytes()
     npz.write_bytes(data[:40] + os.urandom(len(data) - 40))
-    served = report.DigestResult(npz, spec.config, {"kind": toykind.NAME, "key": r.key})
+    served = digest.Digests(folder).get(spec)
     with pytest.raises(digest.DigestError, match=str(npz)):
         served.metrics["loss"]
     npz.with_suffix(".json").write_text("{garbled")
     with pytest.raises(digest.DigestError, match=str(npz.with_suffix(".json"))):
-        report._read_info(npz)
+        digest.Digests(folder).get(spec)
 
 
 def test_a_checkpoint_save_that_fails_warns_once_and_training_goes_on(tmp_path, capsys, fresh, monkeypatch):

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import importlib
-import json
 import os
 import pickle
 import random
@@ -38,6 +36,7 @@ import numpy as np
 
 from .errors import one_line
 from .fileio import atomic_path, write_json
+from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
 DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
@@ -48,8 +47,6 @@ _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("st
 
 def path_for(root: str | os.PathLike, kind: str, config: Any) -> Path:
     """Where the checkpoint of run (kind, config) lives in the store at ``root``."""
-    from .store import config_hash
-
     return Path(root) / PARTIAL_DIR / f"{kind}-{config_hash(kind, config)}" / CHECKPOINT_FILE
 
 
@@ -258,65 +255,6 @@ class Checkpoint:
     def remove(self) -> None:
         """Drop the checkpoint (its run is complete)."""
         shutil.rmtree(self.path.parent, ignore_errors=True)
-
-
-def check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
-    """(files intact, [(file, why)] damaged) of one run's folder ``<root>/.partial/<kind>-<hash>/``: its
-    config.json hashes to the folder name, and its checkpoint and agent slices load and fit that config."""
-    from . import runs, scheduling
-    from .store import _plain_hash, resolve_config
-
-    kind, _, key = folder.name.rpartition("-")
-    intact, damaged, config = 0, [], None
-    record = folder / CONFIG_FILE
-    if record.is_file():
-        try:
-            rec = json.loads(record.read_text())
-            if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
-                raise ValueError(f"not {{kind: {kind}, config: ...}}")
-            if _plain_hash(kind, rec["config"]) != key:
-                raise ValueError("does not hash to the folder name")
-            config = resolve_config(kind, rec["config"])
-            intact += 1
-        except Exception as e:
-            damaged.append((record, one_line(e)))
-    ck = folder / CHECKPOINT_FILE
-    if ck.is_file():
-        try:
-            state = read_file(ck)
-            check = getattr(importlib.import_module(runs.kind(kind).module), "check_state", None)
-            if config is not None and check is not None:
-                check(config, state)
-            intact += 1
-        except Exception as e:
-            damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
-    slices = folder / scheduling.SLICES_FILE
-    if slices.is_file():
-        try:
-            scheduling.read_slices(slices, config.agents if config is not None else None)
-            intact += 1
-        except Exception as e:
-            damaged.append((slices, one_line(e)))
-    return intact, damaged
-
-
-def check_partial(root: str | os.PathLike) -> tuple[int, list[tuple[Path, str]]]:
-    """(files intact, [(file, why)] damaged) of everything under ``<root>/.partial/``: checkpoints, agent
-    slices and pack records."""
-    from . import scheduling
-
-    partial = Path(root) / PARTIAL_DIR
-    intact, damaged = 0, []
-    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != scheduling.PACKS_DIR):
-        n, bad = check_folder(folder)
-        intact, damaged = intact + n, damaged + bad
-    for record in sorted((partial / scheduling.PACKS_DIR).glob("*.json")):
-        try:
-            scheduling.read_pack_record(record)
-            intact += 1
-        except Exception as e:
-            damaged.append((record, one_line(e)))
-    return intact, damaged
 
 
 def current() -> Checkpoint | None:

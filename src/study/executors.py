@@ -28,13 +28,17 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
+from tqdm.auto import tqdm
+
 from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
+from .digest import store_run
 from .errors import one_line
 from .fileio import remove
 from .preflight import check_runs, check_worker
-from .store import Result, Store
+from .results import Result
+from .store import Store
 from .sweep import RunSpec, Sweep
 
 PROGRESS_INTERVAL_S = 0.25  # workers send at most this often per run (plus the final update)
@@ -114,7 +118,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         with store.lock(task.kind, key):  # another sweep on this store may be computing it
             computed = store.get(task.kind, task.config) is None
             if computed:
-                store.put(task.kind, task.config, *_execute(task, task.config, execute, progress))
+                store_run(store, task.kind, task.config, *_execute(task, task.config, execute, progress))
     if sink is not None:
         sink(("end", task.run_id, 0, 0, {}))
     return {"run_id": task.run_id, "key": key, "computed_here": computed}
@@ -168,7 +172,7 @@ def _run_pack(task: Task, store: Store, execute: Callable, progress: Callable) -
                     continue
                 meta = {**meta, "packed_in": store.key("dqn_pack", sub), "packed_members": len(todo)}
                 for i, part in zip(todo, split(sub, metrics), strict=True):
-                    store.put("dqn", pack.members[i], part, meta)
+                    store_run(store, "dqn", pack.members[i], part, meta)
                 break
         except Exception as e:  # every member still to train fails with the pack, each by its own label
             scheduling.forget_pack(store, pack)
@@ -223,7 +227,7 @@ def _dask_task(task: Task, queue_name: str | None) -> dict:
     # the queue travels by name: a pickled distributed.Queue argument deadlocks on unpickling
     sink = None
     if queue_name is not None:
-        import distributed
+        import distributed  # heavy: loaded only on a Dask worker
 
         sink = distributed.Queue(queue_name).put
     return run_task(task, sink)
@@ -237,8 +241,6 @@ class _Bars:
         self.enabled, self.labels, self.bars, self.done = enabled, labels, {}, set()
         self.overall = None
         if enabled:
-            from tqdm.auto import tqdm
-
             self.tqdm = tqdm
             self.overall = tqdm(total=total, desc=f"{name or 'sweep'}: tasks", unit="task", position=0)
 
@@ -373,7 +375,7 @@ def _pool_round(tasks: list[Task], workers: int, bars: _Bars, errors: dict, runn
 
 def _client(scheduler: Any):
     """(client, whether this call opened it) for a scheduler address or an existing distributed.Client."""
-    import distributed
+    import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
 
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
@@ -408,7 +410,7 @@ def cluster_threads(scheduler: Any) -> int:
 
 
 def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> None:
-    import distributed
+    import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
 
     client, own = _client(scheduler)
     q = None

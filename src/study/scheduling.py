@@ -15,18 +15,24 @@ has a checkpoint or slices of its own is never packed away from them.
 """
 from __future__ import annotations
 
+import contextlib
+import importlib
 import json
 import math
 import os
 import re
+import zipfile
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import checkpoint, runs
+from . import checkpoint, digest, runs
+from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
+from .identity import plain_hash, resolve_config
 from .runs import Metrics
 from .store import Store
 from .sweep import RunSpec
@@ -56,7 +62,7 @@ class Plan:
                 continue
             if store.get("dqn", spec.config) is None:
                 merged = merge_agents([p.metrics for p in parts])
-                store.put("dqn", spec.config, merged, _shards_meta(parts))
+                store_run(store, "dqn", spec.config, merged, _shards_meta(parts))
             for p in parts:
                 remove(p.path)
             remove(_slices_file(store, spec.config).parent)
@@ -330,3 +336,74 @@ def run(specs: Sequence[RunSpec], store: Store, workers: int | None,
             compute(p.specs)
     finally:
         p.finish(store)
+
+
+def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
+    """(files intact, [(file, why)] damaged) of everything under ``<root>/.partial/``: each run's config.json
+    hashes to its folder's name, its checkpoint and agent slices load and fit that config, and every pack
+    record is a list of run keys."""
+    partial = Path(root) / checkpoint.PARTIAL_DIR
+    intact, damaged = 0, []
+    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR):
+        n, bad = _check_folder(folder)
+        intact, damaged = intact + n, damaged + bad
+    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+        try:
+            read_pack_record(record)
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    return intact, damaged
+
+
+def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
+    """check_partial of one run's folder ``<root>/.partial/<kind>-<hash>/``."""
+    kind, _, key = folder.name.rpartition("-")
+    intact, damaged, config = 0, [], None
+    record = folder / checkpoint.CONFIG_FILE
+    if record.is_file():
+        try:
+            rec = json.loads(record.read_text())
+            if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
+                raise ValueError(f"not {{kind: {kind}, config: ...}}")
+            if plain_hash(kind, rec["config"]) != key:
+                raise ValueError("does not hash to the folder name")
+            config = resolve_config(kind, rec["config"])
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    ck = folder / checkpoint.CHECKPOINT_FILE
+    if ck.is_file():
+        try:
+            state = checkpoint.read_file(ck)
+            fits = getattr(importlib.import_module(runs.kind(kind).module), "check_state", None)
+            if config is not None and fits is not None:
+                fits(config, state)
+            intact += 1
+        except Exception as e:
+            damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
+    slices = folder / SLICES_FILE
+    if slices.is_file():
+        try:
+            read_slices(slices, config.agents if config is not None else None)
+            intact += 1
+        except Exception as e:
+            damaged.append((slices, one_line(e)))
+    return intact, damaged
+
+
+def check_store(store: Store, repair: bool = False) -> Any:
+    """What ``study store check`` reports: :meth:`Store.check` of every entry plus everything under
+    ``.partial/``; ``repair`` also moves damaged ``.partial/`` files aside and writes damaged digests again."""
+    report = store.check(repair=repair)
+    for file in report.rewritten:
+        if file.name == digest.DIGEST_FILE:
+            with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
+                    np.load(file.parent / "metrics.npz", allow_pickle=False) as z:
+                digest.write(file.parent, {name: z[name] for name in z.files})
+    report.partial, damaged = check_partial(store.root)
+    for path, why in damaged:
+        report.damaged.append((path, why))
+        if repair and checkpoint.quarantine(path, why, quiet=True) is not None:
+            report.quarantined.append(path)
+    return report

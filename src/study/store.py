@@ -31,22 +31,24 @@ import subprocess
 import sys
 import time
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
 import numpy as np
 
-from . import digest
-from .config import ConfigError, from_dict, to_dict
+from .config import from_dict, to_dict
 from .errors import one_line
 from .fileio import atomic_path, write_json
+from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
+from .results import Arrays, Result
+from .runs import config_class
 
 try:
     import fcntl
 except ImportError:  # not POSIX
     fcntl = None
 
-HASH_CHARS = 16
 _KEY = re.compile(f"[0-9a-f]{{{HASH_CHARS}}}")  # the name of an entry's folder
 TMP_PREFIX = ".tmp-"
 CONFIG_FILE, META_FILE, METRICS_FILE = "config.json", "meta.json", "metrics.npz"
@@ -56,32 +58,6 @@ STALE_TEMP_S = 600.0  # a temp dir untouched this long belongs to a writer that 
 
 class StoreError(RuntimeError):
     """The store holds something inconsistent with what was asked for."""
-
-
-def canonical_json(obj: Any) -> str:
-    """Deterministic JSON (sorted keys, no whitespace): the text that is hashed."""
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
-
-
-def resolve_config(kind: str, config: Any) -> Any:
-    """The typed config of ``kind``: dicts go through from_dict, dataclasses are re-normalised.
-
-    Re-normalising makes ``Cfg(lr=1)`` and ``Cfg(lr=1.0)`` the same run.
-    """
-    if isinstance(config, Mapping):
-        from .runs import config_class
-
-        return from_dict(config_class(kind), dict(config))
-    if dataclasses.is_dataclass(config) and not isinstance(config, type):
-        return from_dict(type(config), to_dict(config))
-    raise ConfigError(f"config of kind {kind!r}: expected a mapping or a config dataclass, got {config!r}")
-
-
-def config_hash(kind: str, config: Any) -> str:
-    """First 16 hex chars of sha256 over the canonical JSON of {kind, resolved config}."""
-    plain = to_dict(resolve_config(kind, config))
-    text = canonical_json({"kind": kind, "config": plain})
-    return hashlib.sha256(text.encode()).hexdigest()[:HASH_CHARS]
 
 
 def _version(dist: str) -> str | None:
@@ -116,35 +92,16 @@ def environment_meta() -> dict:
             "host": socket.gethostname(), "platform": platform.platform()}
 
 
-class Result:
-    """One completed run: its config, meta and metrics (metrics load on first access)."""
-
-    def __init__(self, kind: str, key: str, path: Path, config: Any, meta: dict,
-                 cached: bool = True):
-        self.kind, self.key, self.path = kind, key, Path(path)
-        self.config = config  # typed config (a plain dict if the kind is not registered here)
-        self.meta = meta
-        self.cached = cached  # True: loaded from the store; False: computed by this call
-        self._metrics: dict[str, np.ndarray] | None = None
-
-
-    @property
-    def metrics(self) -> dict[str, np.ndarray]:
-        if self._metrics is None:
-            try:
-                with np.load(self.path / METRICS_FILE, allow_pickle=False) as z:
-                    self._metrics = {k: z[k] for k in z.files}
-            except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-                raise StoreError(f"{self.path / METRICS_FILE}: cannot be read ({one_line(e)}); "
-                                 f"`python -m study store check --repair` moves it aside") from None
-        return self._metrics
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.metrics[name]
-
-    def __repr__(self) -> str:
-        state = "cached" if self.cached else "computed"
-        return f"Result({self.kind}/{self.key}, {state})"
+def _reader(path: Path):
+    """What reads a stored run's metrics.npz (a Result calls it on first access)."""
+    def read() -> Arrays:
+        try:
+            with np.load(path / METRICS_FILE, allow_pickle=False) as z:
+                return {k: z[k] for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise StoreError(f"{path / METRICS_FILE}: cannot be read ({one_line(e)}); "
+                             f"`python -m study store check --repair` moves it aside") from None
+    return read
 
 
 # --------------------------------------------------------------------------- verification
@@ -179,10 +136,6 @@ def _read_json(path: Path) -> Any:
         raise Damaged(f"{path.name} is not text") from None
     except json.JSONDecodeError as e:
         raise Damaged(f"{path.name} is not valid JSON ({e.msg}, line {e.lineno} column {e.colno})") from None
-
-
-def _plain_hash(kind: str, plain: Any) -> str:
-    return hashlib.sha256(canonical_json({"kind": kind, "config": plain}).encode()).hexdigest()[:HASH_CHARS]
 
 
 _VERIFIED: set[tuple] = set()  # (path, sizes and mtimes of its files) already verified by this process
@@ -232,8 +185,8 @@ def _check_arrays(kind: str, names: list[str]) -> None:
 def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[dict, dict]:
     """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong.
 
-    ``full`` verifies the files again even where this process verified them before, and leaves digest.npz
-    to the caller (study store check reports it; a read removes an unreadable one)."""
+    ``full`` verifies the files again even where this process verified them before, and leaves the derived
+    copies (digest.npz) to the caller (store check reports them; a read removes an unreadable one)."""
     if not path.is_dir():
         raise Damaged("not a folder")
     missing = [n for n in (CONFIG_FILE, META_FILE, METRICS_FILE) if not (path / n).is_file()]
@@ -245,7 +198,7 @@ def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[d
     stored, meta = _read_json(path / CONFIG_FILE), _read_json(path / META_FILE)
     if not isinstance(stored, dict) or set(stored) != {"kind", "config"} or stored["kind"] != kind:
         raise Damaged(f"{CONFIG_FILE} is not {{kind: {kind}, config: ...}}")
-    if _plain_hash(kind, stored["config"]) != key:
+    if plain_hash(kind, stored["config"]) != key:
         raise Damaged(f"{CONFIG_FILE} does not hash to the folder name (edited by hand?)")
     if not isinstance(meta, dict):
         raise Damaged(f"{META_FILE} is not a mapping")
@@ -257,31 +210,33 @@ def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[d
             with contextlib.suppress(OSError):
                 write_json(path / META_FILE, meta, sort_keys=True, default=str)
         if not full:
-            _check_digest(path)
+            _check_derived(path)
         _VERIFIED.add(_stamp(path))
     return stored, meta
 
 
-def digest_problem(path: Path) -> str | None:
-    """Why the digest.npz of entry ``path`` cannot be used (every array read, CRCs checked), or None."""
-    file = path / digest.DIGEST_FILE
-    if not file.is_file():
-        return None
-    try:
-        digest.load(file)
-    except digest.DigestError as e:
-        return str(e).removeprefix(f"{file}: ")
-    return None
+def derived_problems(path: Path) -> list[tuple[Path, str]]:
+    """(file, why) of each derived copy of entry ``path`` (every npz beside metrics.npz, such as study.digest's
+    digest.npz) that cannot be read whole: every array decompressed, CRCs checked."""
+    out = []
+    for file in sorted(path.glob("*.npz")):
+        if file.name == METRICS_FILE:
+            continue
+        try:
+            with np.load(file, allow_pickle=False) as z:
+                for name in z.files:
+                    z[name]
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+            out.append((file, f"cannot be read ({one_line(e)})"))
+    return out
 
 
-def _check_digest(path: Path) -> None:
-    """Remove an unreadable digest.npz: it is derived from metrics.npz, which study.digest reads instead."""
-    why = digest_problem(path)
-    if why is not None:
-        file = path / digest.DIGEST_FILE
+def _check_derived(path: Path) -> None:
+    """Remove an unreadable derived copy: it is made again from metrics.npz, which stays the entry's one source."""
+    for file, why in derived_problems(path):
         with contextlib.suppress(OSError):
             file.unlink()
-        _warn(f"{file}: {why}; removed, the digest is made again from {METRICS_FILE}")
+        _warn(f"{file}: {why}; removed, it is made again from {METRICS_FILE}")
 
 
 def _warn(message: str) -> None:
@@ -296,7 +251,7 @@ class CheckReport:
     intact: int = 0
     damaged: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
     quarantined: list[Path] = dataclasses.field(default_factory=list)  # moved to .quarantine/
-    rewritten: list[Path] = dataclasses.field(default_factory=list)  # digests made again from metrics.npz
+    rewritten: list[Path] = dataclasses.field(default_factory=list)  # derived copies removed, made again
     partial: int = 0
     ignored: list[Path] = dataclasses.field(default_factory=list)
     temp_removed: list[Path] = dataclasses.field(default_factory=list)
@@ -307,7 +262,7 @@ class CheckReport:
 
     def lines(self) -> list[str]:
         done = {**{p: " (moved aside)" for p in self.quarantined},
-                **{p: f" (made again from {METRICS_FILE})" for p in self.rewritten}}
+                **{p: f" (removed; made again from {METRICS_FILE})" for p in self.rewritten}}
         out = [f"{p}: {why}{done.get(p, '')}" for p, why in self.damaged]
         out += [f"{p}: not a run (ignored)" for p in self.ignored]
         out += [f"{p}: stale temporary folder removed" for p in self.temp_removed]
@@ -360,15 +315,13 @@ class Store:
         if expected is not None:
             if canonical_json(stored) != canonical_json({"kind": kind, "config": to_dict(expected)}):
                 raise StoreError(f"{path}: config.json does not match the requested config (hash collision?)")
-            return Result(kind, key, path, expected, meta, cached=True)
+            return Result(kind, key, path, expected, meta, _reader(path))
         config = stored["config"]
         try:
-            from .runs import config_class
-
             config = from_dict(config_class(kind), config)
-        except Exception:  # kind not importable here, or its config changed: keep the plain dict
+        except Exception:  # kind not registered here, or its config changed: keep the plain dict
             pass
-        return Result(kind, key, path, config, meta, cached=True)
+        return Result(kind, key, path, config, meta, _reader(path))
 
     def _quarantine(self, path: Path, kind: str, key: str, why: str) -> Path | None:
         """Move a damaged entry to <root>/.quarantine/ with one warning line."""
@@ -410,7 +363,6 @@ class Store:
                 tmp.mkdir()
                 with open(tmp / METRICS_FILE, "wb") as f:
                     np.savez(f, **arrays)
-                digest.write(tmp, arrays)  # the compact copy reports are drawn from (study.digest)
                 full_meta["metrics_file"] = metrics_record(tmp / METRICS_FILE)
                 write_plain_json(tmp / CONFIG_FILE, {"kind": kind, "config": to_dict(config)})
                 write_plain_json(tmp / META_FILE, full_meta)
@@ -440,11 +392,9 @@ class Store:
                 yield r
 
     def check(self, repair: bool = False, min_age_s: float = STALE_TEMP_S) -> CheckReport:
-        """Verify every file of every entry (digests included) and everything under .partial/, and remove
-        stale temp dirs; ``repair`` moves damaged entries and .partial/ files aside and makes damaged
-        digests again from metrics.npz."""
-        from . import checkpoint
-
+        """Verify every file of every entry (derived copies such as digest.npz included) and remove stale temp
+        dirs; ``repair`` moves damaged entries aside and removes damaged derived copies. study.scheduling's
+        check_store adds everything under .partial/."""
         report = CheckReport(temp_removed=self.clean_temp(min_age_s))
         for k, p in self._entries(strays=report.ignored):
             try:
@@ -455,21 +405,14 @@ class Store:
                     if repair and self._quarantine(p, k, p.name, str(e)) is not None:
                         report.quarantined.append(p)
                 continue
-            why = digest_problem(p)
-            if why is None:
-                report.intact += 1
-                continue
-            report.damaged.append((p / digest.DIGEST_FILE, why))
-            if repair:
-                with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
-                        np.load(p / METRICS_FILE, allow_pickle=False) as z:
-                    digest.write(p, {name: z[name] for name in z.files})
-                    report.rewritten.append(p / digest.DIGEST_FILE)
-        report.partial, damaged = checkpoint.check_partial(self.root)
-        for path, why in damaged:
-            report.damaged.append((path, why))
-            if repair and checkpoint.quarantine(path, why, quiet=True) is not None:
-                report.quarantined.append(path)
+            problems = derived_problems(p)
+            report.intact += not problems
+            for file, why in problems:
+                report.damaged.append((file, why))
+                if repair:
+                    with contextlib.suppress(OSError):
+                        file.unlink()
+                        report.rewritten.append(file)
         return report
 
     def lock(self, kind: str, key: str) -> contextlib.AbstractContextManager:
