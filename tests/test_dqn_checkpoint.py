@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dying import DiesAfter, Killed  # the tests folder is on sys.path (conftest.py)
 
 from study import checkpoint
 from study.config import from_dict
@@ -14,23 +15,6 @@ def cfg(**kw) -> DQNRunConfig:
     base = {"env": "CartPole-v0", "agents": 2, "seed": 5, "dqn": {"episodes": 6, "target_every": 7},
             "model": {"n_layers": 2}}
     return from_dict(DQNRunConfig, {**base, **kw})
-
-
-class Killed(Exception):
-    pass
-
-
-class DiesAfter(checkpoint.Checkpoint):
-    """Saves at every tick and dies right after its n-th save, as a killed worker would."""
-
-    def __init__(self, path, n):
-        super().__init__(path, interval_s=0.0)
-        self.n = n
-
-    def tick(self, stack):
-        super().tick(stack)
-        if self.saves == self.n:
-            raise Killed
 
 
 def assert_same_metrics(a, b):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
+from dying import DiesAfter, Killed
 
 from study import checkpoint, packing, scheduling
 from study.config import from_dict
@@ -110,21 +111,6 @@ def test_a_started_run_is_not_packed_away_from_its_slices_or_checkpoint(tmp_path
     assert not one.packs
     assert [(s.config, sl) for s, sl in one.shards] == [(s.config, sl) for s, sl in two.shards]
     assert any(s.kind == "dqn" and s.config == specs[2].config for s in one.specs)
-
-
-class Killed(Exception):
-    pass
-
-
-class DiesAfter(checkpoint.Checkpoint):
-    def __init__(self, path, n):
-        super().__init__(path, interval_s=0.0)
-        self.n = n
-
-    def tick(self, stack):
-        super().tick(stack)
-        if self.saves == self.n:
-            raise Killed
 
 
 def test_members_of_a_resumed_pack_say_so(tmp_path, pack_all):

@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
+from dying import DiesAfter, Killed
 
 from study import checkpoint, scheduling
 from study import store as store_mod
@@ -27,23 +28,6 @@ from study.sweep import RunSpec
 def dqn_cfg(**kw) -> DQNRunConfig:
     base = {"env": "CartPole-v0", "agents": 1, "seed": 5, "dqn": {"episodes": 2}, "model": {"n_layers": 1}}
     return from_dict(DQNRunConfig, {**base, **kw})
-
-
-class Killed(Exception):
-    pass
-
-
-class DiesAfter(checkpoint.Checkpoint):
-    """Saves at every tick and dies right after its n-th save, as a killed worker would."""
-
-    def __init__(self, path, n):
-        super().__init__(path, interval_s=0.0)
-        self.n = n
-
-    def tick(self, stack):
-        super().tick(stack)
-        if self.saves == self.n:
-            raise Killed
 
 
 def killed_checkpoint(path, config):
