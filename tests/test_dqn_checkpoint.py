@@ -7,8 +7,8 @@ from dying import DiesAfter, Killed  # the tests folder is on sys.path (conftest
 
 from study import checkpoint
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
 from study.store import Store
+from study.trainers.dqn import DQNRunConfig, train
 
 
 def cfg(**kw) -> DQNRunConfig:

@@ -9,10 +9,10 @@ import pytest
 
 from study import scheduling
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
 from study.executors import run_sweep
 from study.store import Store
 from study.sweep import RunSpec
+from study.trainers.dqn import DQN_SHARD, DQNRunConfig, train
 
 MODEL = {"n_layers": 2, "precision": "complex128"}
 EXACT = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "train_env_step")
@@ -50,7 +50,7 @@ def test_merged_shards_equal_the_unsplit_run():
     whole = train(cfg())
     parts = [train(cfg(first_agent=a, agents=n)) for a, n in scheduling.agent_slices(4, 3)]
     assert [p["returns"].shape[0] for p in parts] == [1, 2, 1]
-    assert_equal_runs(scheduling.merge_agents(parts), whole)
+    assert_equal_runs(DQN_SHARD.merge(parts), whole)
 
 
 def test_sharded_sweep_stores_the_unsplit_result_and_resumes_by_shard(tmp_path, force_shards):

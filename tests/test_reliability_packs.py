@@ -11,12 +11,13 @@ import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
 from dying import DiesAfter, Killed
 
-from study import checkpoint, packing, scheduling
+from study import checkpoint, scheduling
 from study.config import from_dict
-from study.dqn import DQNRunConfig, train
 from study.executors import SweepRunError, run_sweep
 from study.store import Store
 from study.sweep import RunSpec, load_sweep
+from study.trainers import packing
+from study.trainers.dqn import DQNRunConfig, train
 
 HUGE = {"variational": 1e39, "input_scaling": 1e39, "output_scaling": 1e39}  # float32 parameters overflow
 

@@ -18,11 +18,11 @@ from study import store as store_mod
 from study.cli import main
 from study.config import from_dict, to_dict
 from study.digest import store_run
-from study.dqn import DQNRunConfig, train
 from study.executors import Task, run_task
 from study.runs import KINDS
 from study.store import Store
 from study.sweep import RunSpec
+from study.trainers.dqn import DQNRunConfig, train
 
 
 def dqn_cfg(**kw) -> DQNRunConfig:
@@ -81,7 +81,7 @@ def test_damaged_dqn_checkpoint_is_moved_aside_and_the_run_starts_again(tmp_path
 
 @pytest.mark.parametrize("damage", ["garbled", "another run's"])
 def test_damaged_item_state_is_moved_aside_and_the_run_starts_again(tmp_path, capsys, damage):
-    from study import barren_plateau
+    from study.trainers import barren_plateau
 
     c = from_dict(barren_plateau.BarrenPlateauConfig, {"qubits": [2], "agents": 4, "chunk": 2})
     whole = barren_plateau.execute(c)
@@ -134,7 +134,7 @@ def test_agent_slices_that_do_not_fit_the_run_are_moved_aside(tmp_path, capsys, 
     monkeypatch.setattr(scheduling, "estimate", lambda s: 100.0 * s.config.agents)
     monkeypatch.setattr(scheduling, "SHARD_SHARE", 0.3)
     store, c = Store(tmp_path), dqn_cfg(agents=2)
-    path = scheduling._slices_file(store, c)
+    path = scheduling._slices_file(store, RunSpec("dqn", "g", {}, c))
     path.parent.mkdir(parents=True)
     path.write_text(record)
     p = scheduling.plan([RunSpec("dqn", "g", {}, c)], store, workers=2)
@@ -162,7 +162,7 @@ def _damage_digest(entry):
 
 
 def test_store_check_sees_partial_files_and_digests_and_repair_acts_on_them(tmp_path, capsys):
-    from study import barren_plateau
+    from study.trainers import barren_plateau
 
     store = Store(tmp_path)
     store.put(toykind.NAME, toykind.ToyConfig(seed=1), _toy_metrics())
@@ -173,7 +173,7 @@ def test_store_check_sees_partial_files_and_digests_and_repair_acts_on_them(tmp_
     ck = checkpoint.path_for(tmp_path, "dqn", c)
     killed_checkpoint(ck, dqn_cfg(agents=1))  # another run's agents
     (ck.parent / "config.json").write_text(json.dumps({"kind": "dqn", "config": to_dict(c)}))
-    slices = scheduling._slices_file(store, dqn_cfg(agents=3))
+    slices = scheduling._slices_file(store, RunSpec("dqn", "g", {}, dqn_cfg(agents=3)))
     slices.parent.mkdir(parents=True)
     slices.write_text("[[0, 1], [1, 1], [2, 1], [3, 1]]")
     (slices.parent / "config.json").write_text(json.dumps({"kind": "dqn", "config": to_dict(dqn_cfg(agents=3))}))
@@ -285,7 +285,7 @@ def test_a_checkpoint_save_that_fails_warns_once_and_training_goes_on(tmp_path, 
     def no_space(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    from study import barren_plateau
+    from study.trainers import barren_plateau
 
     monkeypatch.setattr(checkpoint.pickle, "dump", no_space)
     bp = from_dict(barren_plateau.BarrenPlateauConfig, {"qubits": [2, 4], "agents": 2, "chunk": 1})

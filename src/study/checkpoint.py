@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 import numpy as np
+import torch
 
 from .errors import one_line
 from .fileio import atomic_path, write_json
@@ -40,7 +41,6 @@ from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
 DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
-FORMAT = 1
 
 _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("study_checkpoint", default=None)
 
@@ -80,8 +80,6 @@ def quarantine(path: str | os.PathLike, why: str, quiet: bool = False) -> Path |
 def read_file(path: Path) -> Any:
     """The object in a checkpoint file: torch's zip format (stacks) or a plain pickle (item loops)."""
     if zipfile.is_zipfile(path):
-        import torch
-
         return torch.load(path, map_location="cpu", weights_only=False)
     with open(path, "rb") as f:
         return pickle.load(f)
@@ -92,12 +90,11 @@ STACK_KEYS = ("format", "agents", "seconds", "online", "target", "opt_steps", "o
 
 
 def check_stack_blob(blob: Any, agents: list, episodes: int, like: dict | None = None) -> None:
-    """Raise ValueError unless ``blob`` is a :func:`stack_state` of a stack of ``agents`` ((seed, k) pairs)
-    playing ``episodes`` episodes; ``like`` (a fresh stack's parameters) also fixes every parameter's shape."""
+    """Raise ValueError unless ``blob`` is the checkpoint of a stack (``Stack.checkpoint_state``) of ``agents``
+    ((seed, k) pairs) playing ``episodes`` episodes; ``like`` (a fresh stack's parameters) also fixes every
+    parameter's shape."""
     if not isinstance(blob, dict) or set(STACK_KEYS) - set(blob):
         raise ValueError("not a checkpoint of a DQN stack")
-    if blob["format"] != FORMAT:
-        raise ValueError(f"checkpoint format {blob['format']!r}, this package writes {FORMAT}")
     got = [tuple(a) for a in blob["agents"]]
     if got != [tuple(a) for a in agents]:
         raise ValueError(f"checkpoint of the agents {got[:4]}, the run has {list(agents)[:4]} "
@@ -133,46 +130,20 @@ def check_item_state(state: Any, qubits: tuple, items: set, shape: Any) -> None:
             raise ValueError(f"array {k} has shape {np.shape(v)}, the run needs {shape(k)}")
 
 
-def stack_state(stack) -> dict:
-    """Everything of a :class:`study.dqn.Stack` that a tick reads or writes."""
-    import torch  # only kinds that checkpoint use torch; the executor imports this module for all
-
-    rb, opt = stack.replay, stack.opt
-    return {
-        "format": FORMAT, "agents": list(stack.settings.agents), "seconds": stack.seconds(),
-        "online": stack.online, "target": stack.target, "opt_steps": opt.steps, "opt_state": opt.state,
-        "replay": {k: getattr(rb, k) for k in ("s", "s2", "a", "r", "done", "size", "ptr")},
-        "rngs": [g.bit_generator.state for g in stack.rngs], "envs": stack.envs, "state": stack.state,
-        "torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(), "python_rng": random.getstate(),
-    }
+def _streams() -> dict:
+    """The process-wide random streams a run draws from besides its own (torch, numpy, python)."""
+    return {"torch_rng": torch.get_rng_state(), "numpy_rng": np.random.get_state(), "python_rng": random.getstate()}
 
 
-def load_stack_state(stack, blob: dict) -> None:
-    """Put a :func:`stack_state` back into a freshly built stack of the same run."""
-    import torch
-
-    check_stack_blob(blob, stack.settings.agents, stack.hp.episodes, like=stack.online)
-    dev = stack.device
-    move = lambda d: {k: v.to(dev) for k, v in d.items()}  # noqa: E731
-    stack.online.update(move(blob["online"]))  # in place: the optimiser holds this dict
-    stack.target = move(blob["target"])
-    stack.opt.steps = blob["opt_steps"].to(dev)
-    stack.opt.state = {k: move(v) for k, v in blob["opt_state"].items()}
-    for k, v in blob["replay"].items():
-        setattr(stack.replay, k, v.to(dev) if isinstance(v, torch.Tensor) else v)
-    for g, s in zip(stack.rngs, blob["rngs"], strict=True):
-        g.bit_generator.state = s
-    for e in stack.envs:
-        e.close()
-    stack.envs, stack.state = blob["envs"], blob["state"]
-    stack.state.seconds, stack.started = blob["seconds"], time.perf_counter()
+def _set_streams(blob: dict) -> None:
     torch.set_rng_state(blob["torch_rng"])
     np.random.set_state(blob["numpy_rng"])
     random.setstate(blob["python_rng"])
 
 
 class Checkpoint:
-    """Saves a stack every ``interval_s`` seconds to ``path`` (atomically) and resumes from it.
+    """Saves a stack (:class:`study.trainers.dqn.Stack`: its ``checkpoint_state`` and ``restore``) every
+    ``interval_s`` seconds to ``path`` (atomically) and resumes from it.
 
     ``record`` (the run's kind and config) is written next to the first save as config.json."""
 
@@ -193,7 +164,8 @@ class Checkpoint:
         except Exception as e:  # unreadable or another run's: the run starts again (a checkpoint is an optimisation)
             quarantine(self.path, f"cannot be resumed ({one_line(e)})")
             return False
-        load_stack_state(stack, blob)
+        stack.restore(blob)
+        _set_streams(blob)
         self.resumed = True
         return True
 
@@ -220,9 +192,7 @@ class Checkpoint:
             self.save(stack)
 
     def save(self, stack) -> None:
-        import torch
-
-        self._write(lambda tmp: torch.save(stack_state(stack), tmp))
+        self._write(lambda tmp: torch.save({**stack.checkpoint_state(), **_streams()}, tmp))
 
     def load_state(self, check: Callable[[Any], None] | None = None) -> Any | None:
         """The object of the last :meth:`tick_state` of this run (kinds that loop over items), or None;

@@ -54,13 +54,14 @@ class Task:
 
     run_id: int
     kind: str
-    entry: runs_mod.RunKind
+    entry: str  # the kind's runs.KINDS entry, "module:object"
     config: Any
     root: str
     label: str
     torch_threads: int | None
     backend: str
     members: tuple[str, ...] = ()  # a pack's member labels: a failing member is reported by its own
+    member_kind: str = ""  # a pack's members' kind
 
 
 class SweepResults(list):
@@ -93,7 +94,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
     if task.kind not in runs_mod.KINDS:
         runs_mod.KINDS[task.kind] = task.entry
     _set_torch_threads(task.torch_threads)
-    execute = runs_mod.kind(task.kind).load("execute")  # imports the kind (and torch, if it uses it)
+    execute = runs_mod.kind(task.kind).execute  # imports the kind (and torch, if it uses it)
     _set_torch_threads(task.torch_threads)
     if task.backend == "dask":  # a cluster worker checks its own device and memory before computing
         check_worker(task.kind, task.config, task.label)
@@ -112,7 +113,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         sink(("start", task.run_id, 0, 0, {}))
     store = Store(task.root)
     key = store.key(task.kind, task.config)
-    if task.kind == "dqn_pack":
+    if task.members:  # a pack: each member is its own run
         computed = _run_pack(task, store, execute, progress)
     else:
         with store.lock(task.kind, key):  # another sweep on this store may be computing it
@@ -143,20 +144,20 @@ def _run_pack(task: Task, store: Store, execute: Callable, progress: Callable) -
     that diverges fails by its own label and the others are trained again without it and stored. A pack
     that fails is not planned again as recorded (scheduling._pack_record)."""
     from .errors import DivergedError, RunsFailed
-    from .packing import PackConfig, split
 
+    packs, member_kind = runs_mod.kind(task.kind), task.member_kind
     pack, labels = task.config, list(task.members) or [f"{task.label} member {i}" for i in range(len(
         task.config.members))]
-    keys = [store.key("dqn", m) for m in pack.members]
+    keys = [store.key(member_kind, m) for m in pack.members]
     failures: list[tuple[str, str]] = []
     with contextlib.ExitStack() as locks:
         for key in sorted(set(keys)):  # one order for every process: no deadlock between overlapping packs
-            locks.enter_context(store.lock("dqn", key))
-        todo = [i for i, m in enumerate(pack.members) if store.get("dqn", m) is None]
+            locks.enter_context(store.lock(member_kind, key))
+        todo = [i for i, m in enumerate(pack.members) if store.get(member_kind, m) is None]
         computed = bool(todo)
         try:
             while todo:
-                sub = PackConfig(tuple(pack.members[i] for i in todo))
+                sub = packs.pack([pack.members[i] for i in todo])
                 try:
                     metrics, meta = _execute(task, sub, execute, progress)
                 except DivergedError as e:
@@ -167,18 +168,18 @@ def _run_pack(task: Task, store: Store, execute: Callable, progress: Callable) -
                     local = member.first_agent + e.agent - first
                     failures.append((labels[todo[j]], str(DivergedError(e.step, f"agent {local}:"
                                                                         f" {e.what.split(': ', 1)[-1]}"))))
-                    remove(checkpoint.path_for(task.root, "dqn_pack", sub).parent)  # it would diverge again
+                    remove(checkpoint.path_for(task.root, task.kind, sub).parent)  # it would diverge again
                     todo.pop(j)
                     continue
-                meta = {**meta, "packed_in": store.key("dqn_pack", sub), "packed_members": len(todo)}
-                for i, part in zip(todo, split(sub, metrics), strict=True):
-                    store_run(store, "dqn", pack.members[i], part, meta)
+                meta = {**meta, "packed_in": store.key(task.kind, sub), "packed_members": len(todo)}
+                for i, part in zip(todo, packs.unpack(sub, metrics), strict=True):
+                    store_run(store, member_kind, pack.members[i], part, meta)
                 break
         except Exception as e:  # every member still to train fails with the pack, each by its own label
-            scheduling.forget_pack(store, pack)
+            scheduling.forget_pack(store, task.kind, pack)
             raise RunsFailed(failures + [(labels[i], one_line(e)) for i in todo]) from e
     if failures:
-        scheduling.forget_pack(store, pack)
+        scheduling.forget_pack(store, task.kind, pack)
         raise RunsFailed(failures)
     return computed
 
@@ -471,9 +472,9 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
     with contextlib.suppress(OSError):
         store.clean_temp()
     root = str(store.root.resolve())
-    tasks = [Task(i, specs[i].kind, runs_mod.kind(specs[i].kind), specs[i].config, root,
+    tasks = [Task(i, specs[i].kind, runs_mod.KINDS[specs[i].kind], specs[i].config, root,
                   specs[i].label, torch_threads if backend != "serial" else None, backend,
-                  getattr(specs[i], "members", ()))
+                  getattr(specs[i], "members", ()), getattr(specs[i], "member_kind", ""))
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
     errors: dict[int, BaseException | str] = {}
