@@ -82,7 +82,7 @@ def test_a_resumed_run_says_so_in_its_meta(tmp_path):
 
 @pytest.mark.parametrize("kind", ["supervised", "barren_plateau"])
 def test_item_loops_resume_after_their_last_saved_item(tmp_path, monkeypatch, kind):
-    from study import barren_plateau, supervised
+    from study.trainers import barren_plateau, supervised
 
     if kind == "supervised":
         module, fn = supervised, "train"

@@ -66,7 +66,7 @@ def test_a_failed_pack_is_never_planned_again_as_recorded(tmp_path, pack_all, mo
         assert records(store.root), "the pack is recorded while it runs"
         raise MemoryError("cannot allocate 3 GiB")
 
-    monkeypatch.setattr(packing, "execute", out_of_memory)
+    monkeypatch.setattr(packing.PACK, "execute", out_of_memory)
     with pytest.raises(SweepRunError, match="2 of 2 runs failed") as e:
         run_sweep(specs, store, workers=0, progress=False)
     assert "out of memory" in str(e.value)
@@ -117,7 +117,8 @@ def test_a_started_run_is_not_packed_away_from_its_slices_or_checkpoint(tmp_path
 def test_members_of_a_resumed_pack_say_so(tmp_path, pack_all):
     specs = [spec(cfg(seed=s, dqn={"episodes": 3}), seed=s) for s in (1, 2)]
     store = Store(tmp_path)
-    (pack, _), = scheduling.plan(specs, store, workers=0).packs
+    (task, _), = scheduling.plan(specs, store, workers=0).packs
+    pack = task.config
     with pytest.raises(Killed):  # the pack's task killed midway
         train(packing.stack_config(pack), settings=packing.settings(pack),
               checkpoint=DiesAfter(checkpoint.path_for(store.root, "dqn_pack", pack), 4))

@@ -126,7 +126,8 @@ def test_damaged_pack_record_is_named_and_moved_aside(tmp_path, capsys, monkeypa
     assert [len(m) for _, m in p.packs] == [2]
     err = warnings(capsys.readouterr().err)
     assert len(err) == 2 and all(".quarantine" in line for line in err)
-    assert sorted(f.name for f in folder.iterdir()) == [f"{store.key('dqn_pack', p.packs[0][0])}.json"]
+    (task, _), = p.packs
+    assert sorted(f.name for f in folder.iterdir()) == [f"{store.key(task.kind, task.config)}.json"]
 
 
 @pytest.mark.parametrize("record", ['[[0, 1], [1, 1], [2, 1]]', "{garbled", '[[0, 1], [2, 1]]'])
