@@ -29,7 +29,7 @@ from .preflight import available_memory, fmt_bytes, memory_estimate
 from .report import report
 from .reproduce import failed, notebook_names, reproduce, statuses
 from .runs import kind as run_kind
-from .scheduling import forecast
+from .scheduling import check_store, forecast
 from .store import Store
 from .sweep import SweepError, command, load_sweep, parse_assignments, sweep_profiles
 from .validate import validate
@@ -384,9 +384,11 @@ def cmd_ls(args: argparse.Namespace) -> int:
 
 
 def _store_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("action", choices=["check"], help="check: verify every stored run and remove stale temp folders")
+    p.add_argument("action", choices=["check"], help="check: verify every stored run (every file, digests included) "
+                   "and every checkpoint and record of runs in progress (.partial/), and remove stale temp folders")
     p.add_argument("--repair", action="store_true",
-                   help="move damaged runs to <DIR>/.quarantine/ (a sweep recomputes them)")
+                   help="move damaged runs and .partial/ files to <DIR>/.quarantine/ (a sweep recomputes them) and "
+                        "make damaged digests again from metrics.npz")
     store_arguments(p)
 
 
@@ -395,10 +397,10 @@ def _store_arguments(p: argparse.ArgumentParser) -> None:
 def cmd_store(args: argparse.Namespace) -> int:
     if not os.path.isdir(args.results):
         raise UsageError(f"--results {args.results}: no results store there (not a folder)")
-    found = Store(args.results).check(repair=args.repair)
+    found = check_store(Store(args.results), repair=args.repair)
     for line in found.lines():
         print(line)
-    return EXIT_FAILED if len(found.damaged) > len(found.quarantined) else EXIT_OK
+    return EXIT_FAILED if found.left() else EXIT_OK
 
 
 def _claims_arguments(p: argparse.ArgumentParser) -> None:

@@ -19,11 +19,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from .errors import one_line
 from .fileio import atomic_path
 from .identity import config_hash, resolve_config
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
@@ -78,9 +81,14 @@ def write(run_dir: str | os.PathLike, metrics: Mapping[str, Any], meta: Mapping 
 
 
 def load(path: str | os.PathLike) -> dict[str, np.ndarray]:
-    """The arrays of one digest file; refuses another format version."""
-    with np.load(path, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    """The arrays of one digest file; refuses another format version, and one that cannot be read names its file."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+        raise DigestError(f"{path}: cannot be read ({one_line(e)})") from None
     version = int(arrays.get("digest_version", -1))
     if version != DIGEST_VERSION:
         raise DigestError(f"{path}: digest format version {version}; this package reads version {DIGEST_VERSION}")
@@ -138,7 +146,12 @@ class Digests:
         path = self.file(spec)
         if not path.exists():
             return None
-        info = json.loads(path.with_suffix(".json").read_text())
+        try:
+            info = json.loads(path.with_suffix(".json").read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise DigestError(f"{path.with_suffix('.json')}: cannot be read ({one_line(e)})") from None
+        if not isinstance(info, dict):
+            raise DigestError(f"{path.with_suffix('.json')}: not a mapping")
         if info.get("digest_version") != DIGEST_VERSION:
             raise DigestError(f"{path.with_suffix('.json')}: digest format version {info.get('digest_version')}; "
                               f"this package reads version {DIGEST_VERSION}")

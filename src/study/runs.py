@@ -81,6 +81,19 @@ class RunKind:
         raise NotImplementedError
 
 
+DQN_ARRAYS = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "loss", "train_env_step",
+              "wall_seconds")  # study.trainers.dqn's metrics
+ARRAYS: dict[str, tuple[str, ...]] = {  # the metrics every stored run of a kind holds: an entry without one is damaged
+    "dqn": DQN_ARRAYS, "dqn_shard": DQN_ARRAYS, "dqn_pack": DQN_ARRAYS,
+    "barren_plateau": ("qubits", "grad_norm", "loss"), "supervised": ("qubits",),
+}
+
+
+def required_arrays(name: str) -> tuple[str, ...]:
+    """The metrics every stored run of kind ``name`` holds (none for a kind not listed here)."""
+    return ARRAYS.get(name, ())
+
+
 KINDS: dict[str, str] = {  # name -> "module:object"
     "dqn": "study.trainers.dqn:DQN",
     "dqn_shard": "study.trainers.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.scheduling)

@@ -7,26 +7,35 @@ the workers as written. Runs of one pack group (for DQN its circuit structure,
 (at most ``MAX_PACK_AGENTS`` agents each). A run estimated at more than ``SHARD_SHARE`` of one
 worker's fair share of the sweep is split into agent slices (for DQN run kind ``dqn_shard``; agent
 k draws from (seed, k) whatever the slice) so that the makespan approaches total / workers.
-Derived runs are stored as they finish; :meth:`Plan.finish` then stores every member of a pack
-and every fully sharded run under its own hash and drops the derived entries. The slices of a run
-and the members of a pack are recorded in ``<root>/.partial/``, so that a killed sweep resumes at
-shard granularity, and a killed pack from its checkpoint, even where the estimates would now plan
-differently.
+A pack's task stores each member under its own hash (:func:`study.executors.run_task`); shards
+are stored as they finish and :meth:`Plan.finish` stores every fully sharded run under its own hash
+and drops the derived entries. The slices of a run and the members of a pack are recorded in
+``<root>/.partial/``, so that a killed sweep resumes at shard granularity, and a killed pack from its
+checkpoint, even where the estimates would now plan differently; a record that cannot be read or
+does not fit its run is moved aside, and a run that has a checkpoint or slices of its own is never
+packed away from them.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
+import re
+import sys
+import zipfile
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import checkpoint
+from . import checkpoint, digest
 from .calibrate import Estimate
 from .digest import store_run
+from .errors import one_line
 from .fileio import remove, write_json
+from .identity import plain_hash, resolve_config
 from .runs import kind as run_kind
 from .store import Store
 from .sweep import RunSpec
@@ -34,6 +43,7 @@ from .sweep import RunSpec
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
 MAX_PACK_AGENTS = 80  # past about 40 agents a 4-qubit stack gains little per agent (README, Performance)
 SHARD_SHARE = 0.25  # no task above this share of total / workers
+SLICES_FILE, PACKS_DIR = "shards.json", "packs"  # in <root>/.partial/<kind>-<hash>/ and <root>/.partial/
 
 
 @dataclass
@@ -45,17 +55,10 @@ class Plan:
     shards: list[tuple[RunSpec, list[RunSpec]]] = field(default_factory=list)  # (run, its slice tasks)
 
     def finish(self, store: Store) -> None:
-        """Store the members of finished packs and the merge of fully finished shards."""
-        for task, members in self.packs:
-            r = store.get(task.kind, task.config)
-            if r is None:
-                continue
-            for spec, metrics in zip(members, run_kind(task.kind).unpack(task.config, r.metrics), strict=True):
-                if store.get(spec.kind, spec.config) is None:
-                    store_run(store, spec.kind, spec.config, metrics, {**_meta(r.meta), "packed_in": r.key,
-                                                                       "packed_members": len(members)})
-            remove(r.path)
-            remove(_pack_record(store, task))
+        """Drop the records of finished packs and store the merge of fully finished shards."""
+        for task, members in self.packs:  # a pack's task stores its members (study.executors)
+            if all(store.get(s.kind, s.config) is not None for s in members):
+                forget_pack(store, task.kind, task.config)
         for spec, slices in self.shards:
             parts = [store.get(s.kind, s.config) for s in slices]
             if any(p is None for p in parts):
@@ -98,23 +101,56 @@ def agent_slices(agents: int, shards: int) -> list[tuple[int, int]]:
 
 
 def _slices_file(store: Store, spec: RunSpec):
-    return checkpoint.path_for(store.root, spec.kind, spec.config).with_name("shards.json")
+    return checkpoint.path_for(store.root, spec.kind, spec.config).with_name(SLICES_FILE)
+
+
+def read_slices(path, agents: int | None) -> list[tuple[int, int]]:
+    """The (first, count) agent slices recorded in ``path``; ValueError unless they are contiguous slices
+    from 0 that cover ``agents`` agents exactly (any number where None)."""
+    data = json.loads(path.read_text())
+    ok = isinstance(data, list) and data and all(
+        isinstance(x, list) and len(x) == 2 and all(type(v) is int for v in x) for x in data)
+    if not ok:
+        raise ValueError("not a list of [first, count] agent slices")
+    slices = [(a, n) for a, n in data]
+    ends = np.cumsum([0] + [n for _, n in slices])
+    if any(n < 1 for _, n in slices) or [a for a, _ in slices] != ends[:-1].tolist():
+        raise ValueError(f"slices {slices} are not contiguous from agent 0")
+    if agents is not None and ends[-1] != agents:
+        raise ValueError(f"slices {slices} cover {ends[-1]} agents, the run has {agents}")
+    return slices
 
 
 def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -> list[RunSpec]:
     """The slice tasks of a run: the ones planned before if a sweep was killed, else ``shards`` new ones
-    (recorded in the store unless ``record`` is false)."""
+    (recorded in the store unless ``record`` is false). A record that does not fit the run is moved aside."""
+    from .config import to_dict
+
     path = _slices_file(store, spec)
+    slices = None
     if path.is_file():
-        slices = json.loads(path.read_text())
-    else:
+        try:
+            slices = read_slices(path, spec.config.agents)
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            _damaged(path, one_line(e), record)
+    if slices is None:
         slices = agent_slices(spec.config.agents, shards)
         if record:
+            write_json(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)},
+                       sort_keys=True)
             write_json(path, slices)
     shard = run_kind(run_kind(spec.kind).shard_kind)
     configs = [shard.slice(spec.config, a, n) for a, n in slices]
     return [RunSpec(run_kind(spec.kind).shard_kind, spec.group, {**spec.tags, "agents": f"{c.first_agent}+{c.agents}"},
                     c) for c in configs]
+
+
+def _damaged(path, why: str, record: bool) -> None:
+    """A record of .partial/ that cannot be used: moved aside by a sweep, only named by a forecast."""
+    if record:
+        checkpoint.quarantine(path, why)
+    else:
+        checkpoint.warn(f"{path}: {why}; not used")
 
 
 def balance(items: list, weights: Sequence[float], bins: int) -> list[list]:
@@ -148,14 +184,16 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     est = [estimate(s) for s in specs]
     total = sum(est) or 1.0
     out, todo = Plan([]), []
-    buckets = _recorded_packs(store, specs)  # packs of an interrupted sweep: their checkpoints still match
+    buckets = _recorded_packs(store, specs, record)  # packs of an interrupted sweep: their checkpoints still match
     taken = {i for b in buckets for i in b}
     groups: dict[tuple[str, str], list[int]] = {}
     for i, s in enumerate(specs):
         if i in taken:
             continue
         pack_kind = kinds[s.kind].pack_kind
-        if pack_kind:
+        if pack_kind and _started_alone(store, s):
+            buckets.append([i])
+        elif pack_kind:
             groups.setdefault((pack_kind, run_kind(pack_kind).group(s.config)), []).append(i)
         else:
             todo.append((s, est[i]))
@@ -172,34 +210,76 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     return out
 
 
-def _pack_record(store: Store, task: RunSpec):
-    return store.root / checkpoint.PARTIAL_DIR / "packs" / f"{store.key(task.kind, task.config)}.json"
+def _pack_record(store: Store, kind: str, pack: Any):
+    return store.root / checkpoint.PARTIAL_DIR / PACKS_DIR / f"{store.key(kind, pack)}.json"
 
 
-def _recorded_packs(store: Store, specs: list[RunSpec]) -> list[list[int]]:
-    """Packs planned by an earlier sweep whose members are all still missing (indices into specs)."""
-    folder = store.root / checkpoint.PARTIAL_DIR / "packs"
+def read_pack_record(path) -> list[str]:
+    """The member keys recorded in a pack record; ValueError unless it is a list of run keys."""
+    keys = json.loads(path.read_text())
+    if not (isinstance(keys, list) and keys and all(isinstance(k, str) and re.fullmatch("[0-9a-f]{16}", k)
+                                                    for k in keys)):
+        raise ValueError("not a list of run keys")
+    return keys
+
+
+def _recorded_packs(store: Store, specs: list[RunSpec], record: bool) -> list[list[int]]:
+    """Packs planned by an earlier sweep whose members are all still missing (indices into specs); a record
+    that cannot be read, or is not the pack of its members, is moved aside."""
+    folder = store.root / checkpoint.PARTIAL_DIR / PACKS_DIR
     if not folder.is_dir():
         return []
     index = {store.key(s.kind, s.config): i for i, s in enumerate(specs) if run_kind(s.kind).pack_kind}
     out, used = [], set()
     for f in sorted(folder.glob("*.json")):
-        members = [index.get(k) for k in json.loads(f.read_text())]
-        if None not in members and not used & set(members):
+        try:
+            members = [index.get(k) for k in read_pack_record(f)]
+            if None in members:
+                continue
+            pack_kind = run_kind(specs[members[0]].kind).pack_kind
+            pack = run_kind(pack_kind).pack([specs[i].config for i in members])
+            if store.key(pack_kind, pack) != f.stem:
+                raise ValueError("its members are not the pack it is named after")
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            _damaged(f, one_line(e), record)
+            continue
+        if not used & set(members):
             out.append(members)
             used |= set(members)
     return out
 
 
+@dataclass(frozen=True)
+class PackSpec(RunSpec):
+    """The task of a pack: a run spec that also carries its members' labels and kind (a failing member is
+    named by its own label)."""
+
+    members: tuple[str, ...] = ()
+    member_kind: str = ""
+
+
+def forget_pack(store: Store, kind: str, pack: Any) -> None:
+    """Drop a pack's record and checkpoint: it finished, or it failed and must not be planned again as it was."""
+    remove(_pack_record(store, kind, pack))
+    remove(checkpoint.path_for(store.root, kind, pack).parent)
+
+
 def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: bool) -> tuple:
     """The pack task of ``members``, recorded so that a rerun packs them the same way and resumes it."""
     pack_kind = run_kind(members[0].kind).pack_kind
-    task = RunSpec(pack_kind, members[0].group, {"packed": len(members)},
-                   run_kind(pack_kind).pack([s.config for s in members]))
+    task = PackSpec(pack_kind, members[0].group, {"packed": len(members)},
+                    run_kind(pack_kind).pack([s.config for s in members]), tuple(s.label for s in members),
+                    members[0].kind)
     out.packs.append((task, members))
     if record:
-        write_json(_pack_record(store, task), [store.key(s.kind, s.config) for s in members])
+        write_json(_pack_record(store, task.kind, task.config), [store.key(s.kind, s.config) for s in members])
     return task, est
+
+
+def _started_alone(store: Store, spec: RunSpec) -> bool:
+    """A run with a checkpoint or agent slices of its own: planned alone again, so that it resumes from them."""
+    own = checkpoint.path_for(store.root, spec.kind, spec.config)
+    return own.is_file() or own.with_name(SLICES_FILE).is_file()
 
 
 def _shard(out: Plan, store: Store, spec: RunSpec, est: float, cap: float, parallel: bool,
@@ -232,3 +312,74 @@ def run(specs: Sequence[RunSpec], store: Store, workers: int | None,
             compute(p.specs)
     finally:
         p.finish(store)
+
+
+def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
+    """(files intact, [(file, why)] damaged) of everything under ``<root>/.partial/``: each run's config.json
+    hashes to its folder's name, its checkpoint and agent slices load and fit that config, and every pack
+    record is a list of run keys."""
+    partial = Path(root) / checkpoint.PARTIAL_DIR
+    intact, damaged = 0, []
+    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR):
+        n, bad = _check_folder(folder)
+        intact, damaged = intact + n, damaged + bad
+    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+        try:
+            read_pack_record(record)
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    return intact, damaged
+
+
+def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
+    """check_partial of one run's folder ``<root>/.partial/<kind>-<hash>/``."""
+    kind, _, key = folder.name.rpartition("-")
+    intact, damaged, config = 0, [], None
+    record = folder / checkpoint.CONFIG_FILE
+    if record.is_file():
+        try:
+            rec = json.loads(record.read_text())
+            if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
+                raise ValueError(f"not {{kind: {kind}, config: ...}}")
+            if plain_hash(kind, rec["config"]) != key:
+                raise ValueError("does not hash to the folder name")
+            config = resolve_config(kind, rec["config"])
+            intact += 1
+        except Exception as e:
+            damaged.append((record, one_line(e)))
+    ck = folder / checkpoint.CHECKPOINT_FILE
+    if ck.is_file():
+        try:
+            state = checkpoint.read_file(ck)
+            fits = getattr(sys.modules[type(run_kind(kind)).__module__], "check_state", None)  # the kind's module
+            if config is not None and fits is not None:
+                fits(config, state)
+            intact += 1
+        except Exception as e:
+            damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
+    slices = folder / SLICES_FILE
+    if slices.is_file():
+        try:
+            read_slices(slices, config.agents if config is not None else None)
+            intact += 1
+        except Exception as e:
+            damaged.append((slices, one_line(e)))
+    return intact, damaged
+
+
+def check_store(store: Store, repair: bool = False) -> Any:
+    """What ``study store check`` reports: :meth:`Store.check` of every entry plus everything under
+    ``.partial/``; ``repair`` also moves damaged ``.partial/`` files aside and writes damaged digests again."""
+    report = store.check(repair=repair)
+    for file in report.rewritten:
+        if file.name == digest.DIGEST_FILE:
+            with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
+                    np.load(file.parent / "metrics.npz", allow_pickle=False) as z:
+                digest.write(file.parent, {name: z[name] for name in z.files})
+    report.partial, damaged = check_partial(store.root)
+    for path, why in damaged:
+        report.damaged.append((path, why))
+        if repair and checkpoint.quarantine(path, why, quiet=True) is not None:
+            report.quarantined.append(path)
+    return report

@@ -8,7 +8,8 @@ so a process killed while writing leaves only a temp dir, which is never read
 and is removed once stale. Every read verifies the entry; a damaged one is moved
 to ``<root>/.quarantine/`` and reads as missing. ``<root>/.locks/`` holds one
 lock file per run key, so that concurrent sweeps compute a run once, and
-``<root>/.partial/`` the checkpoints of runs in progress (study.checkpoint).
+``<root>/.partial/`` the checkpoints of runs in progress (study.checkpoint) and the records of packs
+and shards (study.scheduling). :meth:`Store.check` verifies all of it, digests included.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import io
 import json
 import os
 import platform
+import re
 import secrets
 import shutil
 import socket
@@ -29,6 +31,7 @@ import subprocess
 import sys
 import time
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Any, Iterator, Mapping
 
@@ -37,7 +40,7 @@ import numpy as np
 from .config import from_dict, to_dict
 from .errors import one_line
 from .fileio import atomic_path, write_json
-from .identity import canonical_json, config_hash, plain_hash, resolve_config
+from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
 from .results import Arrays, Result
 from .runs import config_class
 
@@ -46,6 +49,7 @@ try:
 except ImportError:  # not POSIX
     fcntl = None
 
+_KEY = re.compile(f"[0-9a-f]{{{HASH_CHARS}}}")  # the name of an entry's folder
 TMP_PREFIX = ".tmp-"
 CONFIG_FILE, META_FILE, METRICS_FILE = "config.json", "meta.json", "metrics.npz"
 QUARANTINE, LOCKS = ".quarantine", ".locks"  # damaged entries moved aside; one lock file per run key
@@ -186,8 +190,19 @@ def _check_metrics(path: Path, meta: dict) -> dict | None:
     return None
 
 
-def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
-    """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong."""
+def _check_arrays(kind: str, names: list[str]) -> None:
+    from .runs import required_arrays
+
+    lacking = [a for a in required_arrays(kind) if a not in names]
+    if lacking:
+        raise Damaged(f"{METRICS_FILE} lacks {', '.join(lacking)}, which every {kind} run holds")
+
+
+def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[dict, dict]:
+    """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong.
+
+    ``full`` verifies the files again even where this process verified them before, and leaves the derived
+    copies (digest.npz) to the caller (store check reports them; a read removes an unreadable one)."""
     if not path.is_dir():
         raise Damaged("not a folder")
     missing = [n for n in (CONFIG_FILE, META_FILE, METRICS_FILE) if not (path / n).is_file()]
@@ -203,29 +218,41 @@ def verify_entry(path: Path, kind: str, key: str) -> tuple[dict, dict]:
         raise Damaged(f"{CONFIG_FILE} does not hash to the folder name (edited by hand?)")
     if not isinstance(meta, dict):
         raise Damaged(f"{META_FILE} is not a mapping")
-    if stamp not in _VERIFIED:
+    if full or stamp not in _VERIFIED:
         record = _check_metrics(path, meta)
+        _check_arrays(kind, (record or meta["metrics_file"])["arrays"])
         if record is not None:  # upgrade a legacy entry in place; best effort
             meta = {**meta, "metrics_file": record}
             with contextlib.suppress(OSError):
                 write_json(path / META_FILE, meta, sort_keys=True, default=str)
-        _check_derived(path)
+        if not full:
+            _check_derived(path)
         _VERIFIED.add(_stamp(path))
     return stored, meta
 
 
-def _check_derived(path: Path) -> None:
-    """Remove an unreadable derived copy (an npz beside metrics.npz, such as study.digest's digest.npz):
-    it is made again from metrics.npz, which stays the entry's one source."""
+def derived_problems(path: Path) -> list[tuple[Path, str]]:
+    """(file, why) of each derived copy of entry ``path`` (every npz beside metrics.npz, such as study.digest's
+    digest.npz) that cannot be read whole: every array decompressed, CRCs checked."""
+    out = []
     for file in sorted(path.glob("*.npz")):
         if file.name == METRICS_FILE:
             continue
         try:
-            _npz_arrays(file)
-        except (OSError, zipfile.BadZipFile) as e:
-            with contextlib.suppress(OSError):
-                file.unlink()
-            _warn(f"{file}: cannot be read ({one_line(e)}); removed, it is made again from {METRICS_FILE}")
+            with np.load(file, allow_pickle=False) as z:
+                for name in z.files:
+                    z[name]
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+            out.append((file, f"cannot be read ({one_line(e)})"))
+    return out
+
+
+def _check_derived(path: Path) -> None:
+    """Remove an unreadable derived copy: it is made again from metrics.npz, which stays the entry's one source."""
+    for file, why in derived_problems(path):
+        with contextlib.suppress(OSError):
+            file.unlink()
+        _warn(f"{file}: {why}; removed, it is made again from {METRICS_FILE}")
 
 
 def _warn(message: str) -> None:
@@ -234,19 +261,31 @@ def _warn(message: str) -> None:
 
 @dataclasses.dataclass
 class CheckReport:
-    """What `store check` found: intact entries, damaged ones (path, why) and stale temp dirs."""
+    """What `store check` found: intact entries, damaged files (path, why), what repair did, intact files of
+    runs in progress (.partial/), files that are not runs, and stale temp dirs."""
 
     intact: int = 0
     damaged: list[tuple[Path, str]] = dataclasses.field(default_factory=list)
-    quarantined: list[Path] = dataclasses.field(default_factory=list)
+    quarantined: list[Path] = dataclasses.field(default_factory=list)  # moved to .quarantine/
+    rewritten: list[Path] = dataclasses.field(default_factory=list)  # derived copies removed, made again
+    partial: int = 0
+    ignored: list[Path] = dataclasses.field(default_factory=list)
     temp_removed: list[Path] = dataclasses.field(default_factory=list)
 
+    def left(self) -> int:
+        """Damaged files that repair has not dealt with."""
+        return len(self.damaged) - len(self.quarantined) - len(self.rewritten)
+
     def lines(self) -> list[str]:
-        out = [f"{p}: {why}" + (" (moved aside)" if p in self.quarantined else "") for p, why in self.damaged]
+        done = {**{p: " (moved aside)" for p in self.quarantined},
+                **{p: f" (removed; made again from {METRICS_FILE})" for p in self.rewritten}}
+        out = [f"{p}: {why}{done.get(p, '')}" for p, why in self.damaged]
+        out += [f"{p}: not a run (ignored)" for p in self.ignored]
         out += [f"{p}: stale temporary folder removed" for p in self.temp_removed]
-        left = len(self.damaged) - len(self.quarantined)
+        left = self.left()
         out.append(f"{self.intact} intact, {len(self.damaged)} damaged"
                    + (f" ({left} left in place; --repair moves them aside)" if left else "")
+                   + f", {self.partial} files of runs in progress intact"
                    + f", {len(self.temp_removed)} stale temporary folders removed")
         return out
 
@@ -310,8 +349,9 @@ class Store:
             os.rename(path, dest)
         except FileNotFoundError:
             return None
-        except OSError as e:
-            raise StoreError(f"{path}: damaged ({why}) and cannot be moved aside: {one_line(e)}") from None
+        except OSError as e:  # a read-only store: left in place, never served; the healthy entries still are
+            _warn(f"{path}: {why}; cannot be moved aside ({one_line(e)}), not served")
+            return None
         _warn(f"{path}: {why}; moved to {dest}, not served (a sweep computes it again)")
         return dest
 
@@ -325,6 +365,10 @@ class Store:
             if arr.dtype == object:
                 raise StoreError(f"metric {name!r} of {kind}/{key} is not a numeric array")
             arrays[str(name)] = arr
+        try:
+            _check_arrays(kind, list(arrays))
+        except Damaged as e:
+            raise StoreError(f"{kind}/{key}: {e}") from None
         full_meta = {"kind": kind, "key": key, "seed": getattr(config, "seed", None),
                      **environment_meta(), "pid": os.getpid(), **dict(meta or {})}
         final = self.root / kind / key
@@ -346,11 +390,15 @@ class Store:
             raise StoreError(f"{final}: written but does not verify")
         return r
 
-    def _entries(self, kind: str | None = None) -> Iterator[tuple[str, Path]]:
+    def _entries(self, kind: str | None = None, strays: list[Path] | None = None) -> Iterator[tuple[str, Path]]:
+        """(kind, path) of every entry; names that are not run keys go to ``strays`` (never read, never moved)."""
         kinds = [kind] if kind else [p.name for p in _children(self.root) if p.is_dir()]
         for k in kinds:
             for p in _children(self.root / k):
-                yield k, p
+                if _KEY.fullmatch(p.name):
+                    yield k, p
+                elif strays is not None:
+                    strays.append(p)
 
     def results(self, kind: str | None = None) -> Iterator[Result]:
         """Every complete, intact run in the store (of one kind, or all)."""
@@ -360,17 +408,27 @@ class Store:
                 yield r
 
     def check(self, repair: bool = False, min_age_s: float = STALE_TEMP_S) -> CheckReport:
-        """Verify every entry and remove stale temp dirs; ``repair`` moves damaged entries aside."""
+        """Verify every file of every entry (derived copies such as digest.npz included) and remove stale temp
+        dirs; ``repair`` moves damaged entries aside and removes damaged derived copies. study.scheduling's
+        check_store adds everything under .partial/."""
         report = CheckReport(temp_removed=self.clean_temp(min_age_s))
-        for k, p in self._entries():
+        for k, p in self._entries(strays=report.ignored):
             try:
-                verify_entry(p, k, p.name)
-                report.intact += 1
+                verify_entry(p, k, p.name, full=True)
             except (Damaged, OSError) as e:
                 report.damaged.append((p, str(e) if isinstance(e, Damaged) else one_line(e)))
                 with contextlib.redirect_stderr(io.StringIO()):
                     if repair and self._quarantine(p, k, p.name, str(e)) is not None:
                         report.quarantined.append(p)
+                continue
+            problems = derived_problems(p)
+            report.intact += not problems
+            for file, why in problems:
+                report.damaged.append((file, why))
+                if repair:
+                    with contextlib.suppress(OSError):
+                        file.unlink()
+                        report.rewritten.append(file)
         return report
 
     def lock(self, kind: str, key: str) -> contextlib.AbstractContextManager:
@@ -407,13 +465,30 @@ def _flock(path: Path) -> Iterator[None]:
     fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     try:
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:  # another process computes this run: say who, then wait for it
+                _warn(f"{path.stem}: {_holder(fd)}; waiting for it to finish")
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            with contextlib.suppress(OSError):  # who holds it, for the next process that waits
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, json.dumps({"pid": os.getpid(), "host": socket.gethostname(),
+                                          "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}).encode(), 0)
         except OSError as e:  # a shared filesystem without locks: go on unlocked rather than fail the run
             if e.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
                 raise
         yield
     finally:
         os.close(fd)
+
+
+def _holder(fd: int) -> str:
+    """Who holds a lock, from what its holder wrote into the lock file."""
+    try:
+        info = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        return f"locked by pid {info['pid']} on {info['host']} since {info['since']}"
+    except (OSError, ValueError, KeyError, TypeError):
+        return "locked by another process"
 
 
 def _children(folder: Path, hidden: bool = False) -> list[Path]:

@@ -339,7 +339,7 @@ class Stack:
         if not np.isfinite(values).all():  # a non-finite loss or gradient: stop, never store NaN results
             j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
             raise DivergedError(int(st.steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
-                                f"gradient norm {values[-1, j]:.3g}")
+                                f"gradient norm {values[-1, j]:.3g}", agent=int(upd[j]))
         st.record(upd, dict(zip(per_group, values, strict=True)))
 
     def _gradients(self, idx: np.ndarray, positions: np.ndarray, merged: bool) -> tuple[dict, torch.Tensor]:
@@ -496,6 +496,12 @@ def execute(config: DQNRunConfig, progress: Progress | None = None) -> Metrics:
     never), and per training step (A, T, NaN-padded) the loss and the gradient norms
     ``grad_norm_total`` / ``grad_norm_<group>``."""
     return train(config, progress)
+
+
+def check_state(config: DQNRunConfig, blob) -> None:
+    """Raise ValueError unless a checkpoint is of this run's agents and episodes (``study store check``)."""
+    agents = [(config.seed, k) for k in range(config.first_agent, config.first_agent + config.agents)]
+    checkpoints.check_stack_blob(blob, agents, config.dqn.episodes)
 
 
 def work(config: DQNRunConfig) -> dict:
