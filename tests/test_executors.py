@@ -360,7 +360,7 @@ def test_dask_worker_checks_its_own_memory_before_computing(sweep, tmp_path, mon
     monkeypatch.setattr(toykind, "memory_bytes", lambda c: {"state vectors": 2.0**60}, raising=False)
     spec = sweep.runs[0]
     task = Task(0, spec.kind, KINDS[spec.kind], spec.config, str(tmp_path), spec.label, 1, "dask")
-    with pytest.raises(PreflightError, match=f"run {spec.label}: needs about 1024.0 PiB"):
+    with pytest.raises(PreflightError, match=f"run {spec.label}: needs about 1.0 EiB"):
         run_task(task)
 
 
@@ -372,7 +372,7 @@ def test_memory_estimates_of_the_real_kinds():
     from study.preflight import memory_estimate
 
     one = memory_estimate("dqn", DQNRunConfig(agents=5))
-    assert set(one) == {"state vectors", "batch", "replay buffer"}
+    assert set(one) == {"state vectors", "batch", "replay buffer", "per-episode arrays", "per-step arrays"}
     pack = memory_estimate("dqn_pack", PackConfig(members=(DQNRunConfig(agents=2), DQNRunConfig(agents=3, seed=1))))
     assert pack == pytest.approx(one)
     big = memory_estimate("dqn", from_dict(DQNRunConfig, {"agents": 5, "dqn": {"buffer_size": 10**11}}))

@@ -432,7 +432,8 @@ def tick_seconds(config: DQNRunConfig) -> float:
 
 
 def _time_ticks(config: DQNRunConfig) -> calibrate.Timing:
-    stack = Stack(replace(config, dqn=replace(config.dqn, episodes=max(config.dqn.episodes, 1000))))
+    # 1000 episodes outlast the timed ticks whatever the run's count, and keep the per-episode arrays small
+    stack = Stack(replace(config, dqn=replace(config.dqn, episodes=1000)))
     block = 4 * config.dqn.update_every
 
     def ticks():

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import importlib
+import math
 import os
 import socket
 import tempfile
@@ -26,14 +27,22 @@ class PreflightError(ConfigError):
     """This machine cannot run what was asked (folder, device, scheduler or memory)."""
 
 
+BYTE_UNITS = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
+
+
 def fmt_bytes(n: float | None) -> str:
-    """1.5 KiB, 3.0 GiB, 8.0 TiB ('?' when unknown)."""
+    """1.5 KiB, 3.0 GiB, 8.0 TiB; past 1024 YiB a power of ten ('1.2e+301 B'); '?' when unknown.
+
+    Estimates are Python integers where state vectors of many qubits would overflow a float.
+    """
     if n is None:
         return "?"
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if abs(n) < 1024 or unit == "PiB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1024
+    if abs(n) >= 1024 ** len(BYTE_UNITS):
+        exponent = int(math.log10(abs(n)))
+        return f"{n / 10**exponent:.1f}e+{exponent} B" if isinstance(n, int) else f"{n:.1e} B"
+    for i, unit in enumerate(BYTE_UNITS):
+        if abs(n) < 1024 ** (i + 1) or unit == BYTE_UNITS[-1]:
+            return f"{n:.0f} {unit}" if i == 0 else f"{n / 1024**i:.1f} {unit}"
     return "?"
 
 
@@ -112,40 +121,52 @@ def _graph(n_layers: int) -> int:
     return GRAPH_STATES_PER_LAYER * n_layers + 2
 
 
-def _dqn_memory(cfg: Any) -> dict[str, float]:
+SERIES_BYTES_PER_STEP = 6 * 8 * 2 + 8  # loss, train_env_step, 4 gradient norms (float64), doubling capacity
+
+
+def _dqn_memory(cfg: Any) -> dict[str, int]:
+    """Every array of a run that grows with its size: state vectors and autograd graph, batch, replay buffer,
+    the (agents, episodes) records and the per-training-step series (study.dqn.Lockstep)."""
+    from .envs import env_spec
+
     m, hp = cfg.model, cfg.dqn
-    c, dim, A, B = _complex_bytes(m.precision), 2.0 ** m.n_qubits, cfg.agents, hp.batch_size
+    c, dim, A, B = _complex_bytes(m.precision), 2 ** m.n_qubits, cfg.agents, hp.batch_size
     row = (2 * m.input_dim + 2) * c // 2 + 8  # s, s', r, done in real precision, a as int64
+    # Upper bound of the training steps: every episode at the time limit. A growing series doubles its
+    # capacity, and while it grows holds the old copy too (about one series' worth more).
+    steps = hp.episodes * env_spec(cfg.env).max_steps // hp.update_every
     return {"state vectors": A * (B * (_graph(m.n_layers) + 2) + 1) * dim * c,
-            "batch": A * B * row, "replay buffer": A * float(hp.buffer_size) * row}
+            "batch": A * B * row, "replay buffer": A * hp.buffer_size * row,
+            "per-episode arrays": A * hp.episodes * 3 * 8,  # returns, lengths, epsilons
+            "per-step arrays": A * steps * SERIES_BYTES_PER_STEP}
 
 
-def _dqn_pack_memory(cfg: Any) -> dict[str, float]:
+def _dqn_pack_memory(cfg: Any) -> dict[str, int]:
     """A pack trains its members as one stack: their parts add up."""
-    total: dict[str, float] = {}
+    total: dict[str, int] = {}
     for member in cfg.members:
         for k, v in _dqn_memory(member).items():
-            total[k] = total.get(k, 0.0) + v
+            total[k] = total.get(k, 0) + v
     return total
 
 
 def _barren_plateau_memory(cfg: Any) -> dict[str, float]:
     rows = 1 if cfg.dedupe else cfg.batch_size
     chunk = min(cfg.chunk, cfg.agents)
-    dim = 2.0 ** max(cfg.qubits)
+    dim = 2 ** max(cfg.qubits)
     return {"state vectors": chunk * rows * (_graph(cfg.n_layers) + 2) * dim * _complex_bytes(cfg.precision)}
 
 
 def _supervised_memory(cfg: Any) -> dict[str, float]:
-    dim, c = 2.0 ** max(cfg.qubits), _complex_bytes(cfg.precision)
+    dim, c = 2 ** max(cfg.qubits), _complex_bytes(cfg.precision)
     train = cfg.models * cfg.batch_size * _graph(cfg.n_layers) * dim * c
     evaluate = cfg.models * 32 * 2 * dim * c  # no-grad evaluation in chunks of 32 samples
-    return {"state vectors": max(train, evaluate), "data": cfg.n_samples * max(cfg.qubits) * 8.0}
+    return {"state vectors": max(train, evaluate), "data": cfg.n_samples * max(cfg.qubits) * 8}
 
 
-ESTIMATORS: dict[str, Callable[[Any], dict[str, float]]] = {
-    "dqn": _dqn_memory, "dqn_pack": _dqn_pack_memory, "barren_plateau": _barren_plateau_memory,
-    "supervised": _supervised_memory,
+ESTIMATORS: dict[str, Callable[[Any], dict[str, int]]] = {
+    "dqn": _dqn_memory, "dqn_shard": _dqn_memory, "dqn_pack": _dqn_pack_memory,
+    "barren_plateau": _barren_plateau_memory, "supervised": _supervised_memory,
 }
 
 
@@ -156,16 +177,38 @@ def memory_estimate(kind: str, config: Any) -> dict[str, float]:
     return dict(fn(config)) if fn is not None else {}
 
 
+PROC_ROOT, CGROUP_ROOT = Path("/proc"), Path("/sys/fs/cgroup")  # where the kernel shows them (tests: elsewhere)
+_V2_FILES, _V1_FILES = ("memory.max", "memory.current"), ("memory.limit_in_bytes", "memory.usage_in_bytes")
+
+
+def _own_cgroups() -> list[tuple[Path, tuple[str, str]]]:
+    """(folder, (limit file, usage file)) of this process's memory cgroup, v2 and v1, from /proc/self/cgroup:
+    a batch scheduler or container limits the process's own group (or a parent), not the root."""
+    out = []
+    with contextlib.suppress(OSError):
+        for line in (PROC_ROOT / "self" / "cgroup").read_text().splitlines():
+            _, controllers, path = (line.split(":", 2) + ["", ""])[:3]
+            rel = path.strip().lstrip("/")
+            if not controllers:  # v2 (unified), mounted at the root or, on hybrid systems, at unified/
+                out += [(CGROUP_ROOT / rel, _V2_FILES), (CGROUP_ROOT / "unified" / rel, _V2_FILES)]
+            elif "memory" in controllers.split(","):
+                out.append((CGROUP_ROOT / "memory" / rel, _V1_FILES))
+    return out
+
+
 def _cgroup_free() -> float | None:
-    """Bytes left under this container's memory limit (cgroup v2 or v1), None without a limit."""
-    v1 = ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes")
-    for limit, usage in (("memory.max", "memory.current"), v1):
-        with contextlib.suppress(OSError, ValueError):
-            text = Path("/sys/fs/cgroup", limit).read_text().strip()
-            if text != "max" and int(text) < 1 << 60:
-                used = Path("/sys/fs/cgroup", usage).read_text().strip()
-                return float(int(text) - int(used))
-    return None
+    """Bytes left under the tightest memory limit of this process's cgroup and its parents (v2 or v1),
+    None without a limit. A group not visible here (another cgroup namespace) is skipped."""
+    free = []
+    for leaf, (limit_file, usage_file) in _own_cgroups():
+        for folder in (leaf, *leaf.parents):
+            if not folder.is_relative_to(CGROUP_ROOT):
+                break
+            with contextlib.suppress(OSError, ValueError):
+                text = (folder / limit_file).read_text().strip()
+                if text != "max" and int(text) < 1 << 60:  # v1 writes "no limit" as about 2**63
+                    free.append(float(int(text) - int((folder / usage_file).read_text().strip())))
+    return min(free, default=None)
 
 
 def available_memory(device: str = "cpu") -> float | None:
@@ -200,7 +243,7 @@ def check_memory(kind: str, config: Any, label: str = "") -> None:
     if free is not None and sum(parts.values()) > free:
         raise PreflightError(f"{'run ' + label + ': ' if label else ''}needs about {memory_line(parts)} "
                              f"but {fmt_bytes(free)} of {device} memory is available; "
-                             f"lower the qubits, agents, batch or buffer size")
+                             f"lower the qubits, agents, episodes, batch or buffer size")
 
 
 def _kind_module(kind: str) -> Any:

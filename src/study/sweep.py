@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import itertools
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -119,12 +120,59 @@ def resolve_sweep_path(path: str | Path) -> Path:
     raise SweepError(f"sweep file {str(path)!r}: no such file")
 
 
+MAX_YAML_BYTES = 1 << 20  # a sweep file is a few KiB
+MAX_YAML_NODES = 100_000  # nodes of one document with every alias expanded (a sweep file has a few hundred)
+
+
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader that also reads YAML 1.2 floats such as ``1e6`` and ``1.0e-3``.
+    """PyYAML's safe loader that also reads YAML 1.2 floats such as ``1e6`` and ``1.0e-3``, refuses a key given
+    twice in one mapping, and bounds what aliases expand to.
 
     PyYAML follows YAML 1.1, where a float needs a dot and a signed exponent, so ``1e6`` would
-    otherwise arrive as the string ``'1e6'`` and fail a number field.
+    otherwise arrive as the string ``'1e6'`` and fail a number field. It also keeps the last of two
+    equal keys silently, and builds an alias bomb (a few lines, 10**9 items once expanded) that the
+    first ``str`` or copy of it then expands in memory.
     """
+
+    def compose_document(self):
+        node = super().compose_document()
+        _expanded_size(node, {}, set())
+        return node
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":  # <<: *anchor; keys given after it override it
+                    continue
+                key = self.construct_object(key_node, deep=False)
+                if isinstance(key, (str, int, float, bool)) or key is None:
+                    if key in seen:
+                        raise yaml.constructor.ConstructorError(
+                            "while reading a mapping", node.start_mark, f"key {key!r} appears twice",
+                            key_node.start_mark)
+                    seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+def _expanded_size(node: yaml.Node, sizes: dict[int, int], open_: set[int]) -> int:
+    """Nodes under ``node`` with every alias expanded; past MAX_YAML_NODES, or a recursive alias, a YAMLError."""
+    if id(node) in sizes:
+        return sizes[id(node)]
+    if id(node) in open_:
+        raise yaml.composer.ComposerError(None, None, "an alias refers to a node that contains it", node.start_mark)
+    open_.add(id(node))
+    size = 1
+    if isinstance(node, yaml.SequenceNode):
+        size += sum(_expanded_size(child, sizes, open_) for child in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        size += sum(_expanded_size(k, sizes, open_) + _expanded_size(v, sizes, open_) for k, v in node.value)
+    open_.discard(id(node))
+    if size > MAX_YAML_NODES:
+        raise yaml.composer.ComposerError(None, None, f"its aliases expand to more than {MAX_YAML_NODES:,} nodes",
+                                          node.start_mark)
+    sizes[id(node)] = size
+    return size
 
 
 _Loader.add_implicit_resolver(
@@ -135,14 +183,29 @@ _Loader.add_implicit_resolver(
 
 
 def load_yaml(text: str) -> Any:
-    """Parse YAML text (sweep files and ``--set`` values) with :class:`_Loader`."""
+    """Parse YAML text (sweep files and ``--set`` values) with :class:`_Loader`, at most MAX_YAML_BYTES."""
+    if len(text) > MAX_YAML_BYTES:
+        raise yaml.YAMLError(f"{_fmt_size(len(text))} of text, more than the {_fmt_size(MAX_YAML_BYTES)} "
+                             f"a YAML input may have")
     return yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader: no arbitrary objects
+
+
+def _fmt_size(n: int) -> str:
+    from .preflight import fmt_bytes
+
+    return fmt_bytes(n)
 
 
 def _read(path: str | Path) -> tuple[Path, dict]:
     p = resolve_sweep_path(path)
     try:
-        data = load_yaml(p.read_text())
+        with open(p, encoding="utf-8") as f:
+            text = f.read(MAX_YAML_BYTES + 1)  # never more: a sweep file is small
+            size = os.fstat(f.fileno()).st_size
+        if len(text) > MAX_YAML_BYTES:
+            raise SweepError(f"{p}: {_fmt_size(max(size, len(text)))}, more than the {_fmt_size(MAX_YAML_BYTES)} "
+                             f"a sweep file may have")
+        data = load_yaml(text)
     except (OSError, UnicodeDecodeError) as e:
         why = e.strerror if isinstance(e, OSError) else e.reason
         raise SweepError(f"{p}: cannot be read as text ({why})") from None
