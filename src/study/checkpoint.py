@@ -27,8 +27,16 @@ import numpy as np
 from .fileio import atomic_path
 
 PARTIAL_DIR, CHECKPOINT_FILE = ".partial", "checkpoint.pt"
-DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
+INTERVAL_ENV, DEFAULT_INTERVAL_S = "STUDY_CHECKPOINT_SECONDS", 180.0
 FORMAT = 1
+
+def interval_seconds() -> float:
+    """Seconds between checkpoint saves: STUDY_CHECKPOINT_SECONDS, else DEFAULT_INTERVAL_S (checked before compute
+    by study.preflight, so a bad value is one line)."""
+    from .config import env_seconds
+
+    return env_seconds(INTERVAL_ENV, DEFAULT_INTERVAL_S, "how often a long run saves its checkpoint")
+
 
 _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("study_checkpoint", default=None)
 
@@ -82,8 +90,9 @@ def load_stack_state(stack, blob: dict) -> None:
 class Checkpoint:
     """Saves a stack every ``interval_s`` seconds to ``path`` (atomically) and resumes from it."""
 
-    def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S):
-        self.path, self.interval_s = Path(path), float(interval_s)
+    def __init__(self, path: str | os.PathLike, interval_s: float | None = None):
+        self.path = Path(path)
+        self.interval_s = interval_seconds() if interval_s is None else float(interval_s)
         self.last, self.saves, self.save_seconds = time.monotonic(), 0, 0.0
 
     def resume(self, stack) -> bool:
@@ -142,7 +151,7 @@ def current() -> Checkpoint | None:
 
 @contextlib.contextmanager
 def running(root: str | os.PathLike, kind: str, config: Any,
-            interval_s: float = DEFAULT_INTERVAL_S) -> Iterator[Checkpoint]:
+            interval_s: float | None = None) -> Iterator[Checkpoint]:
     """Make the checkpoint of run (kind, config) current; remove it when the block ends without error."""
     ck = Checkpoint(path_for(root, kind, config), interval_s)
     token = _CURRENT.set(ck)

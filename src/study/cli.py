@@ -101,6 +101,9 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
             out[key] = load_yaml(text) if text.strip() else ""
         except yaml.YAMLError as e:
             raise UsageError(f"--set {key}={text!r}: value is not valid YAML ({yaml_error(e)})") from None
+        if out[key] is None:  # in a sweep's Python overrides None means "not given"; on the command line it is a typo
+            raise UsageError(f"--set {key}={text}: null is not a value for {key}; give a value, or leave the --set "
+                             f"out to keep the sweep's own")
     if device is not None:
         out["device"] = device
     return out

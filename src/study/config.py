@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import types
 import typing
 from typing import Any, Literal, TypeVar, get_args, get_origin
@@ -134,6 +135,21 @@ def require(condition: bool, key: str, value: Any, why: str) -> None:
     """Raise ConfigError ``key=value: why`` unless condition holds (for __post_init__ checks)."""
     if not condition:
         raise ConfigError(f"{key}={value!r}: {why}")
+
+
+def env_seconds(name: str, default: float, what: str) -> float:
+    """Seconds from environment variable ``name`` (``default`` where unset): a number > 0 (inf: never),
+    else a ConfigError naming the variable, its value and what it sets."""
+    text = os.environ.get(name)
+    if text is None:
+        return default
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not value > 0:  # NaN fails too
+        raise ConfigError(f"{name}={text!r}: expected a number of seconds > 0 ({what})")
+    return value
 
 
 def require_device(key: str, device: str) -> None:

@@ -199,17 +199,37 @@ class _Bars:
             self.overall.close()
 
 
+@contextlib.contextmanager
+def _caller_threads():
+    """Give this process's torch thread count (and OMP / MKL settings) back after a serial sweep set them."""
+    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if before is not None:
+            torch.set_num_threads(before)
+
+
 def _run_serial(tasks: list[Task], bars: _Bars, errors: dict) -> BaseException | None:
-    """In this process, in order; a failing run is recorded and the others still run.
-    Returns the first run's exception (the cause of the SweepRunError, for --debug)."""
+    """In this process, in order, at the tasks' torch thread count (the caller's is restored after); a failing
+    run is recorded and the others still run. Returns the first run's exception (the cause of the
+    SweepRunError, for --debug)."""
     first = None
-    for t in tasks:
-        try:
-            run_task(t, bars.handle if bars.enabled else None)
-        except Exception as e:
-            errors[t.run_id] = one_line(e)
-            first = first or e
-        bars.finished(t.run_id, t.run_id not in errors)
+    with _caller_threads():
+        for t in tasks:
+            try:
+                run_task(t, bars.handle if bars.enabled else None)
+            except Exception as e:
+                errors[t.run_id] = one_line(e)
+                first = first or e
+            bars.finished(t.run_id, t.run_id not in errors)
     return first
 
 
@@ -351,7 +371,7 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
         store.clean_temp()
     root = str(store.root.resolve())
     tasks = [Task(i, specs[i].kind, runs_mod.kind(specs[i].kind), specs[i].config, root,
-                  specs[i].label, torch_threads if backend != "serial" else None, backend)
+                  specs[i].label, torch_threads, backend)
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
     errors: dict[int, str] = {}
@@ -381,7 +401,8 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     the store root must then be a filesystem the workers share; ``workers=0``
     runs in this process; otherwise a spawn process pool of ``workers`` (default
     min(cpu count, missing runs)). ``torch_threads`` is set in pool and Dask
-    workers (None leaves it alone); the serial path never changes it. Failed
+    workers and, for the sweep's duration, in this process on the serial path
+    (small circuits run many times slower on all cores); None leaves it alone. Failed
     runs raise one SweepRunError (one line per run) after the others finished.
     """
     t0 = time.perf_counter()
