@@ -28,7 +28,7 @@ from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
 from .errors import one_line
-from .preflight import check_runs, check_worker
+from .preflight import PreflightError, check_runs, check_worker, dask_timeout
 from .store import Result, Store
 from .sweep import RunSpec, Sweep
 
@@ -272,6 +272,10 @@ def _run_pool(tasks: list[Task], workers: int, bars: _Bars, errors: dict) -> Non
             q.cancel_join_thread()
 
 
+class SchedulerLost(SweepRunError):
+    """The Dask scheduler went away mid-sweep (run_sweep adds what is stored)."""
+
+
 def _client(scheduler: Any):
     """(client, whether this call opened it) for a scheduler address or an existing distributed.Client."""
     import distributed
@@ -279,9 +283,48 @@ def _client(scheduler: Any):
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
     try:
-        return distributed.Client(scheduler, timeout="30s"), True
+        return distributed.Client(scheduler, timeout=f"{dask_timeout()}s"), True
     except (OSError, TimeoutError, ValueError) as e:
         raise SweepRunError(f"cannot reach the Dask scheduler {scheduler!r}: {one_line(e)}") from None
+
+
+def _address(client: Any) -> str:
+    return str(getattr(client.scheduler, "address", None) or client.scheduler_info().get("address", "?"))
+
+
+@contextlib.contextmanager
+def _quiet_distributed():
+    """No log records from distributed's client while a sweep runs on it: a lost scheduler or worker is
+    reported in one line by the sweep, not by reconnection tracebacks."""
+    import logging
+
+    handlers = logging.getLogger("distributed").handlers
+    drop = logging.Filter("study-nothing")  # passes records of that logger only: none
+    for h in handlers:
+        h.addFilter(drop)
+    try:
+        yield
+    finally:
+        for h in handlers:
+            h.removeFilter(drop)
+
+
+def check_workers_see(client: Any, root: str | os.PathLike) -> None:
+    """Every Dask worker sees the results folder: a probe file written here must exist there."""
+    from pathlib import Path
+
+    probe = Path(root) / f".probe-{uuid.uuid4().hex}"
+    probe.write_text("")
+    try:
+        seen = client.run(os.path.isfile, str(probe), on_error="return")
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+    blind = sorted(w for w, ok in seen.items() if ok is not True)
+    if blind:
+        raise PreflightError(f"{len(blind)} of {len(seen)} Dask workers ({', '.join(blind)}) cannot see the results "
+                             f"folder {Path(root)}: a file written there is missing on their side; --results must "
+                             f"name a folder the workers share, at the same path")
 
 
 @contextlib.contextmanager
@@ -295,13 +338,22 @@ def _connected(scheduler: Any):
         yield client
     finally:
         if own:
-            client.close()
+            with contextlib.suppress(Exception):  # a lost scheduler: nothing left to close cleanly
+                client.close(timeout=dask_timeout() if client.status == "running" else 1)
 
 
 def cluster_threads(scheduler: Any) -> int:
-    """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores)."""
+    """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores).
+    A cluster without workers fails once :func:`study.preflight.dask_timeout` has passed without one."""
     client, own = _client(scheduler)
     try:
+        timeout = dask_timeout()
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            address = _address(client)
+            raise PreflightError(f"scheduler {address!r} has no workers (none joined within {timeout:g} s); "
+                                 f"start some with: dask worker {address}") from None
         return max(1, sum(client.nthreads().values()))
     finally:
         if own:
@@ -312,7 +364,7 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
     import distributed
 
     client, own = _client(scheduler)
-    q = None
+    q, address, lost_since = None, _address(client), None
     try:
         qname = f"study-progress-{uuid.uuid4().hex}" if bars.enabled else None
         if qname is not None:
@@ -321,6 +373,13 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                                  pure=False): t for t in tasks}
         pending = set(futures)
         while pending:
+            if client.status != "running":  # reconnecting, or given up: the scheduler is gone
+                lost_since = lost_since or time.monotonic()
+                if client.status in ("closing", "closed") or time.monotonic() - lost_since > dask_timeout():
+                    raise SchedulerLost(f"lost the Dask scheduler {address} mid-sweep")
+                time.sleep(0.1)
+                continue
+            lost_since = None
             done = {f for f in pending if f.done()}
             pending -= done
             if q is not None:
@@ -335,19 +394,22 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                     f.result()
                     ok = True
                 except Exception as e:
+                    if client.status != "running" or type(e).__name__ == "FutureCancelledError":
+                        raise SchedulerLost(f"lost the Dask scheduler {address} mid-sweep") from None
                     errors[t.run_id] = one_line(e)
                     ok = False
                 bars.finished(t.run_id, ok)
             if pending:
                 time.sleep(0.1)
     finally:
-        if q is not None:
+        if q is not None and lost_since is None:
             try:
                 q.close()
             except Exception:
                 pass
         if own:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close(timeout=dask_timeout() if lost_since is None else 1)
 
 
 def _lookup(specs: Sequence[RunSpec], store: Store) -> tuple[list[Result | None], list[int]]:
@@ -412,17 +474,25 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     results, missing = _lookup(specs, store)
     if missing:
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
-        with _connected(scheduler) as client:
+        with _connected(scheduler) as client, _quiet_distributed() if client is not None else contextlib.nullcontext():
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide
-            scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
-                todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+            if client is not None:
+                check_workers_see(client, store.root.resolve())
+            try:
+                scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
+                    todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+            except SchedulerLost as e:
+                kept = sum(store.contains(s.kind, s.config) for s in specs)
+                raise SweepRunError(f"{e}; {kept} of {len(specs)} runs are stored and kept, rerun once it is back "
+                                    f"to compute the other {len(specs) - kept}") from None
     out = SweepResults()
     for i, spec in enumerate(specs):
         r = results[i]
         if r is None:
             r = store.get(spec.kind, spec.config)
             if r is None:
-                raise SweepRunError(f"{spec.label}: computed but not found in {store.root}")
+                where = " (were the Dask workers writing to a folder of their own?)" if scheduler is not None else ""
+                raise SweepRunError(f"{spec.label}: computed but not found in {store.root}{where}")
             r.cached = False
         out.append(r)
     out.name = name

@@ -1,8 +1,10 @@
 """Checks made before any training starts, so that a sweep fails in one line instead of after compute.
 
 The results folder must be writable, every run's device present, a Dask scheduler address
-parseable and reachable, and every run's memory estimate (state vectors with their autograd
-graph, the batch and the replay buffer) must fit in the memory available on this machine.
+parseable and answering as a Dask scheduler within STUDY_DASK_TIMEOUT, and every run's memory
+estimate (state vectors with their autograd graph, the batch, the replay buffer, the per-episode
+and per-step arrays) must fit in the memory available to this process: the machine's, or less
+under the process's own cgroup limit.
 """
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import math
 import os
 import socket
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -98,8 +101,48 @@ def parse_scheduler(address: Any) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def check_scheduler(address: Any, timeout_s: float = 5.0) -> None:
-    """The scheduler address parses and something listens there."""
+DASK_TIMEOUT_ENV, DASK_TIMEOUT_S = "STUDY_DASK_TIMEOUT", 30.0
+
+
+def dask_timeout() -> float:
+    """Seconds a Dask scheduler has to answer, and to have a worker: STUDY_DASK_TIMEOUT, else DASK_TIMEOUT_S."""
+    from .config import env_seconds
+
+    return env_seconds(DASK_TIMEOUT_ENV, DASK_TIMEOUT_S, "how long to wait for a Dask scheduler and its workers")
+
+
+def _identity(address: str, timeout_s: float) -> Any:
+    """What the Dask server at ``address`` says to an identity call, None if it gave no Dask reply within
+    ``timeout_s``: distributed.Client itself waits far past its timeout on an endpoint that accepts TCP but
+    is not a scheduler. Runs in its own thread and event loop, so that it works inside Jupyter too."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def ask():
+        comm = await connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    reply: list[Any] = []
+
+    def probe():
+        with contextlib.suppress(Exception):
+            reply.append(asyncio.run(asyncio.wait_for(ask(), timeout_s)))
+
+    thread = threading.Thread(target=probe, daemon=True, name="dask-handshake")
+    thread.start()
+    thread.join(timeout_s + 1)
+    return reply[0] if reply else None
+
+
+def check_scheduler(address: Any, timeout_s: float | None = None) -> None:
+    """The scheduler address parses, something listens there, and it answers as a Dask scheduler, all within
+    ``timeout_s`` (default :func:`dask_timeout`)."""
+    timeout_s = dask_timeout() if timeout_s is None else timeout_s
     hp = parse_scheduler(address)
     if hp is None:
         return
@@ -108,6 +151,14 @@ def check_scheduler(address: Any, timeout_s: float = 5.0) -> None:
             pass
     except OSError as e:
         raise PreflightError(f"scheduler {address!r}: cannot reach {hp[0]}:{hp[1]} ({one_line(e)})") from None
+    if address.strip().startswith("tls://"):  # the handshake needs the cluster's certificates: distributed's job
+        return
+    reply = _identity(f"tcp://{hp[0]}:{hp[1]}", timeout_s)
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind != "Scheduler":
+        what = f"a Dask {kind}" if isinstance(kind, str) else f"no Dask reply within {timeout_s:g} s"
+        raise PreflightError(f"scheduler {address!r}: {hp[0]}:{hp[1]} accepts connections but is not a Dask "
+                             f"scheduler ({what}; a dashboard's port, 8787, is not the scheduler's, 8786)")
 
 
 # --------------------------------------------------------------------------- memory

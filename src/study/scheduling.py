@@ -42,7 +42,8 @@ class Plan:
 
     def finish(self, store: Store) -> None:
         """Store the members of finished packs and the merge of fully finished shards."""
-        from . import packing
+        if self.packs:
+            from . import packing  # imports torch: only where there are packs
         for pack, members in self.packs:
             r = store.get("dqn_pack", pack)
             if r is None:
