@@ -475,6 +475,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     specs: Sequence[RunSpec] = list(sweep_or_specs.runs if isinstance(sweep_or_specs, Sweep) else sweep_or_specs)
     results, missing = _lookup(specs, store)
     if missing:
+        checkpoint.interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
         with _connected(scheduler) as client, _quiet_distributed() if client is not None else contextlib.nullcontext():
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide

@@ -322,9 +322,6 @@ def check_worker(kind: str, config: Any, label: str = "") -> None:
 def check_runs(specs: Iterable[Any], root: str | os.PathLike, scheduler: Any = None) -> None:
     """Every check above for the runs about to be computed (devices and memory are the workers'
     own business on a Dask cluster)."""
-    from .checkpoint import interval_seconds
-
-    interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
     if scheduler is not None:
         check_scheduler(scheduler)
     else:
