@@ -13,9 +13,9 @@ import yaml
 
 from study import preflight
 from study.config import from_dict
-from study.dqn import DQNRunConfig
 from study.preflight import PreflightError, available_memory, check_runs, fmt_bytes, memory_estimate
 from study.sweep import RunSpec
+from study.trainers.dqn import DQNRunConfig
 
 MiB, GiB = 1 << 20, 1 << 30
 TESTS = Path(__file__).resolve().parent
@@ -86,12 +86,12 @@ def _never(*args, **kwargs):
 
 
 def test_plan_and_run_under_a_cgroup_limit_say_so_and_calibrate_nothing(tmp_path, monkeypatch, capsys):
-    import study.dqn
+    import study.trainers.dqn as dqn
     from study.cli import main
 
     fake_cgroup(tmp_path, monkeypatch, "0::/job\n", {"job/memory.max": 700 * MiB, "job/memory.current": 0})
-    monkeypatch.setattr(study.dqn, "estimate_seconds", _never)
-    monkeypatch.setattr(study.dqn, "execute", _never)
+    monkeypatch.setattr(dqn, "estimate_seconds", _never)
+    monkeypatch.setattr(dqn, "execute", _never)
     (tmp_path / "big.yaml").write_text(yaml.safe_dump(BIG))
     assert main(["plan", str(tmp_path / "big.yaml"), "--results", str(tmp_path / "r")]) == 0
     out = capsys.readouterr().out
