@@ -295,12 +295,14 @@ def _address(client: Any) -> str:
 
 
 @contextlib.contextmanager
-def _quiet_distributed():
-    """No log records from distributed's client while a sweep runs on it: a lost scheduler or worker is
-    reported in one line by the sweep, not by reconnection tracebacks."""
+def _quiet_distributed(on: bool = True):
+    """No log records from distributed's client while a sweep runs on it, until its client is closed: a lost
+    scheduler or worker is reported in one line by the sweep, not by reconnection tracebacks."""
     import logging
 
-    handlers = logging.getLogger("distributed").handlers
+    if on:
+        import distributed  # noqa: F401  (heavy: a Dask sweep only; its import sets up the handlers below)
+    handlers = logging.getLogger("distributed").handlers if on else []
     drop = logging.Filter("study-nothing")  # passes records of that logger only: none
     for h in handlers:
         h.addFilter(drop)
@@ -477,7 +479,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     if missing:
         checkpoint.interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
-        with _connected(scheduler) as client, _quiet_distributed() if client is not None else contextlib.nullcontext():
+        with _quiet_distributed(scheduler is not None), _connected(scheduler) as client:
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide
             if client is not None:
                 check_workers_see(client, store.root.resolve())
