@@ -25,6 +25,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import torch
 
+from .config import env_seconds
 from .fileio import atomic_path
 from .identity import config_hash
 
@@ -33,9 +34,7 @@ INTERVAL_ENV, DEFAULT_INTERVAL_S = "STUDY_CHECKPOINT_SECONDS", 180.0
 
 def interval_seconds() -> float:
     """Seconds between checkpoint saves: STUDY_CHECKPOINT_SECONDS, else DEFAULT_INTERVAL_S (checked before compute
-    by study.preflight, so a bad value is one line)."""
-    from .config import env_seconds
-
+    by run_sweep, so a bad value is one line)."""
     return env_seconds(INTERVAL_ENV, DEFAULT_INTERVAL_S, "how often a long run saves its checkpoint")
 
 

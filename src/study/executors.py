@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
@@ -22,6 +23,7 @@ import time
 import uuid
 from dataclasses import dataclass
 from datetime import datetime, timezone
+from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 from tqdm.auto import tqdm
@@ -298,8 +300,6 @@ def _address(client: Any) -> str:
 def _quiet_distributed(on: bool = True):
     """No log records from distributed's client while a sweep runs on it, until its client is closed: a lost
     scheduler or worker is reported in one line by the sweep, not by reconnection tracebacks."""
-    import logging
-
     if on:
         import distributed  # noqa: F401  (heavy: a Dask sweep only; its import sets up the handlers below)
     handlers = logging.getLogger("distributed").handlers if on else []
@@ -315,8 +315,6 @@ def _quiet_distributed(on: bool = True):
 
 def check_workers_see(client: Any, root: str | os.PathLike) -> None:
     """Every Dask worker sees the results folder: a probe file written here must exist there."""
-    from pathlib import Path
-
     probe = Path(root) / f".probe-{uuid.uuid4().hex}"
     probe.write_text("")
     try:

@@ -8,6 +8,7 @@ under the process's own cgroup limit.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import math
 import os
@@ -17,7 +18,7 @@ import threading
 from pathlib import Path
 from typing import Any, Iterable
 
-from .config import ConfigError
+from .config import ConfigError, env_seconds
 from .errors import one_line
 from .runs import available_device
 from .runs import kind as run_kind
@@ -105,8 +106,6 @@ DASK_TIMEOUT_ENV, DASK_TIMEOUT_S = "STUDY_DASK_TIMEOUT", 30.0
 
 def dask_timeout() -> float:
     """Seconds a Dask scheduler has to answer, and to have a worker: STUDY_DASK_TIMEOUT, else DASK_TIMEOUT_S."""
-    from .config import env_seconds
-
     return env_seconds(DASK_TIMEOUT_ENV, DASK_TIMEOUT_S, "how long to wait for a Dask scheduler and its workers")
 
 
@@ -114,9 +113,7 @@ def _identity(address: str, timeout_s: float) -> Any:
     """What the Dask server at ``address`` says to an identity call, None if it gave no Dask reply within
     ``timeout_s``: distributed.Client itself waits far past its timeout on an endpoint that accepts TCP but
     is not a scheduler. Runs in its own thread and event loop, so that it works inside Jupyter too."""
-    import asyncio
-
-    from distributed.comm import connect
+    from distributed.comm import connect  # heavy: only where a Dask scheduler is named
 
     async def ask():
         comm = await connect(address, timeout=timeout_s)

@@ -38,6 +38,7 @@ import yaml
 from .config import ConfigError, from_dict
 from .devices import resolve
 from .paths import project_root
+from .preflight import fmt_bytes
 from .runs import config_class
 from .runs import kind as run_kind
 
@@ -187,15 +188,9 @@ _Loader.add_implicit_resolver(
 def load_yaml(text: str) -> Any:
     """Parse YAML text (sweep files and ``--set`` values) with :class:`_Loader`, at most MAX_YAML_BYTES."""
     if len(text) > MAX_YAML_BYTES:
-        raise yaml.YAMLError(f"{_fmt_size(len(text))} of text, more than the {_fmt_size(MAX_YAML_BYTES)} "
+        raise yaml.YAMLError(f"{fmt_bytes(len(text))} of text, more than the {fmt_bytes(MAX_YAML_BYTES)} "
                              f"a YAML input may have")
     return yaml.load(text, Loader=_Loader)  # _Loader is a SafeLoader: no arbitrary objects
-
-
-def _fmt_size(n: int) -> str:
-    from .preflight import fmt_bytes
-
-    return fmt_bytes(n)
 
 
 def _read(path: str | Path) -> tuple[Path, dict]:
@@ -205,7 +200,7 @@ def _read(path: str | Path) -> tuple[Path, dict]:
             text = f.read(MAX_YAML_BYTES + 1)  # never more: a sweep file is small
             size = os.fstat(f.fileno()).st_size
         if len(text) > MAX_YAML_BYTES:
-            raise SweepError(f"{p}: {_fmt_size(max(size, len(text)))}, more than the {_fmt_size(MAX_YAML_BYTES)} "
+            raise SweepError(f"{p}: {fmt_bytes(max(size, len(text)))}, more than the {fmt_bytes(MAX_YAML_BYTES)} "
                              f"a sweep file may have")
         data = load_yaml(text)
     except (OSError, UnicodeDecodeError) as e:
