@@ -13,6 +13,8 @@ import warnings
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from . import envs, plots  # noqa: F401 (envs imports gymnasium, before load's warning filter: see there)
 from .calibrate import fmt_seconds
 from .digest import Digests, open_results
@@ -113,9 +115,28 @@ def output_folder(figures_dir: str | os.PathLike, notebook: str) -> Path:
     return folder
 
 
+FLOAT_DIGITS = 6  # significant digits of every float in claims.json and run_info.json
+
+
+def fixed_precision(obj, digits: int = FLOAT_DIGITS):
+    """obj with every float (numpy's too, and arrays' elements) rounded to ``digits`` significant digits:
+    the last digits of a sum differ between machines and library versions, the committed reference must not."""
+    if isinstance(obj, Mapping):
+        return {k: fixed_precision(v, digits) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [fixed_precision(v, digits) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return fixed_precision(obj.tolist(), digits)
+    if isinstance(obj, (float, np.floating)):
+        return float(f"{float(obj):.{digits}g}")
+    if isinstance(obj, (np.integer, np.bool_)):
+        return obj.item()
+    return obj
+
+
 def finish(folder: Path, verdicts: list[Verdict], info: Mapping | list[Mapping]):
     """Write claims.json and run_info.json into folder; return the verdict table for display."""
     profile = (info[0] if isinstance(info, list) and info else info or {}).get("profile")
-    write_json(folder / "claims.json", [v.record(profile) for v in verdicts], default=str)
-    write_json(folder / "run_info.json", info, default=str)
+    write_json(folder / "claims.json", fixed_precision([v.record(profile) for v in verdicts]), default=str)
+    write_json(folder / "run_info.json", fixed_precision(info), default=str)
     return verdict_table(verdicts, profile)  # never cuts a cell; marked unless the paper's settings

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from . import digest
+from .claims_table import update_readme
 from .config import ConfigError, to_dict
 from .fileio import write_json
 from .notebook import load
@@ -127,4 +128,16 @@ def report(profile: str = "paper", reports: str | os.PathLike = "reports", expor
     path = reproduce(profile, reports=reports, results=folder, notebooks=notebooks or index["notebooks"],
                      progress=progress)
     print(f"[report] redrawn from digests in {time.perf_counter() - t0:.0f} s")
+    _update_readme(path.parent)
     return path
+
+
+def _update_readme(out: Path) -> None:
+    """The checkout's README claims table and counts, rewritten when ``out`` is its reports/paper/."""
+    try:
+        root = project_root()
+    except FileNotFoundError:  # an installed package: no README to keep
+        return
+    if out.resolve() == (root / "reports" / "paper").resolve() and update_readme(root / "README.md", out,
+                                                                                   notebook_names()):
+        print(f"[report] README claims table rewritten from {out / 'figures'}")

@@ -1,28 +1,33 @@
 """Learning check (`make validate`): does the DQN learn CartPole as the authors' agents did?
 
-Ten agents of the Fig. 4 CartPole model (Skolik re-uploading, n = 4, L = 5, both scalings
+Ten agents of the Fig. 3 CartPole model (Skolik re-uploading, n = 4, L = 5, both scalings
 trainable, exactly as params/scaling_ablation.yaml runs it at paper settings) for 300 episodes.
 The authors' thesis curves reach a 10-agent mean return near 190 by about episode 150.
 """
 from __future__ import annotations
 
+import json
 from dataclasses import replace
 
 import numpy as np
 
+from . import digest
 from .executors import run_sweep
 from .paths import project_root
 from .sweep import RunSpec, load_sweep
 from .trainers.dqn import DQNRunConfig
+from .verify import first_difference, same_machine
 
-FIG4_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 4 configurations, relative to the project root
+FIG3_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 3 configurations, relative to the project root
 CHECK_EPISODES = 300
+# The same configuration is target_period's C = 1 reference run: its committed digest is what a check matches.
+REFERENCE_KEY, REFERENCE_DIR = "af2597bfd0b8dd09", "reports/paper/digests"
 
 
-def fig4_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
-    """The Fig. 4 re-uploading model with both scalings trainable on ``env``, from the paper profile
+def fig3_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:
+    """The Fig. 3 re-uploading model with both scalings trainable on ``env``, from the paper profile
     of params/scaling_ablation.yaml (the one place it is written); episodes and agents may be replaced."""
-    sweep = load_sweep(project_root() / FIG4_PARAMS, "paper")
+    sweep = load_sweep(project_root() / FIG3_PARAMS, "paper")
     (config,) = [r.config for r in sweep.runs if r.config.env == env and r.config.model.family == "skolik_reuploading"
                  and r.config.model.input_scaling and r.config.model.output_scaling]
     dqn = replace(config.dqn, episodes=episodes) if episodes is not None else config.dqn
@@ -42,9 +47,35 @@ def learning_report(returns: np.ndarray, solved_episode: np.ndarray, every: int 
     return "\n".join(lines)
 
 
+def reference_report() -> str:
+    """The learning report of the committed reference digest of the learning check (README quotes it)."""
+    ref = digest.load(project_root() / REFERENCE_DIR / f"{REFERENCE_KEY}.npz")
+    return learning_report(ref["returns"], ref["solved_episode"])
+
+
+def compare_with_reference(returns: np.ndarray) -> str:
+    """One line: do these returns equal the committed reference digest's, bit for bit, over their episodes?"""
+    folder = project_root() / REFERENCE_DIR
+    ref = digest.load(folder / f"{REFERENCE_KEY}.npz")["returns"]
+    K = min(returns.shape[1], ref.shape[1])
+    first = first_difference(returns[:, :K], ref[:, :K])
+    over = "" if K == ref.shape[1] else f" over its first {K} episodes"
+    head = f"matches the committed reference digest {REFERENCE_KEY}{over}: "
+    if first is None:
+        return head + "yes"
+    why = same_machine(json.loads((folder / f"{REFERENCE_KEY}.json").read_text()).get("meta", {}))
+    where = f"no, the returns differ from episode {first + 1}"
+    return head + where + (f" (the reference ran on another machine: {'; '.join(why)}; make verify compares "
+                           "statistically)" if why else "")
+
+
 def validate(store_root: str = "results", episodes: int | None = None, device: str = "cpu") -> str:
-    """Train (or load from the store) the learning-check configuration and return the report."""
-    config = replace(fig4_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
+    """Train (or load from the store) the learning-check configuration; its report, the reference digest's,
+    and whether they match."""
+    config = replace(fig3_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
     spec = RunSpec(kind="dqn", group="CartPole-v0", tags={"check": "learning"}, config=config)
     (result,) = run_sweep([spec], store_root, workers=0)
-    return learning_report(result.metrics["returns"], result.metrics["solved_episode"])
+    returns = np.asarray(result.metrics["returns"])
+    return "\n".join([learning_report(returns, result.metrics["solved_episode"]), "",
+                      f"the committed reference digest {REFERENCE_KEY} ({REFERENCE_DIR}/):", reference_report(), "",
+                      compare_with_reference(returns)])
