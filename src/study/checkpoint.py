@@ -35,12 +35,19 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import torch
 
+from .config import env_seconds, to_dict
 from .errors import one_line
 from .fileio import atomic_path, write_json
 from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
-DEFAULT_INTERVAL_S = float(os.environ.get("STUDY_CHECKPOINT_SECONDS", 180.0))
+INTERVAL_ENV, DEFAULT_INTERVAL_S = "STUDY_CHECKPOINT_SECONDS", 180.0
+
+
+def interval_seconds() -> float:
+    """Seconds between checkpoint saves: STUDY_CHECKPOINT_SECONDS, else DEFAULT_INTERVAL_S (checked before compute
+    by run_sweep, so a bad value is one line)."""
+    return env_seconds(INTERVAL_ENV, DEFAULT_INTERVAL_S, "how often a long run saves its checkpoint")
 
 _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("study_checkpoint", default=None)
 
@@ -147,8 +154,9 @@ class Checkpoint:
 
     ``record`` (the run's kind and config) is written next to the first save as config.json."""
 
-    def __init__(self, path: str | os.PathLike, interval_s: float = DEFAULT_INTERVAL_S, record: dict | None = None):
-        self.path, self.interval_s, self.record = Path(path), float(interval_s), record
+    def __init__(self, path: str | os.PathLike, interval_s: float | None = None, record: dict | None = None):
+        self.path, self.record = Path(path), record
+        self.interval_s = interval_seconds() if interval_s is None else float(interval_s)
         self.last, self.saves, self.save_seconds = time.monotonic(), 0, 0.0
         self.failed = False  # a save failed (warned once); later ones are still tried
         self.resumed = False  # this run went on from a checkpoint that fitted it
@@ -234,10 +242,8 @@ def current() -> Checkpoint | None:
 
 @contextlib.contextmanager
 def running(root: str | os.PathLike, kind: str, config: Any,
-            interval_s: float = DEFAULT_INTERVAL_S) -> Iterator[Checkpoint]:
+            interval_s: float | None = None) -> Iterator[Checkpoint]:
     """Make the checkpoint of run (kind, config) current; remove it when the block ends without error."""
-    from .config import to_dict
-
     ck = Checkpoint(path_for(root, kind, config), interval_s, {"kind": kind, "config": to_dict(config)})
     token = _CURRENT.set(ck)
     try:

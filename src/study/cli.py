@@ -34,6 +34,7 @@ from .store import Store
 from .sweep import SweepError, command, load_sweep, parse_assignments, sweep_profiles
 from .validate import validate
 from .verdict import verdict_table
+from .verify import DEFAULT_EPISODES, SAMPLE, verify
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -125,6 +126,10 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
         out = parse_assignments(items)
     except SweepError as e:
         raise UsageError(str(e)) from None
+    for key, value in out.items():
+        if value is None:  # in a sweep's Python overrides None means "not given"; on the command line it is a typo
+            raise UsageError(f"--set {key}=null: null is not a value for {key}; give a value, or leave the --set "
+                             f"out to keep the sweep's own")
     if device is not None:
         out["device"] = device
     return out
@@ -288,14 +293,10 @@ def _verify_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("verify", "retrain the beginning of a sample of reference runs and compare with their digests",
             _verify_arguments)
 def cmd_verify(args: argparse.Namespace) -> int:
-    from .verify import DEFAULT_EPISODES, SAMPLE, verify
-
     if args.episodes is not None and args.episodes < 1:
         raise UsageError(f"--episodes {args.episodes}: must be 1 or more")
     reference = folder(args.reference)
     if not os.path.isdir(reference) and not os.path.isabs(args.reference):
-        from .paths import project_root
-
         reference = str(project_root() / args.reference)  # from anywhere: the checkout's reference
     if not os.path.isdir(reference):
         raise UsageError(f"--reference {args.reference}: no such folder")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import logging
 import multiprocessing as mp
 import os
 import queue as queue_mod
@@ -34,9 +35,9 @@ from . import checkpoint, scheduling
 from . import runs as runs_mod
 from .calibrate import fmt_seconds
 from .digest import store_run
-from .errors import one_line
+from .errors import DivergedError, RunsFailed, one_line
 from .fileio import remove
-from .preflight import check_runs, check_worker
+from .preflight import PreflightError, check_runs, check_worker, dask_timeout
 from .results import Result
 from .store import Store
 from .sweep import RunSpec, Sweep
@@ -143,7 +144,6 @@ def _run_pack(task: Task, store: Store, execute: Callable, progress: Callable) -
     Each member run is locked, as it would be alone, so that overlapping sweeps compute it once; a member
     that diverges fails by its own label and the others are trained again without it and stored. A pack
     that fails is not planned again as recorded (scheduling._pack_record)."""
-    from .errors import DivergedError, RunsFailed
 
     packs, member_kind = runs_mod.kind(task.kind), task.member_kind
     pack, labels = task.config, list(task.members) or [f"{task.label} member {i}" for i in range(len(
@@ -279,17 +279,37 @@ class _Bars:
             self.overall.close()
 
 
+@contextlib.contextmanager
+def _caller_threads():
+    """Give this process's torch thread count (and OMP / MKL settings) back after a serial sweep set them."""
+    saved = {k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    torch = sys.modules.get("torch")
+    before = torch.get_num_threads() if torch is not None else None
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if before is not None:
+            torch.set_num_threads(before)
+
+
 def _run_serial(tasks: list[Task], bars: _Bars, errors: dict) -> BaseException | None:
-    """In this process, in order; a failing run is recorded and the others still run.
-    Returns the first run's exception (the cause of the SweepRunError, for --debug)."""
+    """In this process, in order, at the tasks' torch thread count (the caller's is restored after); a failing
+    run is recorded and the others still run. Returns the first run's exception (the cause of the
+    SweepRunError, for --debug)."""
     first = None
-    for t in tasks:
-        try:
-            run_task(t, bars.handle if bars.enabled else None)
-        except Exception as e:
-            errors[t.run_id] = e
-            first = first or e
-        bars.finished(t.run_id, t.run_id not in errors)
+    with _caller_threads():
+        for t in tasks:
+            try:
+                run_task(t, bars.handle if bars.enabled else None)
+            except Exception as e:
+                errors[t.run_id] = e
+                first = first or e
+            bars.finished(t.run_id, t.run_id not in errors)
     return first
 
 
@@ -375,6 +395,10 @@ def _pool_round(tasks: list[Task], workers: int, bars: _Bars, errors: dict, runn
     return broken
 
 
+class SchedulerLost(SweepRunError):
+    """The Dask scheduler went away mid-sweep (run_sweep adds what is stored)."""
+
+
 def _client(scheduler: Any):
     """(client, whether this call opened it) for a scheduler address or an existing distributed.Client."""
     import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
@@ -382,9 +406,46 @@ def _client(scheduler: Any):
     if isinstance(scheduler, distributed.Client):
         return scheduler, False
     try:
-        return distributed.Client(scheduler, timeout="30s"), True
+        return distributed.Client(scheduler, timeout=f"{dask_timeout()}s"), True
     except (OSError, TimeoutError, ValueError) as e:
         raise SweepRunError(f"cannot reach the Dask scheduler {scheduler!r}: {one_line(e)}") from None
+
+
+def _address(client: Any) -> str:
+    return str(getattr(client.scheduler, "address", None) or client.scheduler_info().get("address", "?"))
+
+
+@contextlib.contextmanager
+def _quiet_distributed(on: bool = True):
+    """No log records from distributed's client while a sweep runs on it, until its client is closed: a lost
+    scheduler or worker is reported in one line by the sweep, not by reconnection tracebacks."""
+    if on:
+        import distributed  # noqa: F401  (heavy: a Dask sweep only; its import sets up the handlers below)
+    handlers = logging.getLogger("distributed").handlers if on else []
+    drop = logging.Filter("study-nothing")  # passes records of that logger only: none
+    for h in handlers:
+        h.addFilter(drop)
+    try:
+        yield
+    finally:
+        for h in handlers:
+            h.removeFilter(drop)
+
+
+def check_workers_see(client: Any, root: str | os.PathLike) -> None:
+    """Every Dask worker sees the results folder: a probe file written here must exist there."""
+    probe = Path(root) / f".probe-{uuid.uuid4().hex}"
+    probe.write_text("")
+    try:
+        seen = client.run(os.path.isfile, str(probe), on_error="return")
+    finally:
+        with contextlib.suppress(OSError):
+            probe.unlink()
+    blind = sorted(w for w, ok in seen.items() if ok is not True)
+    if blind:
+        raise PreflightError(f"{len(blind)} of {len(seen)} Dask workers ({', '.join(blind)}) cannot see the results "
+                             f"folder {Path(root)}: a file written there is missing on their side; --results must "
+                             f"name a folder the workers share, at the same path")
 
 
 @contextlib.contextmanager
@@ -398,13 +459,22 @@ def _connected(scheduler: Any):
         yield client
     finally:
         if own:
-            client.close()
+            with contextlib.suppress(Exception):  # a lost scheduler: nothing left to close cleanly
+                client.close(timeout=dask_timeout() if client.status == "running" else 1)
 
 
 def cluster_threads(scheduler: Any) -> int:
-    """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores)."""
+    """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores).
+    A cluster without workers fails once :func:`study.preflight.dask_timeout` has passed without one."""
     client, own = _client(scheduler)
     try:
+        timeout = dask_timeout()
+        try:
+            client.wait_for_workers(1, timeout=timeout)
+        except TimeoutError:
+            address = _address(client)
+            raise PreflightError(f"scheduler {address!r} has no workers (none joined within {timeout:g} s); "
+                                 f"start some with: dask worker {address}") from None
         return max(1, sum(client.nthreads().values()))
     finally:
         if own:
@@ -415,7 +485,7 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
     import distributed  # heavy: loaded only when a sweep runs on a Dask cluster
 
     client, own = _client(scheduler)
-    q = None
+    q, address, lost_since = None, _address(client), None
     try:
         qname = f"study-progress-{uuid.uuid4().hex}" if bars.enabled else None
         if qname is not None:
@@ -424,6 +494,13 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                                  pure=False): t for t in tasks}
         pending = set(futures)
         while pending:
+            if client.status != "running":  # reconnecting, or given up: the scheduler is gone
+                lost_since = lost_since or time.monotonic()
+                if client.status in ("closing", "closed") or time.monotonic() - lost_since > dask_timeout():
+                    raise SchedulerLost(f"lost the Dask scheduler {address} mid-sweep")
+                time.sleep(0.1)
+                continue
+            lost_since = None
             done = {f for f in pending if f.done()}
             pending -= done
             if q is not None:
@@ -438,19 +515,22 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                     f.result()
                     ok = True
                 except Exception as e:
+                    if client.status != "running" or type(e).__name__ == "FutureCancelledError":
+                        raise SchedulerLost(f"lost the Dask scheduler {address} mid-sweep") from None
                     errors[t.run_id] = e
                     ok = False
                 bars.finished(t.run_id, ok)
             if pending:
                 time.sleep(0.1)
     finally:
-        if q is not None:
+        if q is not None and lost_since is None:
             try:
                 q.close()
             except Exception:
                 pass
         if own:
-            client.close()
+            with contextlib.suppress(Exception):
+                client.close(timeout=dask_timeout() if lost_since is None else 1)
 
 
 def _lookup(specs: Sequence[RunSpec], store: Store) -> tuple[list[Result | None], list[int]]:
@@ -474,7 +554,7 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
         store.clean_temp()
     root = str(store.root.resolve())
     tasks = [Task(i, specs[i].kind, runs_mod.KINDS[specs[i].kind], specs[i].config, root,
-                  specs[i].label, torch_threads if backend != "serial" else None, backend,
+                  specs[i].label, torch_threads, backend,
                   getattr(specs[i], "members", ()), getattr(specs[i], "member_kind", ""))
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
@@ -500,8 +580,6 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
 
 def _failures(label: str, error: BaseException | str) -> list[tuple[str, str]]:
     """(label, one line) of each run a failed task leaves undone: a pack names its failed members."""
-    from .errors import RunsFailed
-
     if isinstance(error, RunsFailed):
         return error.failures
     return [(label, error if isinstance(error, str) else one_line(error))]
@@ -516,7 +594,8 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     the store root must then be a filesystem the workers share; ``workers=0``
     runs in this process; otherwise a spawn process pool of ``workers`` (default
     min(cpu count, missing runs)). ``torch_threads`` is set in pool and Dask
-    workers (None leaves it alone); the serial path never changes it. Failed
+    workers and, for the sweep's duration, in this process on the serial path
+    (small circuits run many times slower on all cores); None leaves it alone. Failed
     runs raise one SweepRunError (one line per run) after the others finished.
     """
     t0 = time.perf_counter()
@@ -525,18 +604,27 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     specs: Sequence[RunSpec] = list(sweep_or_specs.runs if isinstance(sweep_or_specs, Sweep) else sweep_or_specs)
     results, missing = _lookup(specs, store)
     if missing:
+        checkpoint.interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
-        with _connected(scheduler) as client:
+        with _quiet_distributed(scheduler is not None), _connected(scheduler) as client:
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide
-            scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
-                todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+            if client is not None:
+                check_workers_see(client, store.root.resolve())
+            try:
+                scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
+                    todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+            except SchedulerLost as e:
+                kept = sum(store.contains(s.kind, s.config) for s in specs)
+                raise SweepRunError(f"{e}; {kept} of {len(specs)} runs are stored and kept, rerun once it is back "
+                                    f"to compute the other {len(specs) - kept}") from None
     out = SweepResults()
     for i, spec in enumerate(specs):
         r = results[i]
         if r is None:
             r = store.get(spec.kind, spec.config)
             if r is None:
-                raise SweepRunError(f"{spec.label}: computed but not found in {store.root}")
+                where = " (were the Dask workers writing to a folder of their own?)" if scheduler is not None else ""
+                raise SweepRunError(f"{spec.label}: computed but not found in {store.root}{where}")
             r.cached = False
         out.append(r)
     out.name = name

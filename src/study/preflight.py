@@ -1,19 +1,24 @@
 """Checks made before any training starts, so that a sweep fails in one line instead of after compute.
 
 The results folder must be writable, every run's device present, a Dask scheduler address
-parseable and reachable, and every run's memory estimate (state vectors with their autograd
-graph, the batch and the replay buffer) must fit in the memory available on this machine.
+parseable and answering as a Dask scheduler within STUDY_DASK_TIMEOUT, and every run's memory
+estimate (state vectors with their autograd graph, the batch, the replay buffer, the per-episode
+and per-step arrays) must fit in the memory available to this process: the machine's, or less
+under the process's own cgroup limit.
 """
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import math
 import os
 import socket
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Iterable
 
-from .config import ConfigError
+from .config import ConfigError, env_seconds
 from .errors import one_line
 from .runs import available_device
 from .runs import kind as run_kind
@@ -27,14 +32,22 @@ class PreflightError(ConfigError):
     """This machine cannot run what was asked (folder, device, scheduler or memory)."""
 
 
+BYTE_UNITS = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB", "ZiB", "YiB")
+
+
 def fmt_bytes(n: float | None) -> str:
-    """1.5 KiB, 3.0 GiB, 8.0 TiB ('?' when unknown)."""
+    """1.5 KiB, 3.0 GiB, 8.0 TiB; past 1024 YiB a power of ten ('1.2e+301 B'); '?' when unknown.
+
+    Estimates are Python integers where state vectors of many qubits would overflow a float.
+    """
     if n is None:
         return "?"
-    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
-        if abs(n) < 1024 or unit == "PiB":
-            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
-        n /= 1024
+    if abs(n) >= 1024 ** len(BYTE_UNITS):
+        exponent = int(math.log10(abs(n)))
+        return f"{n / 10**exponent:.1f}e+{exponent} B" if isinstance(n, int) else f"{n:.1e} B"
+    for i, unit in enumerate(BYTE_UNITS):
+        if abs(n) < 1024 ** (i + 1) or unit == BYTE_UNITS[-1]:
+            return f"{n:.0f} {unit}" if i == 0 else f"{n / 1024**i:.1f} {unit}"
     return "?"
 
 
@@ -88,8 +101,44 @@ def parse_scheduler(address: Any) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
-def check_scheduler(address: Any, timeout_s: float = 5.0) -> None:
-    """The scheduler address parses and something listens there."""
+DASK_TIMEOUT_ENV, DASK_TIMEOUT_S = "STUDY_DASK_TIMEOUT", 30.0
+
+
+def dask_timeout() -> float:
+    """Seconds a Dask scheduler has to answer, and to have a worker: STUDY_DASK_TIMEOUT, else DASK_TIMEOUT_S."""
+    return env_seconds(DASK_TIMEOUT_ENV, DASK_TIMEOUT_S, "how long to wait for a Dask scheduler and its workers")
+
+
+def _identity(address: str, timeout_s: float) -> Any:
+    """What the Dask server at ``address`` says to an identity call, None if it gave no Dask reply within
+    ``timeout_s``: distributed.Client itself waits far past its timeout on an endpoint that accepts TCP but
+    is not a scheduler. Runs in its own thread and event loop, so that it works inside Jupyter too."""
+    from distributed.comm import connect  # heavy: only where a Dask scheduler is named
+
+    async def ask():
+        comm = await connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    reply: list[Any] = []
+
+    def probe():
+        with contextlib.suppress(Exception):
+            reply.append(asyncio.run(asyncio.wait_for(ask(), timeout_s)))
+
+    thread = threading.Thread(target=probe, daemon=True, name="dask-handshake")
+    thread.start()
+    thread.join(timeout_s + 1)
+    return reply[0] if reply else None
+
+
+def check_scheduler(address: Any, timeout_s: float | None = None) -> None:
+    """The scheduler address parses, something listens there, and it answers as a Dask scheduler, all within
+    ``timeout_s`` (default :func:`dask_timeout`)."""
+    timeout_s = dask_timeout() if timeout_s is None else timeout_s
     hp = parse_scheduler(address)
     if hp is None:
         return
@@ -98,6 +147,14 @@ def check_scheduler(address: Any, timeout_s: float = 5.0) -> None:
             pass
     except OSError as e:
         raise PreflightError(f"scheduler {address!r}: cannot reach {hp[0]}:{hp[1]} ({one_line(e)})") from None
+    if address.strip().startswith("tls://"):  # the handshake needs the cluster's certificates: distributed's job
+        return
+    reply = _identity(f"tcp://{hp[0]}:{hp[1]}", timeout_s)
+    kind = reply.get("type") if isinstance(reply, dict) else None
+    if kind != "Scheduler":
+        what = f"a Dask {kind}" if isinstance(kind, str) else f"no Dask reply within {timeout_s:g} s"
+        raise PreflightError(f"scheduler {address!r}: {hp[0]}:{hp[1]} accepts connections but is not a Dask "
+                             f"scheduler ({what}; a dashboard's port, 8787, is not the scheduler's, 8786)")
 
 
 # --------------------------------------------------------------------------- memory
@@ -118,16 +175,38 @@ def memory_estimate(kind: str, config: Any) -> dict[str, float]:
     return dict(run_kind(kind).memory_bytes(config))
 
 
+PROC_ROOT, CGROUP_ROOT = Path("/proc"), Path("/sys/fs/cgroup")  # where the kernel shows them (tests: elsewhere)
+_V2_FILES, _V1_FILES = ("memory.max", "memory.current"), ("memory.limit_in_bytes", "memory.usage_in_bytes")
+
+
+def _own_cgroups() -> list[tuple[Path, tuple[str, str]]]:
+    """(folder, (limit file, usage file)) of this process's memory cgroup, v2 and v1, from /proc/self/cgroup:
+    a batch scheduler or container limits the process's own group (or a parent), not the root."""
+    out = []
+    with contextlib.suppress(OSError):
+        for line in (PROC_ROOT / "self" / "cgroup").read_text().splitlines():
+            _, controllers, path = (line.split(":", 2) + ["", ""])[:3]
+            rel = path.strip().lstrip("/")
+            if not controllers:  # v2 (unified), mounted at the root or, on hybrid systems, at unified/
+                out += [(CGROUP_ROOT / rel, _V2_FILES), (CGROUP_ROOT / "unified" / rel, _V2_FILES)]
+            elif "memory" in controllers.split(","):
+                out.append((CGROUP_ROOT / "memory" / rel, _V1_FILES))
+    return out
+
+
 def _cgroup_free() -> float | None:
-    """Bytes left under this container's memory limit (cgroup v2 or v1), None without a limit."""
-    v1 = ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes")
-    for limit, usage in (("memory.max", "memory.current"), v1):
-        with contextlib.suppress(OSError, ValueError):
-            text = Path("/sys/fs/cgroup", limit).read_text().strip()
-            if text != "max" and int(text) < 1 << 60:
-                used = Path("/sys/fs/cgroup", usage).read_text().strip()
-                return float(int(text) - int(used))
-    return None
+    """Bytes left under the tightest memory limit of this process's cgroup and its parents (v2 or v1),
+    None without a limit. A group not visible here (another cgroup namespace) is skipped."""
+    free = []
+    for leaf, (limit_file, usage_file) in _own_cgroups():
+        for folder in (leaf, *leaf.parents):
+            if not folder.is_relative_to(CGROUP_ROOT):
+                break
+            with contextlib.suppress(OSError, ValueError):
+                text = (folder / limit_file).read_text().strip()
+                if text != "max" and int(text) < 1 << 60:  # v1 writes "no limit" as about 2**63
+                    free.append(float(int(text) - int((folder / usage_file).read_text().strip())))
+    return min(free, default=None)
 
 
 def available_memory(device: str = "cpu") -> float | None:
@@ -162,7 +241,7 @@ def check_memory(kind: str, config: Any, label: str = "") -> None:
     if free is not None and sum(parts.values()) > free:
         raise PreflightError(f"{'run ' + label + ': ' if label else ''}needs about {memory_line(parts)} "
                              f"but {fmt_bytes(free)} of {device} memory is available; "
-                             f"lower the qubits, agents, batch or buffer size")
+                             f"lower the qubits, agents, episodes, batch or buffer size")
 
 
 def check_worker(kind: str, config: Any, label: str = "") -> None:

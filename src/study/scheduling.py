@@ -32,6 +32,7 @@ import numpy as np
 
 from . import checkpoint, digest
 from .calibrate import Estimate
+from .config import to_dict
 from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
@@ -124,8 +125,6 @@ def read_slices(path, agents: int | None) -> list[tuple[int, int]]:
 def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -> list[RunSpec]:
     """The slice tasks of a run: the ones planned before if a sweep was killed, else ``shards`` new ones
     (recorded in the store unless ``record`` is false). A record that does not fit the run is moved aside."""
-    from .config import to_dict
-
     path = _slices_file(store, spec)
     slices = None
     if path.is_file():

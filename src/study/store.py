@@ -42,7 +42,7 @@ from .errors import one_line
 from .fileio import atomic_path, write_json
 from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
 from .results import Arrays, Result
-from .runs import config_class
+from .runs import config_class, required_arrays
 
 try:
     import fcntl
@@ -191,8 +191,6 @@ def _check_metrics(path: Path, meta: dict) -> dict | None:
 
 
 def _check_arrays(kind: str, names: list[str]) -> None:
-    from .runs import required_arrays
-
     lacking = [a for a in required_arrays(kind) if a not in names]
     if lacking:
         raise Damaged(f"{METRICS_FILE} lacks {', '.join(lacking)}, which every {kind} run holds")

@@ -255,7 +255,7 @@ def memory_bytes(config: BarrenPlateauConfig) -> dict[str, float]:
     """Bytes of the state vectors (with their autograd graph) of the largest n."""
     rows = 1 if config.dedupe else config.batch_size
     chunk = min(config.chunk, config.agents)
-    dim = 2.0 ** max(config.qubits)
+    dim = 2 ** max(config.qubits)  # an integer: no overflow at many qubits
     return {"state vectors": chunk * rows * (graph_states(config.n_layers) + 2) * dim * complex_bytes(config.precision)}
 
 

@@ -521,7 +521,8 @@ def tick_seconds(config: DQNRunConfig) -> float:
 
 
 def _time_ticks(config: DQNRunConfig) -> calibrate.Timing:
-    stack = Stack(replace(config, dqn=replace(config.dqn, episodes=max(config.dqn.episodes, 1000))))
+    # 1000 episodes outlast the timed ticks whatever the run's count, and keep the per-episode arrays small
+    stack = Stack(replace(config, dqn=replace(config.dqn, episodes=1000)))
     block = 4 * config.dqn.update_every
 
     def ticks():
@@ -543,13 +544,22 @@ def estimate_seconds(config: DQNRunConfig) -> calibrate.Estimate:
     return calibrate.Estimate(tick_seconds(config) * config.dqn.episodes * spec.max_steps * spec.episode_fraction)
 
 
-def memory_bytes(config: DQNRunConfig) -> dict[str, float]:
-    """Bytes of a run's state vectors (with their autograd graph), batch and replay buffer."""
+SERIES = len(GROUPS) + 3  # per training step: loss, train_env_step, a gradient norm per group and in total
+
+
+def memory_bytes(config: DQNRunConfig) -> dict[str, int]:
+    """Bytes of every array of a run that grows with its size: state vectors (with their autograd graph), batch,
+    replay buffer, the (agents, episodes) records and the per-training-step series of :class:`Lockstep`.
+    Integers, so that a state vector of a thousand qubits is a number and not an overflow."""
     m, hp = config.model, config.dqn
-    c, dim, A, B = complex_bytes(m.precision), 2.0 ** m.n_qubits, config.agents, hp.batch_size
+    c, dim, A, B = complex_bytes(m.precision), 2 ** m.n_qubits, config.agents, hp.batch_size
     row = (2 * m.input_dim + 2) * c // 2 + 8  # s, s', r, done in real precision, a as int64
+    # At most every episode at the time limit; a growing series doubles its capacity (_Series.append).
+    steps = hp.episodes * env_spec(config.env).max_steps // hp.update_every
     return {"state vectors": A * (B * (graph_states(m.n_layers) + 2) + 1) * dim * c,
-            "batch": A * B * row, "replay buffer": A * float(hp.buffer_size) * row}
+            "batch": A * B * row, "replay buffer": A * hp.buffer_size * row,
+            "per-episode arrays": A * hp.episodes * 3 * 8,  # returns, lengths, epsilons
+            "per-step arrays": A * steps * (2 * SERIES + 1) * 8}  # + the old copy of one series while it grows
 
 
 SERIES_CLOCK = "train_env_step"  # never NaN where an agent trained: gives each agent's series length
@@ -592,7 +602,7 @@ class DQNKind(RunKind):
     def estimate_seconds(self, config: DQNRunConfig) -> calibrate.Estimate:
         return estimate_seconds(config)
 
-    def memory_bytes(self, config: DQNRunConfig) -> dict[str, float]:
+    def memory_bytes(self, config: DQNRunConfig) -> dict[str, int]:
         return memory_bytes(config)
 
 

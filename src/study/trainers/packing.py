@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from .. import circuits
+from ..checkpoint import check_stack_blob
 from ..config import field, require, to_dict
 from ..identity import canonical_json
 from ..optim import param_learning_rates
@@ -132,8 +133,6 @@ def execute(pack: PackConfig, progress: Progress | None = None) -> Metrics:
 
 def check_state(pack: PackConfig, blob) -> None:
     """Raise ValueError unless a checkpoint is of this pack's agents and episodes (``study store check``)."""
-    from .checkpoint import check_stack_blob
-
     check_stack_blob(blob, settings(pack).agents, pack.members[0].dqn.episodes)
 
 
@@ -147,12 +146,12 @@ def estimate_seconds(pack: PackConfig) -> float:
     return dqn.estimate_seconds(stack_config(pack))
 
 
-def memory_bytes(pack: PackConfig) -> dict[str, float]:
+def memory_bytes(pack: PackConfig) -> dict[str, int]:
     """A pack trains its members as one stack: their parts add up."""
-    total: dict[str, float] = {}
+    total: dict[str, int] = {}
     for member in pack.members:
         for k, v in dqn.memory_bytes(member).items():
-            total[k] = total.get(k, 0.0) + v
+            total[k] = total.get(k, 0) + v
     return total
 
 

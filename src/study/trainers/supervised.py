@@ -309,10 +309,10 @@ def estimate_seconds(config: SupervisedConfig | dict) -> float:
 
 def memory_bytes(config: SupervisedConfig) -> dict[str, float]:
     """Bytes of the state vectors (with their autograd graph) of the largest n, and of the data."""
-    dim, c = 2.0 ** max(config.qubits), complex_bytes(config.precision)
+    dim, c = 2 ** max(config.qubits), complex_bytes(config.precision)  # integers: no overflow at many qubits
     train = config.models * config.batch_size * graph_states(config.n_layers) * dim * c
     evaluate = config.models * 32 * 2 * dim * c  # no-grad evaluation in chunks of 32 samples
-    return {"state vectors": max(train, evaluate), "data": config.n_samples * max(config.qubits) * 8.0}
+    return {"state vectors": max(train, evaluate), "data": config.n_samples * max(config.qubits) * 8}
 
 
 class SupervisedKind(RunKind):
