@@ -178,15 +178,16 @@ def test_overlay_draws_the_reference_dashed_grey_under_the_run(store):
     mine = load_sweep(TARGET, "smoke", parse_assignments(f"{FAST} {KNOB}"))
     ref = compare.load_reference(mine, ROOT / "reports" / "paper" / "digests")
     yours, _ = notebook.run(mine, store, stored_only=True)
-    fig, ref_fig = st.PANELS["fig6_returns"](yours), st.PANELS["fig6_returns"](ref.results)
+    fig, ref_fig = st.PANELS["fig5_target_returns_loss"](yours), st.PANELS["fig5_target_returns_loss"](ref.results)
     own = [len(ax.get_lines()) for ax in fig.axes]
     cartpole = [ax for ax in ref_fig.axes if ax.get_title() == "CartPole-v0"]
-    assert compare.overlay(fig, ref_fig) == len(cartpole[0].get_lines()) == 4, "the matching panel's C = 1..2500"
+    assert len(cartpole[0].get_lines()) == 4, "the reference's CartPole panel: C = 1..2500"
+    assert compare.overlay(fig, ref_fig) == 4 * len(fig.axes), "C = 1..2500 under each panel (returns and loss)"
     for ax, n in zip(fig.axes, own):
         grey = [ln for ln in ax.get_lines() if ln.get_label() == "_reference"]
         assert grey and all(ln.get_color() == "0.6" and ln.get_linestyle() == "--" for ln in grey)
         assert len(ax.get_lines()) - len(grey) == n, "the run's own curves are all still there"
-        assert ax.get_xlim()[1] >= 300, "the axes grew to the reference's 300 episodes"
+    assert fig.axes[0].get_xlim()[1] >= 300, "the returns axes grew to the reference's 300 episodes"
 
 
 def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, capsys):

@@ -15,7 +15,7 @@ from study.store import Store
 from study.sweep import RunSpec, load_sweep
 from study.trainers import packing
 from study.trainers.dqn import train
-from study.validate import fig4_config
+from study.validate import fig3_config
 
 pytestmark = pytest.mark.slow
 EPISODES = 200
@@ -63,7 +63,7 @@ def test_the_run_learns_over_the_compared_episodes(skolik):
 
 def test_pack_with_other_C_and_trainable_groups_equals_alone(skolik):
     c, alone = skolik
-    target_period = replace(fig4_config("CartPole-v0", EPISODES, agents=1), first_agent=6,
+    target_period = replace(fig3_config("CartPole-v0", EPISODES, agents=1), first_agent=6,
                             dqn=replace(c.dqn, target_every=2500))  # both scalings, C = 2500
     fixed = replace(c, first_agent=2, agents=1, model=replace(c.model, input_scaling=False))  # no group trains
     pack = packing.PackConfig((target_period, c, fixed))

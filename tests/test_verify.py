@@ -16,13 +16,13 @@ from study.store import Store
 from study.sweep import RunSpec
 from study.trainers.barren_plateau import BarrenPlateauConfig
 from study.trainers.supervised import SupervisedConfig
-from study.validate import fig4_config
+from study.validate import fig3_config
 
 EPISODES = 4
 
 
 def specs() -> list[RunSpec]:
-    dqn = fig4_config("CartPole-v0", episodes=8, agents=2)
+    dqn = fig3_config("CartPole-v0", episodes=8, agents=2)
     return [
         RunSpec("dqn", "CartPole-v0", {"run": "a"}, dqn),
         RunSpec("dqn", "CartPole-v0", {"run": "b"}, replace(dqn, seed=1)),

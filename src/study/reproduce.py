@@ -84,10 +84,12 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
     target, partial = out_dir / f"{name}.ipynb", out_dir / f".{name}.partial.ipynb"
     t0 = time.perf_counter()
     try:
-        # The kernel logs errors only: its start-up notice about unencrypted local TCP is not the user's concern.
+        # The kernel logs only what is fatal: its start-up notice about unencrypted local TCP, and the ZMQ
+        # errors of a kernel that a Ctrl-C stops while it sends, are not the user's concern (a cell's own
+        # error is in the notebook and fails the execution).
         pm.execute_notebook(str(root / "notebooks" / f"{name}.ipynb"), str(partial), parameters=parameters,
                             cwd=str(cwd or root), kernel_name="python3", progress_bar=False,
-                            extra_arguments=["--log-level=ERROR"])
+                            extra_arguments=["--log-level=CRITICAL"])
     except KeyboardInterrupt:  # stopped: the previous report stays as it was
         partial.unlink(missing_ok=True)
         raise

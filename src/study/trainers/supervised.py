@@ -231,7 +231,7 @@ def check_state(config: SupervisedConfig | dict, state) -> None:
     config = _as_config(config)
     Q, E, A = len(config.qubits), config.epochs, config.models
     checkpoint.check_item_state(state, config.qubits, {(f, n) for f in config.families for n in config.qubits},
-                                lambda key: (Q, E) if key.endswith(".grad_norm_var") else (Q, E, A))
+                                lambda key: (Q, E) if key.endswith(PER_EPOCH) else (Q, E, A))
 
 
 def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -> Metrics:
