@@ -328,7 +328,7 @@ def _follows(s: dict, curve: str, trend: str) -> np.ndarray:
     return (end >= V.PEAK_DROP * peak) & (end > start)
 
 
-EXTENSION_NOTE = ("this package's extension: claim 4's Fig. 5 shapes applied to other runs; of these the paper "
+EXTENSION_NOTE = ("this package's extension: claim 4's Fig. 4 shapes applied to other runs; of these the paper "
                   "says only")
 
 
