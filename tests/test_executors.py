@@ -122,19 +122,12 @@ def cluster(tmp_path_factory):
     """A real two-process Dask cluster whose workers can import the toy kind and see the crash switch."""
     distributed = pytest.importorskip("distributed")
     crash = tmp_path_factory.mktemp("crash") / "crash-once"
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", toykind.CRASH_ENV)}
-    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (TESTS, saved["PYTHONPATH"]) if p)
-    os.environ[toykind.CRASH_ENV] = str(crash)  # inert until the file exists
-    try:
+    with pytest.MonkeyPatch.context() as env:  # a module-scoped fixture cannot take monkeypatch
+        env.setenv("PYTHONPATH", os.pathsep.join(p for p in (TESTS, os.environ.get("PYTHONPATH")) if p))
+        env.setenv(toykind.CRASH_ENV, str(crash))  # inert until the file exists
         with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                                       dashboard_address=None) as c:
             yield c, crash
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 def test_dask_equals_local(sweep, local_results, cluster, tmp_path):

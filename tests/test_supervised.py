@@ -179,3 +179,27 @@ def test_committed_supervised_digests_keep_their_config_hash():
     infos = [json.loads(p.read_text()) for p in folder.glob("*.json") if p.name != "index.json"]
     runs = [i for i in infos if isinstance(i, dict) and i.get("kind") == "supervised"]
     assert runs and all(config_hash("supervised", i["config"]) == i["key"] for i in runs)
+
+
+@pytest.mark.parametrize("batches, alike", [("shared", True), ("per_model", False)])
+def test_shared_batches_leave_only_the_initialisation_to_differ(monkeypatch, batches, alike):
+    """With every model given the same initial parameters, shared batches train them identically; per-model
+    batches do not."""
+    first = Model.init_params
+    monkeypatch.setattr(Model, "init_params", lambda self, seeds, device: first(self, [seeds[0]] * len(seeds), device))
+    m = sv.execute(tiny(batches=batches, families=("uqc_full",)))
+    spread = np.ptp(m["uqc_full.mse"], axis=-1)  # over models, per (n, epoch)
+    assert np.all(spread == 0) if alike else np.all(spread > 0)
+
+
+def test_batches_rejects_an_unknown_choice():
+    with pytest.raises(ConfigError, match="batches"):
+        from_dict(sv.SupervisedConfig, {"batches": "some"})
+
+
+def test_data_seed_draws_another_dataset_for_the_same_models():
+    base, other = sv.execute(tiny(families=("uqc_full",))), sv.execute(tiny(families=("uqc_full",), data_seed=1))
+    same = sv.execute(tiny(families=("uqc_full",), data_seed=0))  # the master seed's own data
+    for key in base:
+        np.testing.assert_array_equal(same[key], base[key])
+    assert not np.array_equal(other["uqc_full.val_mse"], base["uqc_full.val_mse"])

@@ -9,14 +9,15 @@ import torch
 
 from .models import Model
 
+Params = dict[str, torch.Tensor]
+"""A stack's parameters (or their gradients) by name, each with a leading agent axis."""
+Batch = tuple[torch.Tensor, ...]
+"""(s, a, r, s', done), each with leading (agents, batch) axes."""
+Gamma = float | torch.Tensor
+"""A discount factor: one number, or one per agent (A, 1)."""
 
-def td_loss(
-    model: Model,
-    online: dict[str, torch.Tensor],
-    target: dict[str, torch.Tensor] | None,
-    batch: tuple[torch.Tensor, ...],
-    gamma: float | torch.Tensor,
-) -> torch.Tensor:
+
+def td_loss(model: Model, online: Params, target: Params | None, batch: Batch, gamma: Gamma) -> torch.Tensor:
     """Per-agent MSE between y = r + gamma max_a' Q_target(s', a') (1 - done) and Q_online(s, a): (A,).
 
     batch = (s (A,B,d), a (A,B) long, r (A,B), s' (A,B,d), done (A,B) float). ``target=None``
@@ -37,13 +38,8 @@ def td_loss(
     return ((y - q) ** 2).mean(dim=-1)
 
 
-def loss_and_grads(
-    model: Model,
-    online: dict[str, torch.Tensor],
-    target: dict[str, torch.Tensor] | None,
-    batch: tuple[torch.Tensor, ...],
-    gamma: float | torch.Tensor,
-) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+def loss_and_grads(model: Model, online: Params, target: Params | None, batch: Batch,
+                   gamma: Gamma) -> tuple[torch.Tensor, Params]:
     """Per-agent loss (A,) and the gradient of every parameter (fixed groups included, docs/study.md#s4)."""
     leaves = {k: v.detach().requires_grad_(True) for k, v in online.items()}
     loss = td_loss(model, leaves, target, batch, gamma)
@@ -51,7 +47,7 @@ def loss_and_grads(
     return loss.detach(), dict(zip(leaves, grads, strict=True))
 
 
-def grad_norms(model: Model, grads: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def grad_norms(model: Model, grads: Params) -> Params:
     """Per-agent L2 norms (A,): ``total`` over all parameters, and one per group."""
     sq = {k: g.flatten(1).pow(2).sum(1) for k, g in grads.items()}
     out = {group: sum(sq[k] for k in names).sqrt() for group, names in model.groups().items()}

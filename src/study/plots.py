@@ -397,7 +397,11 @@ def plot_supervised_performance(metrics: dict, families=("skolik_reuploading", "
 
 def plot_supervised_gradients(metrics: dict, families=("skolik_reuploading", "uqc_full"),
                               setting: str = "") -> plt.Figure:
-    """Mean gradient norm over models and its variance over models per epoch, per n (paper Fig. 11)."""
+    """Mean gradient norm over models and its variance over models per epoch, per n (paper Fig. 11); beside
+    them, where the runs record it, the same without the output weight w_out (docs/study.md#s8)."""
     panels = (("grad_norm", "gradient norm", "mean norm", lambda v: np.nanmean(v, axis=-1), True),
               ("grad_norm_var", "variance over models", "variance", lambda v: v, True))
+    if any(k.endswith(".grad_norm_body") for k in metrics):
+        panels += (("grad_norm_body", "norm without w_out", "mean norm", panels[0][3], True),
+                   ("grad_norm_body_var", "its variance over models", "variance", panels[1][3], True))
     return _supervised(metrics, families, panels, setting, "mean and variance over models")

@@ -14,8 +14,9 @@ Choices the paper leaves open (written down here, and in the notebook):
   two informative features). ``informative="all"`` makes every feature
   informative instead (n_informative = n, no redundant feature), a harder
   problem for checking how much the verdicts depend on this choice. The
-  random_state is derived from ``seed`` and n, so both families see the same
-  data at each n.
+  random_state is derived from ``seed`` (or ``data_seed``, to draw another
+  dataset with the same models) and n, so both families see the same data at
+  each n.
 - Split: seeded, stratified ``train_test_split`` with ``validation_fraction``
   (0.2: 400 training, 100 validation points).
 - Features: standardised with the training set's mean and standard deviation.
@@ -28,16 +29,20 @@ Choices the paper leaves open (written down here, and in the notebook):
   scaling study; w_out trainable, initialised to 1.
 - Loss: MSE over the batch and both outputs against the one-hot label;
   predicted class = argmax of the two outputs.
-- Batches: each model shuffles the training set with its own seed every epoch;
-  batches of ``batch_size``, the last one smaller (400 = 12 x 32 + 16).
+- Batches: each model shuffles the training set with its own seed every epoch
+  (``batches: per_model``, the default, as independent trainings of one model
+  each would); ``batches: shared`` gives every model of one n, of both
+  families, the same shuffle, so that the spread over models is the
+  initialisation's alone. Batches of ``batch_size``, the last one smaller
+  (400 = 12 x 32 + 16).
 - Per epoch and model: ``train_acc`` and ``val_acc`` (whole sets, after the
   epoch), ``mse`` (mean training-batch loss during the epoch), ``val_mse``,
   ``grad_norm`` (norm over all parameters, mean over the epoch's batches).
   ``grad_norm_var`` is the variance over models of each step's norm (as S5
   does per training step), averaged over the epoch's steps.
   ``grad_norm_body`` and ``grad_norm_body_var`` are the same without the
-  output weight w_out: each model draws its own batches, so w_out's gradient
-  carries the batch's class imbalance, which does not depend on n.
+  output weight w_out: with per-model batches w_out's gradient carries each
+  batch's class imbalance, which does not depend on n.
 - The paper gives no number of epochs; ``epochs`` defaults to 50.
 """
 from __future__ import annotations
@@ -79,9 +84,12 @@ class SupervisedConfig:
     families: tuple[SupervisedFamily, ...] = field(FAMILIES, "skolik_reuploading and/or uqc_full")
     informative: Literal["two", "all"] = field(
         "two", "make_classification: 2 informative features (sklearn default) or all n")
+    batches: Literal["per_model", "shared"] = field(
+        "per_model", "per_model: each model shuffles with its own seed; shared: every model of one n the same")
     n_layers: int = field(5, "layers L")
     lr: LearningRates = field(LearningRates(), "AMSGrad learning rate per parameter group (docs/study.md#s2)")
-    seed: int = field(0, "master seed: data, split, initialisation and shuffles derive from it")
+    seed: int = field(0, "master seed: initialisation and shuffles derive from it, and the data unless data_seed")
+    data_seed: int | None = field(None, "seed of make_classification and the split (None: the master seed)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
     device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
 
@@ -99,6 +107,7 @@ class SupervisedConfig:
                 self.families, f"choose from {', '.join(FAMILIES)}")
         require(len(set(self.families)) == len(self.families), "families", self.families, "lists a family twice")
         require(self.informative in ("two", "all"), "informative", self.informative, "must be 'two' or 'all'")
+        require(self.batches in ("per_model", "shared"), "batches", self.batches, "must be 'per_model' or 'shared'")
         require(self.n_layers >= 1, "n_layers", self.n_layers, "must be >= 1")
         require(self.precision in ("complex64", "complex128"), "precision", self.precision,
                 "must be 'complex64' or 'complex128'")
@@ -190,12 +199,14 @@ def train(
     y_tr = torch.as_tensor(data.y_train, device=device)
     x_va = torch.as_tensor(data.x_val, dtype=model.dtype, device=device)
     y_va = torch.as_tensor(data.y_val, device=device)
-    shufflers = [torch.Generator().manual_seed(derive_seed(config.seed, 3, fam, n, k)) for k in range(A)]
+    shared = config.batches == "shared"  # one shuffle for every model of this n, of either family
+    seeds = [derive_seed(config.seed, 3, n)] if shared else [derive_seed(config.seed, 3, fam, n, k) for k in range(A)]
+    shufflers = [torch.Generator().manual_seed(s) for s in seeds]
     N = len(x_tr)
     out = {k: np.zeros((E, A)) for k in METRICS}
     out.update({k: np.zeros(E) for k in PER_EPOCH})
     for epoch in range(E):
-        perm = torch.stack([torch.randperm(N, generator=g) for g in shufflers]).to(device)  # (A, N)
+        perm = torch.stack([torch.randperm(N, generator=g) for g in shufflers]).expand(A, N).to(device)  # (A, N)
         losses, norms, bodies = [], [], []
         for i in range(0, N, config.batch_size):
             idx = perm[:, i : i + config.batch_size]  # (A, B): each model's own batch
@@ -245,7 +256,8 @@ def execute(config: SupervisedConfig | dict, progress: Progress | None = None) -
     total = len(config.families) * Q * E
     done = len(finished) * E
     for i, n in enumerate(config.qubits):
-        data = make_dataset(n, config.n_samples, config.validation_fraction, config.seed, config.informative)
+        data_seed = config.seed if config.data_seed is None else config.data_seed
+        data = make_dataset(n, config.n_samples, config.validation_fraction, data_seed, config.informative)
         for family in (f for f in config.families if (f, n) not in finished):
             def tick(epoch, family=family, n=n):
                 nonlocal done
