@@ -18,6 +18,7 @@ folder, so ``reproduce --notebook X`` updates X and keeps the others.
 """
 from __future__ import annotations
 
+import html
 import json
 import time
 from pathlib import Path
@@ -350,8 +351,6 @@ INDEX_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;paddi
 
 
 def _figure_html(out: Path, png: Path) -> str:
-    import html
-
     rel = png.relative_to(out).as_posix()
     pdf = png.with_suffix(".pdf")
     number = png.stem.split("_")[0].removeprefix("fig")
@@ -364,8 +363,6 @@ def _figure_html(out: Path, png: Path) -> str:
 def index_html(profile: str, out: Path) -> str:
     """index.html of a report folder: the verdict tally, summary.md, and per notebook its HTML report,
     executed notebook, claims and figures; only files that exist are linked (no date: same bytes)."""
-    import html
-
     counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
     sections = []
     for s in statuses(out):

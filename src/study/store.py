@@ -357,16 +357,7 @@ class Store:
         """Write one run atomically; if an intact one is already stored, keep it and return it."""
         config = resolve_config(kind, config)
         key = config_hash(kind, config)
-        arrays = {}
-        for name, value in metrics.items():
-            arr = np.asarray(value)
-            if arr.dtype == object:
-                raise StoreError(f"metric {name!r} of {kind}/{key} is not a numeric array")
-            arrays[str(name)] = arr
-        try:
-            _check_arrays(kind, list(arrays))
-        except Damaged as e:
-            raise StoreError(f"{kind}/{key}: {e}") from None
+        arrays = _checked_arrays(kind, key, metrics)
         full_meta = {"kind": kind, "key": key, "seed": getattr(config, "seed", None),
                      **environment_meta(), "pid": os.getpid(), **dict(meta or {})}
         final = self.root / kind / key
@@ -374,12 +365,7 @@ class Store:
             return r
         try:
             with atomic_path(final, TMP_PREFIX.strip(".-")) as tmp:
-                tmp.mkdir()
-                with open(tmp / METRICS_FILE, "wb") as f:
-                    np.savez(f, **arrays)
-                full_meta["metrics_file"] = metrics_record(tmp / METRICS_FILE)
-                write_plain_json(tmp / CONFIG_FILE, {"kind": kind, "config": to_dict(config)})
-                write_plain_json(tmp / META_FILE, full_meta)
+                _write_entry(tmp, {"kind": kind, "config": to_dict(config)}, arrays, full_meta)
         except OSError:
             if not final.is_dir():  # not a lost race with another writer: a real error
                 raise
@@ -451,6 +437,30 @@ class Store:
                 shutil.rmtree(p, ignore_errors=True)
                 removed.append(p)
         return removed
+
+
+def _checked_arrays(kind: str, key: str, metrics: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """The metrics as named numeric arrays, with every array the kind requires (else StoreError)."""
+    arrays = {}
+    for name, value in metrics.items():
+        arr = np.asarray(value)
+        if arr.dtype == object:
+            raise StoreError(f"metric {name!r} of {kind}/{key} is not a numeric array")
+        arrays[str(name)] = arr
+    try:
+        _check_arrays(kind, list(arrays))
+    except Damaged as e:
+        raise StoreError(f"{kind}/{key}: {e}") from None
+    return arrays
+
+
+def _write_entry(folder: Path, stored_config: dict, arrays: dict[str, np.ndarray], meta: dict) -> None:
+    """Fill a new entry folder: metrics.npz, then config.json and meta.json (with the metrics file's record)."""
+    folder.mkdir()
+    with open(folder / METRICS_FILE, "wb") as f:
+        np.savez(f, **arrays)
+    write_plain_json(folder / CONFIG_FILE, stored_config)
+    write_plain_json(folder / META_FILE, {**meta, "metrics_file": metrics_record(folder / METRICS_FILE)})
 
 
 @contextlib.contextmanager

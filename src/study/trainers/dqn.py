@@ -96,6 +96,8 @@ class DQNRunConfig:
 class StackedReplay:
     """One FIFO replay buffer per agent, stored as (A, capacity, ...) tensors."""
 
+    FIELDS = ("s", "s2", "a", "r", "done", "size", "ptr")
+
     def __init__(self, agents: int, capacity: int, features: int, dtype: torch.dtype, device):
         self.capacity = capacity
         self.s = torch.zeros(agents, capacity, features, dtype=dtype, device=device)
@@ -123,6 +125,15 @@ class StackedReplay:
         rows = torch.as_tensor(idx, device=self.s.device)[:, None]
         cols = torch.as_tensor(positions, device=self.s.device)
         return self.s[rows, cols], self.a[rows, cols], self.r[rows, cols], self.s2[rows, cols], self.done[rows, cols]
+
+    def state_dict(self) -> dict:
+        """The buffers and their fill state, for a checkpoint."""
+        return {k: getattr(self, k) for k in self.FIELDS}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Put a :meth:`state_dict` back, the tensors on this buffer's device."""
+        for k, v in state.items():
+            setattr(self, k, v.to(self.s.device) if isinstance(v, torch.Tensor) else v)
 
 
 # --------------------------------------------------------------------------- lockstep state
@@ -291,11 +302,7 @@ class Stack:
         with torch.no_grad():
             x = self._tensor(self.state.obs[rows])[:, None, :]
             greedy = self.model.rows(rows)(_rows(self.online, rows, self.A), x)[: len(act), 0].argmax(-1).cpu().numpy()
-        actions = np.empty(len(act), dtype=np.int64)
-        for j, k in enumerate(act):
-            explore = self.rngs[k].random() < self.state.eps[k]
-            actions[j] = self.rngs[k].integers(self.spec.actions) if explore else greedy[j]
-        return actions
+        return _epsilon_greedy([self.rngs[k] for k in act], self.state.eps[act], greedy, self.spec.actions)
 
     def step_envs(self, act: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One environment step per acting agent, stored in its replay buffer; returns which episodes ended."""
@@ -336,20 +343,13 @@ class Stack:
         mask[rows] = True
         self.opt.step(self.online, grads if len(upd) == self.A else _scatter(grads, rows, self.online), mask)
         per_group = ("loss", *(f"grad_norm_{g}" for g in self.model.groups()), "grad_norm_total")
-        if not np.isfinite(values).all():  # a non-finite loss or gradient: stop, never store NaN results
-            j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
-            raise DivergedError(int(st.steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
-                                f"gradient norm {values[-1, j]:.3g}", agent=int(upd[j]))
+        _stop_if_diverged(values, upd, st.steps)
         st.record(upd, dict(zip(per_group, values, strict=True)))
 
     def _gradients(self, idx: np.ndarray, positions: np.ndarray, merged: bool) -> tuple[dict, torch.Tensor]:
-        """Gradients (len(idx), ...) of agents idx and their loss and gradient norms (1 + groups + 1, len(idx)).
-
-        ``merged``: these agents have C = 1, whose target copy made after every step equals the online
-        network, so s and s' go through one forward. A lone agent is computed as a stack of two (itself
-        twice): torch takes other kernels for one matrix than for a batch of them, and the agent must
-        round as it would beside others (docs/study.md#s4-layout).
-        """
+        """Gradients (len(idx), ...) of agents idx and their loss and gradient norms (1 + groups + 1, len(idx));
+        ``merged``: C = 1 agents (one forward of s and s'). A lone agent is computed twice over, as a stack of
+        two: torch picks other kernels for one matrix than for a batch (docs/study.md#s4-layout)."""
         n, rows = len(idx), solo_padded(idx)
         batch = self.replay.sample(rows, np.concatenate([positions, positions]) if n == 1 else positions)
         target = None if merged else _rows(self.target, rows, self.A)
@@ -361,16 +361,9 @@ class Stack:
 
     def sync_target(self, act: np.ndarray) -> None:
         """Target copy every C steps of the agent's own counter."""
-        if not self.uses_target:
-            return
-        sync = act[self.state.steps[act] % self.settings.target_every[act] == 0]
-        if not len(sync):
-            return
-        sel = torch.zeros(self.A, dtype=torch.bool, device=self.device)
-        sel[torch.as_tensor(sync, device=self.device)] = True
-        for k in self.target:
-            shape = (-1,) + (1,) * (self.target[k].dim() - 1)
-            self.target[k] = torch.where(sel.view(shape), self.online[k], self.target[k])
+        sync = act[self.state.steps[act] % self.settings.target_every[act] == 0] if self.uses_target else act[:0]
+        if len(sync):
+            self.target = _copy_rows(self.online, self.target, sync)
 
     def end_episodes(self, act: np.ndarray, ended: np.ndarray) -> None:
         """Record finished episodes (:meth:`Lockstep.end_episodes`), reset the environments of those that go on."""
@@ -386,7 +379,7 @@ class Stack:
         rb, opt = self.replay, self.opt
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
-                "replay": {k: getattr(rb, k) for k in ("s", "s2", "a", "r", "done", "size", "ptr")},
+                "replay": rb.state_dict(),
                 "rngs": [g.bit_generator.state for g in self.rngs], "envs": self.envs, "state": self.state}
 
     def restore(self, blob: dict) -> None:
@@ -396,10 +389,9 @@ class Stack:
         move = lambda d: {k: v.to(self.device) for k, v in d.items()}  # noqa: E731
         self.online.update(move(blob["online"]))  # in place: the optimiser holds this dict
         self.target = move(blob["target"])
-        self.opt.steps, self.opt.state = blob["opt_steps"].to(self.device), {k: move(v) for k, v in
-                                                                            blob["opt_state"].items()}
-        for k, v in blob["replay"].items():
-            setattr(self.replay, k, v.to(self.device) if isinstance(v, torch.Tensor) else v)
+        self.opt.steps = blob["opt_steps"].to(self.device)
+        self.opt.state = {k: move(v) for k, v in blob["opt_state"].items()}
+        self.replay.load_state_dict(blob["replay"])
         for g, s in zip(self.rngs, blob["rngs"], strict=True):
             g.bit_generator.state = s
         for e in self.envs:
@@ -449,6 +441,31 @@ def every_agent(idx: np.ndarray, agents: int) -> bool:
 def solo_padded(idx: np.ndarray) -> np.ndarray:
     """The rows of agents idx as the trainer computes them: a lone agent twice, else idx."""
     return np.repeat(idx, 2) if len(idx) == 1 else idx
+
+
+def _epsilon_greedy(rngs: list, eps: np.ndarray, greedy: np.ndarray, actions: int) -> np.ndarray:
+    """One action per agent: each draws from its own stream whether to explore, then (if so) the action."""
+    out = np.empty(len(rngs), dtype=np.int64)
+    for j, rng in enumerate(rngs):
+        out[j] = rng.integers(actions) if rng.random() < eps[j] else greedy[j]
+    return out
+
+
+def _stop_if_diverged(values: np.ndarray, upd: np.ndarray, steps: np.ndarray) -> None:
+    """Raise DivergedError at the first agent of ``upd`` whose loss or gradient norms (rows of ``values``) are
+    not finite: a run stops rather than store NaN results."""
+    if not np.isfinite(values).all():
+        j = int(np.nonzero(~np.isfinite(values).all(0))[0][0])
+        raise DivergedError(int(steps[upd[j]]), f"agent {int(upd[j])}: loss {values[0, j]:.3g}, "
+                            f"gradient norm {values[-1, j]:.3g}", agent=int(upd[j]))
+
+
+def _copy_rows(src: dict[str, torch.Tensor], dst: dict[str, torch.Tensor], rows: np.ndarray) -> dict:
+    """``dst`` with the agents ``rows`` replaced by theirs in ``src`` (the target copy of those agents)."""
+    device = next(iter(src.values())).device
+    sel = torch.zeros(len(next(iter(src.values()))), dtype=torch.bool, device=device)
+    sel[torch.as_tensor(rows, device=device)] = True
+    return {k: torch.where(sel.view((-1,) + (1,) * (v.dim() - 1)), src[k], v) for k, v in dst.items()}
 
 
 def _scatter(grads: dict[str, torch.Tensor], rows: torch.Tensor, like: dict[str, torch.Tensor]) -> dict:
