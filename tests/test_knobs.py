@@ -2,6 +2,7 @@
 footer and run_info.json, and draw it against the reference with both verdicts (smoke data, no Jupyter)."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import shlex
 import subprocess
@@ -49,6 +50,43 @@ def test_a_notebook_overrides_of_the_wrong_type_is_one_line(bad, match):
 def test_overrides_as_text_work_in_a_notebook_as_with_papermill_p():
     """`papermill ... -p overrides "lr.variational=0.01"` passes a string: it means what SET means."""
     assert notebook.load("target_period", "smoke", "lr.variational=0.01").overrides == {"lr.variational": 0.01}
+
+
+def test_knob_names_in_overrides_set_their_config_keys():
+    assert notebook.config_overrides({"episodes": 50, "agents": 3, "lr.variational": 0.01}) == {
+        "dqn.episodes": 50, "agents": 3, "lr.variational": 0.01}
+    assert notebook.config_overrides("episodes=7") == {"dqn.episodes": 7}
+    with pytest.raises(ConfigError, match=r"^overrides: 'episodes' and 'dqn.episodes' name the same config key"):
+        notebook.config_overrides({"dqn.episodes": 5, "episodes": 6})
+
+
+@pytest.mark.parametrize("options, match", [
+    ({"agents": 3}, r"^options: unknown key 'agents'; known: device, scheduler, workers, results_dir, figures_dir, "
+                    r"reference, stored_only \(what the runs compute.*goes in overrides\)$"),
+    ({"workers": "two"}, r"^options.workers: expected an integer, got 'two'$"),
+    ({"stored_only": "yes"}, r"^options.stored_only: expected true or false, got 'yes'$"),
+    ("device=cuda", r"^options = 'device=cuda': expected a dict with some of device, scheduler"),
+])
+def test_a_wrong_option_is_one_line_before_anything_runs(options, match, tmp_path, monkeypatch):
+    monkeypatch.setattr(notebook, "run", lambda *a, **k: pytest.fail("computed before the options were checked"))
+    with pytest.raises(ConfigError, match=match) as e:
+        notebook.setup("target_period", "smoke", {}, options)
+    assert "\n" not in str(e.value)
+
+
+def test_an_unknown_override_is_still_one_line():
+    with pytest.raises(ConfigError) as e:
+        notebook.setup("target_period", "smoke", {"bogus.key": 1}, {"stored_only": True})
+    assert "bogus" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_options_keep_their_documented_defaults():
+    opts = notebook.RunOptions.of(None)
+    assert (opts.device, opts.workers, opts.results_dir, opts.figures_dir, opts.stored_only) == (
+        "cpu", None, "results", "figures", False)
+    assert notebook.RunOptions.of({"device": "auto", "workers": 0}).workers == 0
+    docs = {f.name: f.metadata.get("doc", "") for f in dataclasses.fields(notebook.RunOptions)}
+    assert all(docs.values()), docs
 
 
 def test_the_command_a_hint_prints_computes_the_same_runs():
@@ -125,8 +163,8 @@ def store(tmp_path_factory):
 
 
 def test_footers_and_run_info_name_the_overrides(store, tmp_path):
-    nb = notebook.setup("target_period", "smoke", overrides=f"{FAST} {KNOB}", reference=False,
-                        results_dir=store, figures_dir=tmp_path, stored_only=True)
+    nb = notebook.setup("target_period", "smoke", f"{FAST} {KNOB}",
+                        {"reference": False, "results_dir": store, "figures_dir": tmp_path, "stored_only": True})
     try:
         fig = plots.plot_returns(nb.results)
         footer = " ".join(t.get_text() for t in fig.texts)
@@ -139,8 +177,9 @@ def test_footers_and_run_info_name_the_overrides(store, tmp_path):
 
 
 def test_a_notebook_judges_against_the_committed_reference_by_default(store, tmp_path, capsys):
-    nb = notebook.setup("target_period", "smoke", agents=1, episodes=1, overrides={"lr.variational": 0.01},
-                        results_dir=store, figures_dir=tmp_path, stored_only=True)
+    # the short knob names in overrides: agents, and episodes for dqn.episodes
+    nb = notebook.setup("target_period", "smoke", {"agents": 1, "episodes": 1, "lr.variational": 0.01},
+                        {"results_dir": store, "figures_dir": tmp_path, "stored_only": True})
     assert nb.reference is not None and nb.reference.profile == "paper"
     assert "reference: reports/paper/digests (profile paper)" in capsys.readouterr().out
     table = nb.claims()
@@ -153,13 +192,15 @@ def test_a_notebook_judges_against_the_committed_reference_by_default(store, tmp
     assert all("CartPole" in c for c in frame[frame["verdict"] != "-"]["claim"])
     assert "Reference: reports/paper/digests (profile paper)" in str(table)
     assert json.loads((tmp_path / "target_period" / "run_info.json").read_text())["reference"].startswith("reports/")
-    plain = notebook.setup("target_period", "paper", results_dir="reports/paper/digests", figures_dir=tmp_path)
+    plain = notebook.setup("target_period", "paper", options={"results_dir": "reports/paper/digests",
+                                                                "figures_dir": tmp_path})
     assert plain.reference is None, "the reference's own configuration needs no reference"
 
 
 def test_a_reference_that_is_not_a_folder_is_one_line(store, tmp_path):
     with pytest.raises(ConfigError, match=r"^reference 'nowhere': no such folder"):
-        notebook.setup("target_period", "smoke", reference="nowhere", results_dir=store, figures_dir=tmp_path)
+        notebook.setup("target_period", "smoke", options={"reference": "nowhere", "results_dir": store,
+                                                           "figures_dir": tmp_path})
 
 
 def test_claims_with_a_reference_store_show_both_verdicts(store, capsys):

@@ -1,5 +1,6 @@
-"""Every notebook executes headless with the smoke profile (papermill), draws its figures and claims table,
-carries no progress bars or warnings, and a second execution is served entirely from the results store."""
+"""Every notebook executes headless with the smoke profile (papermill), shows its circuit, each figure under its
+heading and narrative, and its claims table last, carries no progress bars or warnings, and is served entirely
+from the results store its sweep filled. One smoke reproduce (a module fixture) serves every execution test."""
 from __future__ import annotations
 
 import json
@@ -11,11 +12,13 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from study.reproduce import available_notebooks, notebook_names, reproduce, stderr_outputs
+from study import notebook
+from study.reproduce import available_notebooks, notebook_names, reproduce, run_sweep_first, stderr_outputs
+from study.studies import study
 
 ROOT = Path(__file__).resolve().parents[1]
 VERDICTS = {"holds", "does not hold", "not enough data"}
-PARAMETERS = ("profile", "stored_only", "overrides", "reference", "results_dir", "figures_dir")
+PARAMETERS = ["profile", "overrides", "options"]  # what it computes (profile, overrides), where and how (options)
 
 
 def _cells(name: str):
@@ -32,37 +35,50 @@ def test_every_listed_notebook_exists_with_one_parameters_cell():
         assert cells[0].cell_type == "markdown", f"{name} opens on text"
 
 
-def test_parameters_are_documented_and_resolve_from_the_project_root():
+def test_parameters_are_three_documented_and_parsed_by_papermill_without_a_warning(caplog):
+    """papermill reads the parameters cell line by line (a comment holding '=' made it warn "Unable to parse
+    line"): it must find exactly profile, overrides and options, each with its help, and warn about nothing."""
+    from papermill import inspect_notebook
+
     for name in notebook_names():
         source = next(c.source for c in _cells(name) if "parameters" in c.metadata.get("tags", []))
-        for p in PARAMETERS:
-            assert f"\n{p} = " in f"\n{source}", f"{name}: parameter {p} missing"
         assert "../" not in source, f"{name}: a default that depends on the kernel's cwd"
+        caplog.clear()
+        with caplog.at_level("WARNING", logger="papermill"):
+            found = inspect_notebook(str(ROOT / "notebooks" / f"{name}.ipynb"))
+        assert list(found) == PARAMETERS, f"{name}: {list(found)}"
+        assert all(p["help"] for p in found.values()), f"{name}: a parameter without its comment"
+        assert not caplog.records, f"{name}: {[r.getMessage() for r in caplog.records]}"
+        for field in notebook.RunOptions.__dataclass_fields__:
+            assert field in found["options"]["help"], f"{name}: the options comment does not name {field}"
 
 
 def test_every_figure_section_explains_what_to_look_for():
+    """The narrative lives next to the panels, in the study module: each figure's heading, what the paper shows
+    and what to look for; every panel stands under one heading, and the notebooks hold no figure text."""
+    for name in notebook_names():
+        s = study(name)
+        assert s.CIRCUITS_HEADING.startswith("The circuit") and s.CLAIMS_HEADING.startswith("Claim"), name
+        drawn = [p for c in s.CAPTIONS for p in c.panels]
+        assert sorted(drawn) == sorted(s.PANELS), f"{name}: each panel under exactly one heading"
+        for c in s.CAPTIONS:
+            if c.heading.startswith("Fig"):
+                assert c.level == 2 and len(c.shows.split()) > 10 and len(c.look.split()) > 10, f"{name}: {c.heading}"
+            assert all(callable(getattr(s, table)) for table in c.tables), f"{name}: {c.tables}"
+        figure_text = [c.source for c in _cells(name) if c.cell_type == "markdown" and "What to look for" in c.source]
+        assert not figure_text, f"{name}: figure narrative in the notebook as well as in its study module"
+
+
+def test_notebooks_are_thin_intro_parameters_and_one_show_call():
+    """Each notebook holds its intro text, its parameters, one line on what follows and one study.notebook.show
+    call with the three parameters: no functions, loops or study internals of its own."""
     for name in notebook_names():
         cells = _cells(name)
-        for c in cells:
-            if c.cell_type == "markdown" and c.source.startswith("## Fig"):
-                assert len(c.source.split()) > 25, f"{name}: bare figure heading {c.source.splitlines()[0]!r}"
-        assert any("nb.circuits()" in c.source for c in cells if c.cell_type == "code"), f"{name}: no circuit"
-
-
-def test_notebooks_are_thin_a_parameters_cell_one_setup_call_and_calls():
-    """Each notebook holds its parameters, one study.notebook.setup call and a few calls on what it returns:
-    no functions, loops or study internals of its own."""
-    for name in notebook_names():
-        code = [c.source for c in _cells(name)
-                if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])]
-        setup = [s for s in code if "notebook.setup(" in s]
-        assert len(setup) == 1 and setup[0].startswith("from study import notebook\n"), name
-        assert f'notebook.setup("{name}", profile,' in setup[0] and "reference=reference" in setup[0], name
-        for source in code:
-            assert not re.search(r"^\s*(def|for|while|class|with)\b|lambda", source, flags=re.M), f"{name}: {source}"
-        calls = [line for s in code if s is not setup[0] for line in s.splitlines() if line.strip()]
-        assert all(line.startswith("nb.") for line in calls), f"{name}: {calls}"
-        assert calls[-1] == "nb.claims()", f"{name} ends on its claims table"
+        code = [c.source for c in cells if c.cell_type == "code" and "parameters" not in c.metadata.get("tags", [])]
+        call = f'nb = notebook.show("{name}", profile, overrides, options)'
+        assert code == [f"from study import notebook\n\n{call}"], code
+        text = [c.source for c in cells if c.cell_type == "markdown"]
+        assert len(text) == 2 and text[0].startswith("# ") and "The cell below shows" in text[1], name
 
 
 @pytest.fixture(scope="module")
@@ -121,15 +137,47 @@ def test_executed_notebooks_are_clean(smoke_reports):
         assert "<img" in html and "celltag_parameters" not in html, name
 
 
-def test_second_execution_is_served_from_the_store(smoke_reports):
+def test_executed_notebooks_show_circuit_figures_with_their_text_and_claims_last(smoke_reports):
+    """The one show cell: the circuit heading, each figure section's heading and narrative followed by its
+    figures, the claims heading, and the claims table as the last output; the HTML renders the text."""
     base, _ = smoke_reports
-    reproduce("smoke", reports=base / "again", results=base / "results", progress=False)
+    out = base / "reports" / "smoke"
     for name in available_notebooks(ROOT):
-        status = _status(base / "again" / "smoke", name)
-        assert status["ok"] and status["computed"] == 0 and status["cached"] == status["runs"] > 0, status
-        info = json.loads((base / "again" / "smoke" / "figures" / name / "run_info.json").read_text())
+        s = study(name)
+        cell = next(c for c in nbformat.read(out / f"{name}.ipynb", as_version=4).cells
+                    if c.cell_type == "code" and "notebook.show(" in c.source)
+        shown = [o for o in cell.outputs if o.get("output_type") == "display_data"]
+        texts = [o["data"]["text/markdown"] for o in shown if "text/markdown" in o["data"]]
+        assert texts == [f"## {s.CIRCUITS_HEADING}\n\n{notebook.CIRCUITS_NOTE}", *(c.markdown() for c in s.CAPTIONS),
+                         f"## {s.CLAIMS_HEADING}\n\n{notebook.CLAIMS_NOTE}"], name
+        kinds = ["|" if "text/markdown" in o["data"] else "p" if "image/png" in o["data"] else "o" for o in shown]
+        sections = "".join(kinds).split("|")[1:]  # what stands under each heading: p a figure, o a table
+        for caption, drawn in zip(s.CAPTIONS, sections[1:]):
+            assert ("p" in drawn) == bool(caption.panels), f"{name}: {caption.heading}: {drawn!r}"
+            assert drawn.count("o") == len(caption.tables), f"{name}: {caption.heading}: tables"
+        last = cell.outputs[-1]
+        assert last is shown[-1] and "text/markdown" not in last["data"], f"{name}: the claims table is not last"
+        for row in json.loads((out / "figures" / name / "claims.json").read_text()):
+            assert row["numbers"] in last["data"]["text/plain"], f"{name}: claims row missing: {row['numbers']!r}"
+        html = (out / f"{name}.html").read_text()
+        assert html.count("<strong>What the paper shows.</strong>") == sum(bool(c.shows) for c in s.CAPTIONS), name
+        for heading in (s.CIRCUITS_HEADING, *(c.heading for c in s.CAPTIONS), s.CLAIMS_HEADING):
+            rendered = rf"<h[23] id=[^>]*>{re.escape(heading)}<a class=\"anchor-link\""
+            assert re.search(rendered, html), f"{name}: heading {heading!r} not rendered"
+
+
+def test_every_execution_is_served_from_the_store_its_sweep_filled(smoke_reports):
+    """reproduce runs each sweep in the terminal first: the notebook then computes nothing, and running the
+    sweeps again (what a second execution starts with) finds every run stored."""
+    base, _ = smoke_reports
+    out = base / "reports" / "smoke"
+    for name in available_notebooks(ROOT):
+        status = _status(out, name)
+        info = json.loads((out / "figures" / name / "run_info.json").read_text())
         infos = info if isinstance(info, list) else [info]
-        assert sum(i["computed"] for i in infos) == 0, name
+        assert sum(i["computed"] for i in infos) == 0 and sum(i["cached"] for i in infos) == status["runs"], name
+        again = run_sweep_first(ROOT, name, "smoke", "cpu", None, base / "results", progress=False)
+        assert again["computed"] == 0 and again["cached"] == again["runs"] == status["runs"] > 0, (name, again)
 
 
 def test_kernel_start_up_notices_stay_out_of_the_terminal(tmp_path, capfd):

@@ -1,11 +1,21 @@
-"""What the notebooks call: one :func:`setup` from the notebook's parameters, then its panels and claims.
+"""What the notebooks call: one :func:`show` from the notebook's three parameters draws the whole notebook.
 
-Notebooks stay thin: a ``parameters`` cell, one call to :func:`setup` (load the sweep, find the
-reference, estimate, run or load what is stored, make the output folder) and a few calls on the
-:class:`Notebook` it returns. Every notebook writes, next to its
-figures, ``claims.json`` (its verdict table) and ``run_info.json`` (how many
-runs were computed or served from the store), which ``make reproduce`` gathers
-into ``summary.md``.
+A notebook holds its intro text, a ``parameters`` cell with three parameters and one code cell::
+
+    profile = "quick"  # the sweep profile: quick, paper or smoke
+    overrides = {}  # what it computes: the knobs of KNOBS and any config key, dotted ({"episodes": 50})
+    options = {}  # where and how it runs: the fields of RunOptions ({"device": "cuda", "stored_only": True})
+
+    from study import notebook
+    nb = notebook.show("target_period", profile, overrides, options)
+
+:func:`show` does what :func:`setup` does (load the sweep, find the reference, estimate, run or load what is
+stored, make the output folder), then displays, in order, the circuit drawings, each figure section of the
+study (``CAPTIONS`` in its module: heading, what the paper shows, what to look for, panels, tables) and the
+claims table, as the last output. It returns the :class:`Notebook`, so a new cell can redraw one panel
+(``nb.panels("fig5_target_returns_loss")``). Every notebook writes, next to its figures, ``claims.json`` (its
+verdict table) and ``run_info.json`` (how many runs were computed or served from the store), which
+``make reproduce`` gathers into ``summary.md``.
 """
 from __future__ import annotations
 
@@ -14,12 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+import matplotlib.pyplot as plt
 import numpy as np
 
 from . import plots
 from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
-from .config import ConfigError
+from .config import ConfigError, field, from_dict
 from .digest import Digests, open_results
 from .draw import draw_circuits
 from .executors import run_sweep
@@ -31,7 +42,56 @@ from .sweep import Sweep, check_overrides, command, describe_overrides, load_swe
 from .verdict import Verdict, verdict_table
 
 KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "epochs": "epochs", "seed": "seed"}
-"""A notebook's named parameters and the config keys they set (None: the profile's value)."""
+"""Short names a notebook's ``overrides`` takes for the study's knobs, and the config keys they set."""
+
+CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
+                 "(the tests' gate-by-gate reference); without `pennylane` (`pip install \"qrl-study[test]\"`) "
+                 "no circuit is drawn.")
+CLAIMS_NOTE = ("Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the "
+               "profile is too small to tell. With a reference, its numbers and verdict stand beside this run's.")
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """A notebook's ``options``: where and how it runs, not what it computes (that is ``overrides``)."""
+
+    device: str = field("cpu", "cpu, cuda or auto (CUDA where it measures faster); set on every run's config")
+    scheduler: str | None = field(None, "a Dask scheduler address such as tcp://127.0.0.1:8786; None: local processes")
+    workers: int | None = field(None, "local worker processes; None uses every core, 0 runs in this kernel")
+    results_dir: str | os.PathLike = field("results", "the results store, shared by all notebooks; relative: from "
+                                                       "the project root")
+    figures_dir: str | os.PathLike = field("figures", "figures, claims.json and run_info.json go to "
+                                                      "<figures_dir>/<notebook>/; relative: from the project root")
+    reference: str | os.PathLike | bool | None = field(None, "runs to judge against, e.g. reports/paper/digests; None: "
+                                                             "those when profile or overrides differ; False: none")
+    stored_only: bool = field(False, "True: never train; draw only what the store holds and list what is missing")
+
+    @classmethod
+    def of(cls, options: Mapping[str, Any] | RunOptions | None) -> RunOptions:
+        """The options a notebook passes (a dict, or None for the defaults); an unknown key or a value of the
+        wrong type fails in one line naming it, before anything is computed."""
+        if isinstance(options, cls):
+            return options
+        known = ", ".join(cls.__dataclass_fields__)
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(f"options = {options!r}: expected a dict with some of {known}")
+        unknown = [k for k in options or {} if k not in cls.__dataclass_fields__]
+        if unknown:
+            raise ConfigError(f"options: unknown key {unknown[0]!r}; known: {known} (what the runs compute, "
+                              "such as agents or lr.variational, goes in overrides)")
+        return from_dict(cls, dict(options or {}), "options")
+
+
+def config_overrides(overrides: Any) -> dict[str, Any]:
+    """A notebook's ``overrides`` (a dict of dotted keys or ``"k=v ..."`` text) with the short knob names of
+    :data:`KNOBS` replaced by the config keys they set (``episodes`` -> ``dqn.episodes``)."""
+    out: dict[str, Any] = {}
+    for key, value in check_overrides(overrides).items():
+        full = KNOBS.get(key, key)
+        if full in out:
+            raise ConfigError(f"overrides: {key!r} and {full!r} name the same config key; keep one")
+        out[full] = value
+    return out
 
 
 @dataclass
@@ -60,35 +120,81 @@ class Notebook:
         table = finish(self.out, verdicts, self.info)
         return side_by_side(verdicts, self.sweep.profile, self.reference) if self.reference else table
 
+    def show(self) -> Notebook:
+        """Display the whole notebook: the circuits under their heading, every figure section of the study's
+        ``CAPTIONS`` (heading and narrative, then its panels and tables), and the claims table last."""
+        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{CIRCUITS_NOTE}")
+        self.circuits()
+        _flush_figures()
+        for caption in self.study.CAPTIONS:
+            _markdown(caption.markdown())
+            if caption.panels:
+                self.panels(*caption.panels)
+                _flush_figures()
+            for table in caption.tables:
+                _display(getattr(self.study, table)(self.results))
+        _markdown(f"## {self.study.CLAIMS_HEADING}\n\n{CLAIMS_NOTE}")
+        _display(self.claims())
+        return self
 
-def setup(name: str, profile: str = "quick", *, overrides: Any = None, reference: Any = None, device: str = "cpu",
-          scheduler: str | None = None, workers: int | None = None, results_dir: str | os.PathLike = "results",
-          figures_dir: str | os.PathLike = "figures", stored_only: bool = False, **knobs) -> Notebook:
+
+def _display(obj) -> None:
+    from IPython.display import display  # heavy (IPython): loaded only when a notebook is shown
+
+    display(obj)
+
+
+def _markdown(text: str) -> None:
+    """Text shown as rendered markdown in Jupyter and in the HTML export; printed as it is elsewhere."""
+    from IPython import get_ipython  # heavy (IPython): loaded only when a notebook is shown
+    from IPython.display import Markdown  # heavy, as above
+
+    if get_ipython() is None:
+        print(text)
+    else:
+        _display(Markdown(text))
+
+
+def _flush_figures() -> None:
+    """Show the figures drawn so far, in the order drawn, and close them: in one cell each then stands under its
+    heading (Jupyter's inline backend would show them all at the cell's end)."""
+    for number in plt.get_fignums():
+        figure = plt.figure(number)
+        _display(figure)
+        plt.close(figure)
+
+
+def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None
+         ) -> Notebook:
+    """The notebook ``name`` from its three parameters: :func:`setup`, then :meth:`Notebook.show`."""
+    return setup(name, profile, overrides, options).show()
+
+
+def setup(name: str, profile: str = "quick", overrides: Any = None,
+          options: Mapping[str, Any] | RunOptions | None = None) -> Notebook:
     """Everything a notebook does before its panels, from its parameters: load params/<name>.yaml under
-    ``profile`` with the knobs (:data:`KNOBS`) and ``overrides`` (a dict of dotted keys or ``"k=v ..."`` text),
-    find the reference (:func:`study.compare.wanted`), estimate and compute what is missing (or, with
-    ``stored_only``, load what is stored) and make the output folder."""
-    unknown = [k for k in knobs if k not in KNOBS]
-    if unknown:
-        raise ConfigError(f"parameter {unknown[0]!r}: unknown; known: {', '.join([*KNOBS, 'overrides'])}")
-    chosen = {KNOBS[k]: v for k, v in knobs.items() if v is not None}
-    sweep = load(name, profile, {**chosen, "device": device, **check_overrides(overrides)})
+    ``profile`` with ``overrides`` (:func:`config_overrides`), find the reference (:func:`study.compare.wanted`),
+    estimate and compute what is missing (or, with ``stored_only``, load what is stored) and make the output
+    folder; ``options`` are :class:`RunOptions`."""
+    opts = RunOptions.of(options)
+    sweep = load(name, profile, {"device": opts.device, **config_overrides(overrides)})
     shown = sweep.shown_overrides
     print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
           + (f", overrides {describe_overrides(shown)}" if shown else ""))
     try:
-        ref = load_reference(sweep, wanted(reference, sweep))
+        ref = load_reference(sweep, wanted(opts.reference, sweep))
     except ConfigError as e:
-        if reference is not None:  # the one named must be there
+        if opts.reference is not None:  # the one named must be there
             raise
         ref = None  # the default reference lacks these runs: judge without it
         print(f"reference: none ({e})")
     if ref is not None:
         print(f"reference: {ref.describe()}; the claims table shows its verdicts beside this run's")
-    results, info = run(sweep, results_dir, scheduler=scheduler, workers=workers, stored_only=stored_only)
+    results, info = run(sweep, opts.results_dir, scheduler=opts.scheduler, workers=opts.workers,
+                        stored_only=opts.stored_only)
     if ref is not None:
         info["reference"] = ref.describe()
-    return Notebook(study(name), sweep, results, info, output_folder(figures_dir, name), ref)
+    return Notebook(study(name), sweep, results, info, output_folder(opts.figures_dir, name), ref)
 
 
 def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) -> Sweep:
@@ -123,8 +229,8 @@ def _warn_before_compute(sweep: Sweep, missing: list, store, workers: int | None
     when = _when(missing, store, workers)
     head = "WARNING: profile 'paper' (the paper's settings): " if sweep.profile == "paper" else ""
     print(f"{head}{len(missing)} of {len(sweep.runs)} runs are not stored and will be computed now ({when}). "
-          "Interrupt the kernel to stop (finished runs are kept); stored_only=True draws only what is stored; "
-          f"`{command(sweep)}` shows progress bars.",
+          "Interrupt the kernel to stop (finished runs are kept); options={'stored_only': True} draws only what "
+          f"is stored; `{command(sweep)}` shows progress bars.",
           flush=True)
 
 

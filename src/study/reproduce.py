@@ -182,8 +182,9 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         status["stage"] = "notebook"
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
-        params = {"profile": profile, "device": device, "scheduler": scheduler,
-                  "results_dir": shown_path(results, base), "figures_dir": shown_path(out / "figures", base)}
+        params = {"profile": profile, "options": {"device": device, "scheduler": scheduler,
+                                                  "results_dir": shown_path(results, base),
+                                                  "figures_dir": shown_path(out / "figures", base)}}
         if overrides:
             params["overrides"] = dict(overrides)
         started = time.time()

@@ -7,7 +7,7 @@ from .. import plots
 from .. import verdict as V
 from ..trainers import barren_plateau as bp
 from ..verdict import Resampler, Verdict
-from ._panels import draw
+from ._panels import Caption, draw
 
 NAME = "barren_plateau"
 PARAMS = "params/barren_plateau.yaml"
@@ -154,3 +154,25 @@ def local_border(qubits: list[int], var: dict[str, np.ndarray]) -> Verdict:
     return BORDER.decide(ENV, V.codes(side > 0, side < 0), headline,
                          {"qubits": qubits, "local_exp_r2": le.r2[0], "local_poly_r2": lp.r2[0],
                           "global_exp_r2": ge.r2[0], "global_poly_r2": gp.r2[0], "lead_gap": lead[0], "stderr": se})
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuit: full-encoding UQC at initialisation, n = 2 to 16"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 8: variance vs number of qubits", ("fig8_first_step_variance",),
+            shows="""
+            The variance, over 1000 uniformly sampled parameter sets spanning the whole Hilbert space, of the norm
+            of the gradient at the first training step, against the number of qubits n, for a global cost and a
+            local cost (log scale, with an exponential fit, log Var linear in n, and a polynomial fit, log Var
+            linear in log n).
+            """,
+            look="""
+            The global-cost variance decays exponentially with n (a barren plateau at initialisation); the
+            local-cost variance decays on the border between polynomial and exponential. Compare with Fig. 9, where
+            the gradients during training stay large.
+            """,
+            tables=("variance_table",)),
+    Caption("Fits", (), level=3, tables=("fit_table",)),
+)
+CLAIMS_HEADING = "Claim 8, checked on this run"

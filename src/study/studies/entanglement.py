@@ -7,7 +7,7 @@ from .. import plots
 from .. import verdict as V
 from ..verdict import Resampler, Verdict
 from . import _rl
-from ._panels import draw
+from ._panels import Caption, draw
 from ._rl import config_label, env_of, envs, model
 
 NAME = "entanglement"
@@ -161,3 +161,25 @@ def needs_more_qubits(runs, random_returns: dict | None = None) -> Verdict:
     n = len(_rl.per_agent_final(single[0]))
     power = V.weakest([V.power(m[0] - one[0], float(np.hypot(se[0], one_se[0])), n) for m, se in each])
     return MORE.decide(env, V.codes(holds, fails), headline, details, power=power)
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuits: UQC with 1, 2 and 4 qubits, full and partial encoding, CZ ring on and off"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 7: returns", ("fig7_uqc_returns",),
+            shows="""
+            The mean return of UQC models with a CZ ring between layers (entanglement) and without it, for one qubit
+            and for 2 and 4 qubits with full encoding (every qubit sees every feature) or partial encoding (each
+            qubit sees its own share of the features), on CartPole-v0 and Acrobot-v1: with entanglement on the left,
+            without on the right, the single-qubit UQC (no CZ ring to switch) in both.
+            """,
+            look="""
+            Without entanglement, full encoding still learns (sub-)optimal policies but partial encoding does not:
+            its qubits then lack the other features. A single-qubit UQC can solve CartPole-v0, while Acrobot-v1
+            needs more qubits to learn a decent policy. Line style tells the encodings apart, colour the number of
+            qubits; the footer names the profile, the number of agents and what the shading is.
+            """),
+    Caption("Gradients (not in the paper's Fig. 7, shown for completeness)", ("fig7_uqc_gradients",), level=3),
+)
+CLAIMS_HEADING = "Claim 7, checked on this run"

@@ -9,7 +9,7 @@ from .. import verdict as V
 from ..metrics import steps_before_first_stop
 from ..verdict import Verdict
 from . import _rl
-from ._panels import draw
+from ._panels import Caption, draw
 from ._rl import config_label, env_of, envs, model
 
 NAME = "qubit_scaling"
@@ -137,3 +137,22 @@ def late_decrease(runs, env: str, summaries: dict, wins: dict) -> Verdict:
     return LATE.decide(env, V.codes(holds, fails), headline, details,
                        power=V.power(late.slope[0], late.stderr[0], _agents(judged),
                                      note="a fit across n: more agents help only as far as its scatter is agent noise"))
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuit: full-encoding UQC, n = 2 to 12"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 9: returns and gradients", ("fig9_qubit_scaling",),
+            shows="""
+            The full-encoding UQC with n = 2, 4, ..., 12 qubits, per environment: the mean return over agents per
+            episode (first graph), then the mean gradient norm and its variance over agents per training step before
+            the first agent solved, rolling mean of 100 steps.
+            """,
+            look="""
+            More qubits do not stop the agents from learning. The gradients behave as in Fig. 4 and, although a
+            barren plateau would make them vanish exponentially in n, they remain large as the number of qubits
+            grows. Colour runs from dark (few qubits) to light-green (most qubits).
+            """),
+)
+CLAIMS_HEADING = "Claims 4 and 9, checked on this run"

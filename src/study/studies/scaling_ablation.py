@@ -8,7 +8,7 @@ from .. import plots
 from .. import verdict as V
 from ..verdict import Resampler, Verdict
 from . import _rl
-from ._panels import draw
+from ._panels import Caption, draw
 from ._rl import config_label, env_of, envs, model
 
 NAME = "scaling_ablation"
@@ -142,3 +142,36 @@ def reuploading_variance(results, summaries: dict) -> list[Verdict]:
 
 def _agents(r) -> int:
     return int(np.shape(r.metrics["returns"])[0])
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuits: Skolik baseline and data re-uploading, 4 qubits, 5 layers"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 3: returns", ("fig3_returns",),
+            shows="""
+            The mean return over 10 agents per episode of the Skolik baseline (the encoding once, at the start) and
+            the data re-uploading model (the encoding repeated in every layer), each with trainable input scaling λ
+            and trainable output scaling w_out switched on or off, on CartPole-v0 and Acrobot-v1: the baselines on
+            the left, the re-uploading models on the right.
+            """,
+            look="""
+            The paper concludes that data re-uploading, input scaling and output scaling all raise the agents'
+            performance: the re-uploading models with both scalings reach CartPole-v0's maximum return of 200 in the
+            fewest episodes, and models without output scaling (Q-values confined to [0, 1]) learn least. The lines
+            are the mean over agents, rolling mean of 10 episodes, shaded ± one standard deviation. Colour tells the
+            four scaling settings apart; the footer names the profile, the number of agents and what the shading is.
+            """),
+    Caption("Fig. 4: gradients", ("fig4_gradients",),
+            shows="""
+            For the models of Fig. 3 with trainable output scaling (the paper leaves out those without it: they do
+            not learn), the mean over agents of the gradient norm (left) and the variance of that norm over agents
+            (right) at every training step, up to the step where the first agent solved the environment, smoothed by
+            a rolling mean of 100 steps (docs/study.md#s5).
+            """,
+            look="""
+            No barren plateau during training: the norm and its variance stay substantial, tend to grow while the
+            agents learn, and the data re-uploading models have larger gradients than the baselines.
+            """),
+)
+CLAIMS_HEADING = "Claims 1 to 5, checked on this run"

@@ -8,7 +8,7 @@ from .. import plots
 from .. import verdict as V
 from ..metrics import merge_metrics
 from ..verdict import Resampler, Verdict
-from ._panels import draw
+from ._panels import Caption, draw
 
 NAME = "supervised"
 PARAMS = "params/supervised.yaml"
@@ -206,3 +206,31 @@ def _no_drop(qubits, uq, label: str) -> Verdict:
         f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0]))
     return part.decide(label, V.codes(side >= 0, side < 0), headline, {"qubits": qubits, "rho": rho[0],
                        "val_acc": uq["val"][0]}, power=V.rank_power(rho[0], len(qubits), "values of n"))
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuits: Skolik data re-uploading and full-encoding UQC, n = 2 to 12"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 10: accuracy and MSE", ("fig10_performance_two", "fig10_performance_all"),
+            shows="""
+            Training accuracy, validation accuracy and the MSE cost per epoch of the Skolik data re-uploading model
+            and the full-encoding multi-qubit UQC on a binary classification problem with n features on n qubits,
+            one line per n; once per data setting (`informative=two`, sklearn's default, and `informative=all`),
+            each named above its panels.
+            """,
+            look="""
+            The UQC reaches higher accuracies than the Skolik model, and its accuracies do not fall as the number of
+            qubits grows. Colour runs from dark (few qubits) to light-green (most qubits).
+            """),
+    Caption("Fig. 11: gradients", ("fig11_gradients_two", "fig11_gradients_all"),
+            shows="""
+            The mean gradient norm over models and its variance over models per epoch, for the same models and n.
+            """,
+            look="""
+            Without moving targets the gradients do not grow during training as they do in Deep Q-Learning (Fig. 4,
+            9): the paper concludes that the moving targets contribute to the large gradients found while training
+            the RL agents.
+            """),
+)
+CLAIMS_HEADING = "Claim 10, checked on this run"

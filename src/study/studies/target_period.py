@@ -7,7 +7,7 @@ from .. import plots
 from .. import verdict as V
 from ..verdict import Resampler, Verdict
 from . import _rl
-from ._panels import draw
+from ._panels import Caption, draw
 from ._rl import env_of, envs
 
 NAME = "target_period"
@@ -102,3 +102,34 @@ def _gradient_peaks(part: V.Part, env: str, cs: list[int], runs) -> Verdict:
     details = {"C": cs, "norm_peak": out["norm"][0], "var_peak": out["var"][0], "rho_norm": rn[0], "rho_var": rv[0]}
     power = V.weakest([V.rank_power(rn[0], len(cs), "values of C"), V.rank_power(rv[0], len(cs), "values of C")])
     return part.decide(env, V.codes((sn < 0) & (sv < 0), (sn > 0) | (sv > 0)), headline, details, power=power)
+
+
+# --------------------------------------------------------------------------- the notebook's text
+
+CIRCUITS_HEADING = "The circuit: Skolik data re-uploading with both scalings"
+CAPTIONS = (  # the notebook's figure sections, shown by study.notebook.show: the paper's words by its panels
+    Caption("Fig. 5: returns and loss", ("fig5_target_returns_loss",),
+            shows="""
+            The data re-uploading model with both scalings trainable, trained with increasing target-network update
+            periods C (the target network copies the online one every C steps): per environment, the mean return per
+            episode (top) and the TD loss per training step (bottom; mean over agents, rolling mean over 100
+            training steps, log scale).
+            """,
+            look="""
+            Larger C converges more slowly, while C = 1 (no target network) does as well as moderate C. The loss
+            peaks fall as C grows: the paper reads the instability of moving targets (small C) as what drives the
+            loss, and with it the gradients of Fig. 6, up. Colour runs from dark (small C) to light (large C); each
+            environment has its own values of C and its own legend.
+            """),
+    Caption("Fig. 6: gradients", ("fig6_target_gradients",),
+            shows="""
+            For the same runs, the mean gradient norm over agents (top) and its variance over agents (bottom) per
+            training step, before the first agent solved, rolling mean over 100 training steps.
+            """,
+            look="""
+            Small C (targets that move at every step) gives the largest, most erratic gradient norms and variances,
+            yet those agents learn about as fast as with larger C; increasing C makes the gradients more controlled,
+            as it does the loss.
+            """),
+)
+CLAIMS_HEADING = "Claim 6, checked on this run"
