@@ -1,8 +1,11 @@
 """One module per paper study (notebook): its params file, its panels and its claims.
 
 Every module has ``NAME``, ``PARAMS`` (its sweep file, relative to the project root),
-``panels(results, out, names=None)`` (draws and saves its figures with study.plots, returns the files)
-and ``claims(results)`` (a list of study.verdict.Verdict). A new study is one module plus one line here.
+``panels(results, out, names=None)`` (draws and saves its figures with study.plots, returns the files),
+``claims(results)`` (a list of study.verdict.Verdict) and its notebook's text, which study.notebook.show
+displays: ``CIRCUITS_HEADING``, ``CAPTIONS`` (one study.studies._panels.Caption per figure section: heading,
+panels, what the paper shows, what to look for, tables) and ``CLAIMS_HEADING``. A new study is one module plus
+one line here.
 """
 from __future__ import annotations
 
