@@ -371,3 +371,15 @@ def test_memory_estimates_of_the_real_kinds():
     # about 36 MB per agent at 16 qubits (measured, barren_plateau docstring)
     bp = memory_estimate("barren_plateau", BarrenPlateauConfig(qubits=(16,), agents=10, chunk=1))
     assert 30e6 < bp["state vectors"] < 45e6
+
+
+def test_a_result_records_the_commit_of_the_code_that_ran(sweep, tmp_path, monkeypatch):
+    """The commit is read when a task starts: a commit made while it trains is not what computed it."""
+    from study import executors, store as store_mod
+
+    calls = []
+    monkeypatch.setattr(executors, "environment_meta", lambda: calls.append("start"))
+    real_put = store_mod.Store.put
+    monkeypatch.setattr(store_mod.Store, "put", lambda self, *a, **k: (calls.append("put"), real_put(self, *a, **k))[1])
+    run_sweep(sweep.runs[:1], Store(tmp_path), workers=0, progress=False)
+    assert calls[:2] == ["start", "put"]

@@ -39,7 +39,7 @@ from .errors import DivergedError, RunsFailed, one_line
 from .fileio import remove
 from .preflight import PreflightError, check_runs, check_worker, dask_timeout
 from .results import Result
-from .store import Store
+from .store import Store, environment_meta
 from .sweep import RunSpec, Sweep
 
 PROGRESS_INTERVAL_S = 0.25  # workers send at most this often per run (plus the final update)
@@ -96,6 +96,7 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
         runs_mod.KINDS[task.kind] = task.entry
     _set_torch_threads(task.torch_threads)
     execute = runs_mod.kind(task.kind).execute  # imports the kind (and torch, if it uses it)
+    environment_meta()  # pinned now (cached per process): the commit of the code that runs, not HEAD at its end
     _set_torch_threads(task.torch_threads)
     if task.backend == "dask":  # a cluster worker checks its own device and memory before computing
         check_worker(task.kind, task.config, task.label)

@@ -187,8 +187,11 @@ def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
                **{f"rho_var {w}": rv[0] for w, (_, (rv, _)) in rho.items()},
                "norm epoch 1": norms["epoch 1"][0], "var epoch 1": vars_["epoch 1"][0]}
     if "body" in s:  # the second series, without the output weight: shown, not judged
-        for name, x in (("norm", _read(s, "body")), ("var", _read(s, "body_var"))):
+        body = {name: _read(s, key) for name, key in (("norm", "body"), ("var", "body_var"))}
+        for name, x in body.items():
             details.update({f"rho_{name}_without_w_out {w}": V.rank_trend(qubits, x[w])[0][0] for w in x})
+        headline += ("; without w_out (not judged), epoch 1 " + " / ".join(
+            f"{V.rank_trend(qubits, body[name]['epoch 1'])[0][0]:+.2f}" for name in ("norm", "var")))
     else:
         details["without_w_out"] = "not recorded by these runs (study.trainers.supervised grad_norm_body)"
     (rn, _), (rv, _) = rho["epoch 1"]
