@@ -49,7 +49,7 @@ lock:  ## re-resolve requirements.in into environment.lock
 	mv environment.lock.new environment.lock && rm -rf .lockenv
 
 test: setup  ## run the test suite (what CI runs)
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --dist loadfile  # one test file per core: module fixtures run once
 
 lint: setup  ## ruff check of src/, tests/ and benchmarks/, and the import layers (both set in pyproject.toml)
 	$(VENV)/bin/ruff check src tests benchmarks
@@ -66,7 +66,7 @@ gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA in
 validate: setup  ## learning check: 10 agents, Fig. 3 CartPole re-uploading model, 300 episodes
 	$(PY) -m study validate
 
-verify: setup  ## retrain the first episodes of a sample of reference runs and compare with their digests (~5 min)
+verify: setup  ## retrain the first episodes of a sample of reference runs and compare with their digests (~3.5 min)
 	$(PY) -m study verify
 
 plan: setup  ## runs, agent-steps and estimated wall time of every notebook (or NOTEBOOK=...) for PROFILE and SET

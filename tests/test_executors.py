@@ -8,6 +8,8 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
 
+from study import executors
+from study import store as store_mod
 from study.executors import SweepRunError, run_sweep
 from study.store import Store
 from study.sweep import load_sweep
@@ -375,8 +377,6 @@ def test_memory_estimates_of_the_real_kinds():
 
 def test_a_result_records_the_commit_of_the_code_that_ran(sweep, tmp_path, monkeypatch):
     """The commit is read when a task starts: a commit made while it trains is not what computed it."""
-    from study import executors, store as store_mod
-
     calls = []
     monkeypatch.setattr(executors, "environment_meta", lambda: calls.append("start"))
     real_put = store_mod.Store.put

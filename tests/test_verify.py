@@ -11,6 +11,7 @@ import pytest
 
 from study import cli, digest, verify
 from study.executors import run_sweep
+from study.paths import project_root
 from study.report import export_run
 from study.store import Store
 from study.sweep import RunSpec
@@ -107,3 +108,11 @@ def test_another_machine_is_compared_statistically(reference, tmp_path, monkeypa
     result = verify.check(bent, "nb", runs[0][1], EPISODES)
     assert result.ok and "differs from episode 3" in result.line and "another machine (torch 0.0" in result.line
     assert "statistically equivalent, Mann-Whitney over 2 agents p = " in result.line
+
+
+def test_the_default_sample_is_in_the_committed_reference():
+    """Each run `make verify` samples is a committed digest of its notebook's paper sweep."""
+    folder = project_root() / "reports" / "paper" / "digests"
+    index = json.loads((folder / digest.INDEX_FILE).read_text())["runs"]
+    for notebook, key in verify.SAMPLE:
+        assert (folder / f"{key}.npz").is_file() and notebook in index[key]["notebooks"], (notebook, key)

@@ -283,7 +283,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 def _verify_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=None,
-                   help="DQN episodes retrained per run (default: 30, about 5 minutes for the sample)")
+                   help=f"DQN episodes retrained per run (default: {DEFAULT_EPISODES}; 3.5 min for the sample here)")
     p.add_argument("--reference", default="reports/paper/digests", metavar="DIR",
                    help="the digests to check (default: reports/paper/digests)")
     p.add_argument("--run", dest="runs", action="append", default=[], metavar="KEY",

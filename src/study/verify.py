@@ -33,7 +33,7 @@ from .store import environment_meta, machine
 from .trainers import barren_plateau, supervised
 from .trainers.dqn import train
 
-DEFAULT_EPISODES = 30  # about 5 minutes for the whole sample on the 2-core reference machine
+DEFAULT_EPISODES = 100  # 3.5 min for the whole sample on the idle 2-core machine (30 episodes: 32 s)
 ALPHA = 0.01  # a statistical comparison fails below this p-value
 COMPARED_VERSIONS = ("torch", "numpy", "gymnasium")
 # One run per notebook and run kind, as the reference laid them out (reports/paper/run_info.md).
@@ -43,7 +43,7 @@ SAMPLE = (
     ("entanglement", "a84946f75610b441"),  # dqn, in a pack with the CZ ring on and off
     ("qubit_scaling", "6817398f1b081b62"),  # dqn, trained as agent shards
     ("barren_plateau", "4e4143a14f3c7147"),  # barren_plateau
-    ("supervised", "5fa3618c781530b0"),  # supervised
+    ("supervised", "93e8e55e42bb1d54"),  # supervised
 )
 BARREN_QUBITS, BARREN_AGENTS, SUPERVISED_EPOCHS = 3, 32, 5  # the slices retrained of the other kinds
 
