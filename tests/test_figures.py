@@ -131,8 +131,8 @@ def test_no_old_figure_name_is_referenced_or_left_in_the_reference():
     stale += [str(p.relative_to(ROOT)) for p in reference if old.search(p.name)]
     assert not stale, stale
     panels = {p for name in PAPER_FIGURES for p in study(name).PANELS}
-    asked = {m for p in ROOT.glob("notebooks/*.py") for m in re.findall(r'"(fig\d+_\w+)"', p.read_text())}
-    assert asked and asked <= panels, asked - panels
+    shown = {p for name in PAPER_FIGURES for caption in study(name).CAPTIONS for p in caption.panels}
+    assert shown == panels, shown ^ panels  # every panel is shown under its figure's heading, none unknown
 
 
 def test_target_period_legends_name_each_environments_own_periods(figures):

@@ -247,8 +247,9 @@ def test_reproduce_exit_status_counts_failures_not_notebooks_without_digests(tmp
         _report(out, "target_period", {"ok": True, "seconds": 1, "computed": 1, "cached": 0})
         return out / "summary.md"
 
-    monkeypatch.setattr("study.reproduce.reproduce", fake_reproduce)
-    argv = ["reproduce", "--profile", "smoke", "--notebook", "target_period", "--reports", str(tmp_path / "reports")]
+    monkeypatch.setattr("study.cli.reproduce", fake_reproduce)  # the name the command calls
+    argv = ["reproduce", "--profile", "smoke", "--notebook", "target_period", "--reports", str(tmp_path / "reports"),
+            "--results", str(tmp_path / "results")]
     assert main(argv) == code
 
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import html
 import json
+import logging
 import time
 from pathlib import Path
 
@@ -93,6 +94,9 @@ def execute_notebook(root: Path, name: str, out_dir: Path, parameters: dict, cwd
                             extra_arguments=["--log-level=CRITICAL"])
     except KeyboardInterrupt:  # stopped: the previous report stays as it was
         partial.unlink(missing_ok=True)
+        # The client's pending tasks then fail with DeadKernelError, which asyncio would log with a traceback
+        # when they are collected ("Task exception was never retrieved"): the interruption is the one line.
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
         raise
     except Exception:
         if partial.exists():
