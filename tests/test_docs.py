@@ -64,7 +64,7 @@ def test_every_relative_link_of_the_readme_the_docs_and_the_reference_resolves()
 def test_the_readme_tally_counts_the_reference_verdicts():
     """The first screen's verdict tally is the count over the committed reference's claims.json files."""
     records = [r for path in sorted((ROOT / "reports" / "paper" / "figures").glob("*/claims.json"))
-               for r in json.loads(path.read_text())]
+               for r in json.loads(path.read_text()) if not r.get("choice")]  # robustness rows: their own sentence
     count = {v: sum(r["verdict"] == v for r in records) for v in ("holds", "does not hold", "not enough data")}
     tally = re.search(r"<!-- tally -->(.*?)<!-- /tally -->", (ROOT / "README.md").read_text(), flags=re.S)
     assert tally, "the README's first screen has no tally"

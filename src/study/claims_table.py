@@ -12,11 +12,14 @@ import re
 from pathlib import Path
 
 OUTCOMES = ("holds", "does not hold", "not enough data")
+AGREEMENT = ("agrees", "differs", "undecided")  # a row under another choice against the reference's (details)
 MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
            "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->"),
+           "robustness": ("<!-- robustness:begin -->", "<!-- robustness:end -->"),
            "tally": ("<!-- tally -->", "<!-- /tally -->")}  # the first screen's tally, inline, over every row
 INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
+CHOICE_HEADING = "Under another choice than the reference's (docs/study.md#s11), beside the reference's verdict"
 
 
 def _cell(text) -> str:
@@ -30,9 +33,11 @@ def _verdict_cell(row: dict) -> str:
             + (f"; {notes}" if notes else ""))
 
 
-def split(rows: list[dict]) -> tuple[list[dict], list[dict]]:
-    """(rows testing the paper's sentences, rows of this package's extension)."""
-    return [r for r in rows if not r.get("extension")], [r for r in rows if r.get("extension")]
+def split(rows: list[dict]) -> tuple[list[dict], list[dict], list[dict]]:
+    """(rows testing the paper's sentences, rows of this package's extension, rows judged under another choice)."""
+    reference = [r for r in rows if not r.get("choice")]
+    return ([r for r in reference if not r.get("extension")], [r for r in reference if r.get("extension")],
+            [r for r in rows if r.get("choice")])
 
 
 def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str] | None = None) -> list[str]:
@@ -40,7 +45,7 @@ def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str]
     extension rows under their own heading; ``counts`` collects the outcomes of the paper's rows."""
     if links is not None:
         rows = [{**r, "_link": link} for r, link in zip(rows, links)]
-    paper, extension = split(rows)
+    paper, extension, other = split(rows)
     head = ["| claim | the paper's words | numbers | verdict |" + (" notebook |" if links else ""),
             "|---|---|---|---|" + ("---|" if links else "")]
 
@@ -54,8 +59,11 @@ def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str]
     out = (head + body(paper) + [""]) if paper else []
     if extension:
         out += [f"*{EXTENSION_HEADING}:*", ""] + head + body(extension) + [""]
+    if other:
+        out += [f"*{CHOICE_HEADING}:*", ""] + head + body(other) + [""]
     if counts is not None:
         counts["extension"] = counts.get("extension", 0) + len(extension)
+        counts["choice"] = counts.get("choice", 0) + len(other)
         counts["sensitive"] = counts.get("sensitive", 0) + sum(bool(r.get("sensitive")) for r in paper)
     return out
 
@@ -84,13 +92,28 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
     """The README's generated table and counts sentence, from the claims.json files under ``reports``."""
     counts: dict = {}
     loaded = load_rows(reports, notebooks)
-    rows = [r for _, rs in loaded for r in rs]
-    links = [f"[{name}]({prefix}/{name}.ipynb)" for name, rs in loaded for _ in rs]
-    table = markdown_rows(rows, counts, links)
-    every = {k: sum(r["verdict"] == k for r in rows) for k in OUTCOMES}
+    rows = [(name, r) for name, rs in loaded for r in rs if not r.get("choice")]  # the reference's own verdicts
+    links = [f"[{name}]({prefix}/{name}.ipynb)" for name, _ in rows]
+    table = markdown_rows([r for _, r in rows], counts, links)
+    every = {k: sum(r["verdict"] == k for _, r in rows) for k in OUTCOMES}
     tally = (f"{every['holds']} of {len(rows)} verdicts hold, {every['does not hold']} do not hold, "
              f"{every['not enough data']} have not enough data")
-    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally}
+    others = [r for _, rs in loaded for r in rs if r.get("choice")]
+    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally,
+            "robustness": robustness_sentence(others)}
+
+
+def robustness_sentence(rows: list[dict]) -> str:
+    """What the rows judged under another choice say against the reference's verdicts: how many agree, which
+    differ (the row, the choice, both verdicts) and how many neither can decide."""
+    if not rows:
+        return "No row has been judged under another choice yet."
+    by = {k: [r for r in rows if r["details"].get("agreement") == k] for k in AGREEMENT}
+    differ = "; ".join(f"{r['claim']} under {r['choice']}: {r['details']['reference']} -> {r['verdict']}"
+                       for r in by["differs"])
+    return (f"Under another choice, {len(rows)} rows were judged again: {len(by['agrees'])} agree with the "
+            f"reference's verdict, {len(by['differs'])} differ" + (f" ({differ})" if differ else "")
+            + f" and {len(by['undecided'])} are not enough data under both.")
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:

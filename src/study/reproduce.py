@@ -265,7 +265,8 @@ def reproduce(
 def tally(out: Path) -> str:
     """``verdicts: 25 hold, 12 do not hold, 3 not enough data (40 over 6 notebooks)``: the claims.json files of
     every notebook reported in ``out``."""
-    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []]
+    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []
+               if not r.get("choice")]  # a row under another choice is not one of the reference's verdicts
     count = {v: sum(r.get("verdict") == v for r in records) for v in ("holds", "does not hold", "not enough data")}
     return (f"verdicts: {count['holds']} hold, {count['does not hold']} do not hold, {count['not enough data']} "
             f"not enough data ({len(records)} over {len(reported_notebooks(out))} notebooks)")
@@ -329,7 +330,7 @@ def summary_markdown(profile: str, out: Path) -> str:
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
              f"The notebooks' run times on the machine that wrote this are in `{RUN_TIMES}` (not tracked); "
              "[index.html](index.html) links every report and figure.", ""]
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0}
+    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0, "choice": 0}
     body: list[str] = []
     for s in stats:
         body += _section(out, s, counts)
@@ -337,6 +338,7 @@ def summary_markdown(profile: str, out: Path) -> str:
     missing = [s["notebook"] for s in stats if s.get("missing")]
     lines.append("Verdicts on the paper's sentences: " + ", ".join(f"{counts[k]} {k}" for k in OUTCOMES)
                  + f" ({counts['sensitive']} sensitive); {counts['extension']} rows of this package's extension"
+                 + (f"; {counts['choice']} rows under another choice (robustness)" if counts["choice"] else "")
                  + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")

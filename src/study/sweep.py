@@ -38,12 +38,14 @@ import yaml
 
 from .config import ConfigError, from_dict
 from .devices import resolve
-from .paths import project_root
+from .paths import params_file, project_root
 from .preflight import fmt_bytes
 from .runs import config_class
 from .runs import kind as run_kind
 
-TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles")
+TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles", "variants")
+VARIANT_KEYS = ("study", "about", "set", "only")
+VARIANT_PROFILE_KEYS = ("description", "variants")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
 GROUP_KEYS = ("description", "set", "vary")
 PROFILE_GROUP_KEYS = ("set", "vary")
@@ -422,6 +424,8 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     """Expand sweep file ``path`` under ``profile`` into typed runs, or those ``only`` selects (:func:`select`);
     all validation happens here."""
     p, data = _read(path)
+    if "variants" in data:
+        return _load_variants(p, data, profile, overrides or {}, only)
     kind_name = _kind_name(p, data)
     requested = dict(overrides or {})
     defaults = expand_dotted(_mapping(data.get("defaults"), f"{p.name}: defaults"))
@@ -466,6 +470,51 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
         runs = [resolved.get(id(s), s) for s in runs]
     return Sweep(name=p.stem, kind=kind_name, description=str(data.get("description") or ""), profile=profile,
                  runs=tuple(runs), groups=tuple(selected), path=p, overrides=requested, note=note)
+
+
+def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, Any], only: Sequence[str]) -> Sweep:
+    """A variants file (params/robustness.yaml): each variant reruns a paper study's sweep under the same
+    profile with its ``set`` (dotted keys) on top, on the runs its ``only`` selects, beside that study's own
+    runs. Every run is tagged ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run
+    that two variants share is computed once (study.executors)."""
+    for key in ("kind", "defaults", "groups"):
+        if key in data:
+            raise SweepError(f"{p.name}: {key!r} and 'variants' do not go together: a variants file names studies")
+    variants = _mapping(data.get("variants"), f"{p.name}: variants")
+    profiles = _mapping(data.get("profiles"), f"{p.name}: profiles")
+    if profile not in profiles:
+        raise SweepError(f"{p.name}: unknown profile {profile!r}; profiles: {', '.join(profiles) or '(none)'}")
+    prof = _mapping(profiles[profile], f"{p.name}: profiles.{profile}")
+    _check_keys(prof, VARIANT_PROFILE_KEYS, f"{p.name}: profiles.{profile}")
+    chosen = prof.get("variants") or list(variants)
+    runs: list[RunSpec] = []
+    for name in chosen:
+        if name not in variants:
+            raise SweepError(f"{p.name}: profiles.{profile}.variants: unknown variant {name!r}; "
+                             f"variants: {', '.join(variants)}")
+        where = f"{p.name}: variants.{name}"
+        v = _mapping(variants[name], where)
+        _check_keys(v, VARIANT_KEYS, where)
+        if not isinstance(v.get("study"), str):
+            raise SweepError(f"{where}: study: expected a study's name, got {v.get('study')!r}")
+        change = _mapping(v.get("set"), f"{where}: set")
+        if not change:
+            raise SweepError(f"{where}: set: the variant changes nothing")
+        for choice, extra in (("reference", {}), ("alternative", change)):
+            base = load_sweep(params_file(v["study"]), profile, {**overrides, **extra}, list(v.get("only") or ()))
+            runs += [RunSpec(s.kind, s.group, {"pair": name, "choice": choice, **s.tags}, s.config) for s in base.runs]
+    kinds = sorted({s.kind for s in runs})
+    return Sweep(name=p.stem, kind=kinds[0] if len(kinds) == 1 else ", ".join(kinds),
+                 description=str(data.get("description") or ""), profile=profile,
+                 runs=tuple(select(runs, only, p.stem) if only else runs),
+                 groups=tuple(dict.fromkeys(s.group for s in runs)), path=p, overrides=dict(overrides))
+
+
+def variants(path: str | Path) -> dict[str, dict]:
+    """The variants of a variants file: name -> its ``study``, ``about``, ``set`` and ``only``."""
+    p, data = _read(path)
+    return {name: dict(_mapping(v, f"{p.name}: variants.{name}")) for name, v in
+            _mapping(data.get("variants"), f"{p.name}: variants").items()}
 
 
 # --------------------------------------------------------------------------- overrides as text

@@ -143,6 +143,7 @@ class Verdict:
     uses: tuple[str, ...] = ()  # thresholds the rule reads
     power: dict | None = None  # comparison rows: effect, standard error, agents for 80% power (power())
     sensitivity: dict | None = None  # per threshold: where the verdict stands and flips (with_sensitivity)
+    choice: str = ""  # the alternative this row is judged under ("": the reference's choices; docs/study.md#s11)
 
     @property
     def label(self) -> str:
@@ -179,7 +180,8 @@ class Verdict:
         return {**self.row(), "verdict": self.outcome, "verdict_label": self.label, "notes": self.notes(),
                 "id": self.claim, "part": self.part, "env": self.env, "quote": self.quote, "where": self.where,
                 "extension": self.extension, "robustness": self.robustness, "power": _plain(self.power),
-                "sensitivity": _plain(self.sensitivity), "sensitive": self.sensitive, "details": self.details,
+                "sensitivity": _plain(self.sensitivity), "sensitive": self.sensitive, "choice": self.choice,
+                "details": self.details,
                 "profile": profile, "paper_settings": paper_settings(profile), "settings": settings_note(profile)}
 
 

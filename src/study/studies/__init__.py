@@ -12,10 +12,11 @@ from __future__ import annotations
 from types import ModuleType
 
 from ..config import ConfigError
-from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
+from . import barren_plateau, entanglement, qubit_scaling, robustness, scaling_ablation, supervised, target_period
 
 STUDIES: dict[str, ModuleType] = {
-    m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling, barren_plateau, supervised)
+    m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling, barren_plateau, supervised,
+                        robustness)
 }
 
 
