@@ -113,7 +113,7 @@ def robustness_sentence(rows: list[dict]) -> str:
                        for r in by["differs"])
     return (f"Under another choice, {len(rows)} rows were judged again: {len(by['agrees'])} agree with the "
             f"reference's verdict, {len(by['differs'])} differ" + (f" ({differ})" if differ else "")
-            + f" and {len(by['undecided'])} are not enough data under both.")
+            + f" and {len(by['undecided'])} not enough data under both.")
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:
