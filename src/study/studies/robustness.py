@@ -7,6 +7,7 @@ reference's runs and on the alternative's, and the row says whether the two verd
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import replace
 
 from .. import plots
@@ -31,8 +32,14 @@ def _pairs(results) -> dict[str, dict[str, list]]:
     return {name: runs for name, runs in out.items() if runs["reference"] and runs["alternative"]}
 
 
+@functools.lru_cache(maxsize=1)
+def _variants() -> dict[str, dict]:
+    """The variants of params/robustness.yaml, read once (every row and figure asks)."""
+    return variants(params_file(NAME))
+
+
 def _about(name: str) -> dict:
-    return variants(params_file(NAME)).get(name, {"study": "", "about": name})
+    return _variants().get(name, {"study": "", "about": name})
 
 
 def _figure(name: str):
@@ -45,14 +52,14 @@ def _figure(name: str):
     return plot
 
 
-PANELS = {f"robust_{name}_returns": _figure(name) for name in ("seed_1", "truncation")}
+VARIANT_OF = {f"robust_{name}_returns": name for name in ("seed_1", "truncation")}  # panel -> its variant
+PANELS = {panel: _figure(name) for panel, name in VARIANT_OF.items()}
 
 
 def panels(results, out, names=None):
     """Save one returns figure per variant present (of ``names``, default all); returns the files written."""
     present = _pairs(results)
-    names = [n for n in names or PANELS if n not in PANELS or n.removeprefix("robust_").removesuffix("_returns")
-             in present]
+    names = [n for n in names or PANELS if n not in PANELS or VARIANT_OF[n] in present]
     return draw(PANELS, results, out, names) if names else []
 
 
