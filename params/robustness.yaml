@@ -1,16 +1,71 @@
 # Robustness (docs/study.md#s11): each variant reruns one paper study under the same profile with one change,
 # beside that study's own runs, and the robustness notebook sets their verdicts side by side.
+#   set: dotted keys changed in every rerun; where: "AXIS=V" -> keys changed only in the runs it names;
+#   only: which of the study's runs; pool: also judge the reference's and the rerun's agents together
+#   (a second seed, more agents); claims: only these claims' rows (default: all the study gives).
 description: "Robustness: the paper's verdicts under a second seed and under the choices the paper leaves open"
 variants:
   seed_1:
     study: target_period
     about: "a second master seed (seed 1), everything else equal"
     set: {seed: 1}
+    pool: true
+  seed_1_ablation:
+    study: scaling_ablation
+    about: "a second master seed (seed 1), everything else equal"
+    set: {seed: 1}
+    pool: true
   truncation:
     study: scaling_ablation
     about: "time-limit truncation bootstrapped (the modern DQN reading; the authors' gym made it terminal)"
     set: {dqn.bootstrap_truncation: true}
     only: [group=CartPole-v0, output_scaling=True]  # the four CartPole models that learn: only they reach the limit
+  agents_23:
+    study: scaling_ablation
+    about: "13 more agents (seed 0, agents 10 to 22) for claim 3's Acrobot pair with input scaling, 23 per arm"
+    set: {first_agent: 10, agents: 13}  # agent k draws from (seed, k): agents 0-9 are the reference's own
+    only: [group=Acrobot-v1, input_scaling=True, output_scaling=True]
+    pool: true
+    claims: ["3"]
+  observables:
+    study: qubit_scaling
+    about: "Table 5's Acrobot observables (Z_0, Z_1...Z_{n-2}, Z_{n-1}) instead of the authors' code's groups"
+    where:  # n = 2 and 4: Table 5 and the authors' code agree (three actions need Z0Z1 at n = 2)
+      qubits=6: {model.observables: [Z0, Z1Z2Z3Z4, Z5]}
+      qubits=8: {model.observables: [Z0, Z1Z2Z3Z4Z5Z6, Z7]}
+    only: [group=Acrobot-v1, "qubits=2,4,6,8"]
+  data_seed_1:
+    study: supervised
+    about: "another make_classification dataset per n (data seed 1), the same models"
+    set: {data_seed: 1}
+  data_seed_2:
+    study: supervised
+    about: "another make_classification dataset per n (data seed 2), the same models"
+    set: {data_seed: 2}
+  data_seed_3:
+    study: supervised
+    about: "another make_classification dataset per n (data seed 3), the same models"
+    set: {data_seed: 3}
+  data_seed_4:
+    study: supervised
+    about: "another make_classification dataset per n (data seed 4), the same models"
+    set: {data_seed: 4}
+  shared_batches:
+    study: supervised
+    about: "the models of one n see the same mini-batches (batches: shared) instead of each its own order"
+    set: {batches: shared}
+  epochs_10:
+    study: supervised
+    about: "10 epochs instead of 50 (the paper gives no epoch count)"
+    set: {epochs: 10}
+  epochs_25:
+    study: supervised
+    about: "25 epochs instead of 50 (the paper gives no epoch count)"
+    set: {epochs: 25}
+  epochs_100:
+    study: supervised
+    about: "100 epochs instead of 50 (the paper gives no epoch count)"
+    set: {epochs: 100}
 profiles:
   paper: {}
   quick: {}

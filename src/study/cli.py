@@ -158,8 +158,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     sweep = load_sweep_from_args(args)
     store = Store(args.results)
-    kind = run_kind(sweep.kind)
-    work_fn, est_fn = kind.work, kind.estimate_seconds if kind.estimates else None
+    kinds = {name: run_kind(name) for name in dict.fromkeys(s.kind for s in sweep.runs)}  # a variants file mixes
+    estimable = all(k.estimates for k in kinds.values())
     free = {}
     rows, totals, estimates, missing, failures = [], {}, [], [], []
     for spec in sweep.runs:
@@ -169,7 +169,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
                 free[device] = available_memory(device)
             except Exception:  # no such device here: `run` says so
                 free[device] = None
-        row, est, work, cached = _plan_row(spec, store, work_fn, est_fn, failures, free[device])
+        kind = kinds[spec.kind]
+        row, est, work, cached = _plan_row(spec, store, kind.work, kind.estimate_seconds if estimable else None,
+                                           failures, free[device])
         for k, v in work.items():
             if isinstance(v, (int, float)) and not isinstance(v, bool):
                 totals[k] = totals.get(k, 0) + v
@@ -186,7 +188,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     n_cached = len(rows) - len(missing)
     print(f"{len(rows)} runs ({n_cached} cached); totals: "
           + ", ".join(f"{k}={_num(v)}" for k, v in totals.items()))
-    if est_fn is None:
+    if not estimable:
         print("estimate: not available for this kind")
     elif failures:
         print(f"estimate: not available ({failures[0]})")

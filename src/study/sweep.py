@@ -30,13 +30,13 @@ import itertools
 import os
 import re
 import shlex
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import yaml
 
-from .config import ConfigError, from_dict
+from .config import ConfigError, from_dict, to_dict
 from .devices import resolve
 from .paths import params_file, project_root
 from .preflight import fmt_bytes
@@ -44,7 +44,7 @@ from .runs import config_class
 from .runs import kind as run_kind
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles", "variants")
-VARIANT_KEYS = ("study", "about", "set", "only")
+VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims")  # docs/study.md#s11
 VARIANT_PROFILE_KEYS = ("description", "variants")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
 GROUP_KEYS = ("description", "set", "vary")
@@ -474,8 +474,8 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
 
 def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, Any], only: Sequence[str]) -> Sweep:
     """A variants file (params/robustness.yaml): each variant reruns a paper study's sweep under the same
-    profile with its ``set`` (dotted keys) on top, on the runs its ``only`` selects, beside that study's own
-    runs. Every run is tagged ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run
+    profile with its ``set`` (dotted keys) on top, and ``where`` (selection -> more keys) on the runs a
+    selection names, on the runs its ``only`` selects, beside that study's own runs. Every run is tagged ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run
     that two variants share is computed once (study.executors)."""
     for key in ("kind", "defaults", "groups"):
         if key in data:
@@ -498,16 +498,40 @@ def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, An
         if not isinstance(v.get("study"), str):
             raise SweepError(f"{where}: study: expected a study's name, got {v.get('study')!r}")
         change = _mapping(v.get("set"), f"{where}: set")
-        if not change:
+        per_run = {sel: _mapping(extra, f"{where}: where.{sel}")
+                   for sel, extra in _mapping(v.get("where"), f"{where}: where").items()}
+        if not change and not any(per_run.values()):
             raise SweepError(f"{where}: set: the variant changes nothing")
-        for choice, extra in (("reference", {}), ("alternative", change)):
-            base = load_sweep(params_file(v["study"]), profile, {**overrides, **extra}, list(v.get("only") or ()))
-            runs += [RunSpec(s.kind, s.group, {"pair": name, "choice": choice, **s.tags}, s.config) for s in base.runs]
+        for key, kind in (("pool", bool), ("claims", list)):
+            if key in v and not isinstance(v[key], kind):
+                raise SweepError(f"{where}: {key}: expected a {kind.__name__}, got {v[key]!r}")
+        only_v = list(v.get("only") or ())
+        for choice in ("reference", "alternative"):
+            base = load_sweep(params_file(v["study"]), profile,
+                              {**overrides, **(change if choice == "alternative" else {})}, only_v).runs
+            if choice == "alternative":
+                base = _changed_where(where, per_run, base)
+            runs += [RunSpec(s.kind, s.group, {"pair": name, "choice": choice, **s.tags}, s.config) for s in base]
     kinds = sorted({s.kind for s in runs})
     return Sweep(name=p.stem, kind=kinds[0] if len(kinds) == 1 else ", ".join(kinds),
                  description=str(data.get("description") or ""), profile=profile,
                  runs=tuple(select(runs, only, p.stem) if only else runs),
                  groups=tuple(dict.fromkeys(s.group for s in runs)), path=p, overrides=dict(overrides))
+
+
+def _changed_where(where: str, per_run: Mapping[str, Mapping], runs: Sequence[RunSpec]) -> list[RunSpec]:
+    """``runs`` with each run a ``where`` selection (``AXIS=V``) names changed by that entry's keys, e.g. other
+    observables at one qubit count. The change goes to the named runs' configs directly: an override through
+    the sweep would reach every value of the axis that varies the key (and is refused for that)."""
+    out = list(runs)
+    for selection, extra in per_run.items():
+        named = {id(s) for s in select(out, [selection], where)}
+        try:
+            out = [replace(s, config=from_dict(type(s.config), deep_merge(to_dict(s.config), expand_dotted(extra))))
+                   if id(s) in named else s for s in out]
+        except ConfigError as e:
+            raise SweepError(f"{where}: where.{selection}: {e}") from None
+    return out
 
 
 def variants(path: str | Path) -> dict[str, dict]:
