@@ -15,6 +15,10 @@ variants:
     about: "a second master seed (seed 1), everything else equal"
     set: {seed: 1}
     pool: true
+  seed_1_plateau:
+    study: barren_plateau
+    about: "a second master seed (seed 1): another 1000 parameter sets per n"
+    set: {seed: 1}
   truncation:
     study: scaling_ablation
     about: "time-limit truncation bootstrapped (the modern DQN reading; the authors' gym made it terminal)"
@@ -69,4 +73,5 @@ variants:
 profiles:
   paper: {}
   quick: {}
-  smoke: {}
+  smoke:  # one variant of each kind of change: a seed pooled, a choice, more agents, a per-run change, each study kind
+    variants: [seed_1, truncation, agents_23, observables, seed_1_plateau, data_seed_1]

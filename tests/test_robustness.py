@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
 import pytest
 import yaml
 
@@ -77,3 +78,66 @@ def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     assert "1 rows were judged again: 0 agree" in sentence
     assert "[CartPole-v0] under seed_1: holds -> not enough data" in sentence
     assert claims_table.robustness_sentence([]).startswith("No row")
+
+
+def test_where_changes_only_the_runs_its_selection_names():
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    obs = [r for r in sweep.runs if r.tags["pair"] == "observables"]
+    ref = {r.tags["qubits"]: r.config for r in obs if r.tags["choice"] == "reference"}
+    alt = {r.tags["qubits"]: r.config for r in obs if r.tags["choice"] == "alternative"}
+    assert set(ref) == set(alt) == {"2", "4", "6", "8"} and all(r.group == "Acrobot-v1" for r in obs)
+    assert alt["2"] == ref["2"] and alt["4"] == ref["4"]  # Table 5 and the authors' code agree: one run each
+    assert alt["6"].model.observables == ("Z0", "Z1Z2Z3Z4", "Z5") != ref["6"].model.observables
+    assert alt["8"] == replace(ref["8"], model=replace(ref["8"].model, observables=("Z0", "Z1Z2Z3Z4Z5Z6", "Z7")))
+
+
+@pytest.mark.parametrize("where, words", [
+    ({"qubits=7": {"model.observables": ["Z0", "Z1", "Z2"]}}, "qubits=7: no run"),
+    ({"qubits=6": {"model.observables": ["Z9", "Z1", "Z2"]}}, "where.qubits=6: model.observables"),
+    ({"qubits=6": {"model.colour": 1}}, "colour"),
+])
+def test_a_bad_where_is_one_line_naming_the_selection(tmp_path, where, words):
+    variants = {"a": {"study": "qubit_scaling", "where": where, "only": ["group=Acrobot-v1"]}}
+    with pytest.raises(SweepError, match=words):
+        load_sweep(_file(tmp_path, variants), "smoke")
+
+
+class _Run:  # a stored run as the robustness study sees it: config, group, tags and metrics
+    def __init__(self, spec, returns):
+        self.spec, self.config, self.group, self.tags = spec, spec.config, spec.group, spec.tags
+        self.kind, self.key, self.path, self.meta = "dqn", f"k{returns[0, 0]}", "", {}
+        self.metrics = {"returns": returns, "loss": returns[:, :2], "wall_seconds": np.array(1.0)}
+
+
+def test_pooled_runs_add_the_reruns_agents_to_the_references():
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    specs = [s for s in sweep.runs if s.tags["pair"] == "seed_1"][:1]
+    specs += [s for s in sweep.runs if s.tags["pair"] == "seed_1" and s.tags["choice"] == "alternative"][:1]
+    ref, alt = _Run(specs[0], np.zeros((2, 3))), _Run(specs[1], np.ones((3, 3)))
+    (both,) = robustness.pooled({"reference": [ref], "alternative": [alt]})
+    assert both.config.agents == ref.config.agents + alt.config.agents and both.tags["choice"] == "pooled"
+    assert both.config.seed == 0 and both.group == ref.group
+    np.testing.assert_array_equal(both.metrics["returns"], np.vstack([np.zeros((2, 3)), np.ones((3, 3))]))
+    assert float(both.metrics["wall_seconds"]) == 2.0
+    assert robustness.pooled({"reference": [ref], "alternative": []}) == []  # no rerun of that run: nothing to pool
+
+
+def test_the_cover_table_gives_every_reference_row_its_alternatives_or_why_none():
+    row = {**_verdict(V.HOLDS).record("paper"), "id": "6"}
+    alone = {**V.Verdict("7", "Partial encoding needs entanglement", "Acrobot-v1", V.HOLDS, "").record("paper")}
+    again = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period").record("paper")
+    lines = robustness.cover([("target_period", [row]), ("entanglement", [alone]), ("robustness", [again])])
+    assert len(lines) == 4  # header, rule, one line per reference row; the robustness rows are not rows of it
+    assert "| target_period | holds | seed_1: holds (agrees) |" in lines[2]
+    assert robustness.NOT_RERUN["entanglement"] in lines[3]
+
+
+def test_every_variant_has_its_figure_and_a_caption():
+    names = set(robustness._variants())
+    assert set(robustness.VARIANT_OF.values()) == names
+    captioned = {p for c in robustness.CAPTIONS for p in c.panels}
+    assert captioned == set(robustness.PANELS)
+    for panel, name in robustness.VARIANT_OF.items():  # the figure fits the study the variant reruns
+        kind = {"supervised": "accuracy", "barren_plateau": "variance"}.get(robustness._about(name)["study"],
+                                                                           "returns")
+        assert panel == f"robust_{name}_{kind}"

@@ -19,6 +19,7 @@ MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
            "tally": ("<!-- tally -->", "<!-- /tally -->")}  # the first screen's tally, inline, over every row
 INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
+COVER_HEADING = "Every reference row under another seed or choice"
 CHOICE_HEADING = "Under another choice than the reference's (docs/study.md#s11), beside the reference's verdict"
 
 

@@ -384,6 +384,32 @@ def _supervised(metrics: dict, families, panels, setting: str, footer_text: str)
     return fig
 
 
+def plot_supervised_choices(curves: dict[str, dict[str, dict]], families=("skolik_reuploading", "uqc_full"),
+                            note: str = "") -> plt.Figure:
+    """Final validation accuracy per n, mean +- standard error over models, a panel per data setting:
+    ``curves`` maps a choice ("reference", "alternative") to setting -> merged metrics; the reference's
+    lines are solid, the other choice's dashed (robustness, docs/study.md#s11)."""
+    settings = list(dict.fromkeys(s for by_setting in curves.values() for s in by_setting))
+    fig, axes = plt.subplots(1, max(1, len(settings)), figsize=(4.8 * max(1, len(settings)) + 1.6, 3.2),
+                             squeeze=False, layout="constrained")
+    for ax, setting in zip(axes[0], settings):
+        for (choice, by_setting), style in zip(curves.items(), ("-", "--", ":")):
+            m = by_setting.get(setting) or {}
+            for i, family in enumerate(families):
+                if f"{family}.val_acc" not in m:
+                    continue
+                final = np.asarray(m[f"{family}.val_acc"], dtype=float)[:, -1, :]  # (n, models) at the last epoch
+                se = final.std(-1, ddof=1) / np.sqrt(final.shape[-1]) if final.shape[-1] > 1 else None
+                ax.errorbar(np.asarray(m["qubits"]), final.mean(-1), yerr=se, ls=style, marker="o", ms=3,
+                            color=f"C{i}", capsize=2, label=f"{family_name(family)}, {choice}")
+        ax.set(xlabel="qubits n", ylabel="final validation accuracy", title=f"informative={setting}")
+        _integer_x(ax)
+    _block_legend(fig, list(axes[0]))
+    footer(fig, "mean +- standard error over models at the last epoch; solid: reference, dashed: the other choice"
+           + (f"\n{note}" if note else ""))
+    return fig
+
+
 def plot_supervised_performance(metrics: dict, families=("skolik_reuploading", "uqc_full"),
                                 setting: str = "") -> plt.Figure:
     """Training accuracy, validation accuracy and training MSE per epoch, one line per n (paper Fig. 10);

@@ -24,7 +24,7 @@ import logging
 import time
 from pathlib import Path
 
-from .claims_table import OUTCOMES, markdown_rows
+from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
 from .config import ConfigError
 from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
@@ -32,7 +32,7 @@ from .executors import run_sweep
 from .fileio import write_text
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
-from .studies import names, study
+from .studies import STUDIES, names, study
 from .sweep import describe_overrides, load_sweep
 from .verdict import settings_note
 
@@ -319,7 +319,11 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
-    return body + markdown_rows(rows, counts)
+    body += markdown_rows(rows, counts)
+    cover = getattr(STUDIES.get(name), "cover", None)  # a study that judges the others' rows again (robustness)
+    if cover is not None:
+        body += [f"### {COVER_HEADING}", ""] + cover(load_rows(out, reported_notebooks(out))) + [""]
+    return body
 
 
 def summary_markdown(profile: str, out: Path) -> str:

@@ -475,8 +475,9 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
 def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, Any], only: Sequence[str]) -> Sweep:
     """A variants file (params/robustness.yaml): each variant reruns a paper study's sweep under the same
     profile with its ``set`` (dotted keys) on top, and ``where`` (selection -> more keys) on the runs a
-    selection names, on the runs its ``only`` selects, beside that study's own runs. Every run is tagged ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run
-    that two variants share is computed once (study.executors)."""
+    selection names, on the runs its ``only`` selects, beside that study's own runs. Every run is tagged
+    ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run that two variants share
+    is computed once (study.executors)."""
     for key in ("kind", "defaults", "groups"):
         if key in data:
             raise SweepError(f"{p.name}: {key!r} and 'variants' do not go together: a variants file names studies")

@@ -13,14 +13,18 @@ from dataclasses import replace
 from .. import plots
 from .. import verdict as V
 from ..paths import params_file
+from ..results import Result
 from ..sweep import variants
+from ..trainers.dqn import merge_agents
 from ..verdict import Verdict
-from . import entanglement, qubit_scaling, scaling_ablation, target_period
+from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 from ._panels import Caption, draw
 
 NAME = "robustness"
 PARAMS = "params/robustness.yaml"
-BASES = {m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling)}  # the RL studies
+BASES = {m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling, barren_plateau,
+                             supervised)}
+POOLED = "pooled"  # the choice suffix of rows judged on the reference's and the rerun's agents together
 
 
 def _pairs(results) -> dict[str, dict[str, list]]:
@@ -42,7 +46,28 @@ def _about(name: str) -> dict:
     return _variants().get(name, {"study": "", "about": name})
 
 
-def _figure(name: str):
+def _same_run(r) -> tuple:
+    """What a reference run and its rerun share: the group and the study's own tags."""
+    return r.group, tuple((k, v) for k, v in r.tags.items() if k not in ("pair", "choice"))
+
+
+def pooled(runs: dict[str, list]) -> list[Result]:
+    """Each reference run with its rerun's agents added (a second seed, more agents): one larger sample of
+    independent agents, judged as the study judges any run (docs/study.md#s11)."""
+    rerun = {_same_run(a): a for a in runs["alternative"]}
+    out = []
+    for r in runs["reference"]:
+        a = rerun.get(_same_run(r))
+        if a is None:
+            continue
+        config = replace(r.config, agents=r.config.agents + a.config.agents)
+        spec = replace(r.spec, tags={**r.tags, "choice": POOLED}, config=config)
+        out.append(Result(r.kind, f"{r.key}+{a.key}", r.path, config, r.meta,
+                          lambda r=r, a=a: merge_agents([r.metrics, a.metrics]), spec=spec))
+    return out
+
+
+def _returns(name: str):
     """Returns of the reference's runs (solid) and the alternative's (dashed) per environment."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
@@ -52,26 +77,60 @@ def _figure(name: str):
     return plot
 
 
-VARIANT_OF = {f"robust_{name}_returns": name for name in ("seed_1", "truncation")}  # panel -> its variant
-PANELS = {panel: _figure(name) for panel, name in VARIANT_OF.items()}
+def _accuracy(name: str):
+    """Final validation accuracy per n of both families, the reference's data (solid) and the variant's (dashed)."""
+    def plot(results):
+        runs = _pairs(results).get(name, {"reference": [], "alternative": []})
+        curves = {choice: {s: supervised.metrics(rs, s) for s in supervised.SETTINGS
+                           if any(r.config.informative == s for r in rs)} for choice, rs in runs.items()}
+        return plots.plot_supervised_choices(curves, supervised.FAMILIES, note=f"{name}: {_about(name)['about']}")
+    return plot
+
+
+def _variance(name: str):
+    """Fig. 8's variance against n under both seeds, each cost with its fits."""
+    def plot(results):
+        runs = _pairs(results).get(name, {"reference": [], "alternative": []})
+        curves = {f"{choice}: {cost}": c for choice, rs in runs.items()
+                  for cost, c in barren_plateau.curves(rs).items()}
+        return plots.plot_variance_scaling(curves, samples=runs["reference"][0].config.agents if runs["reference"]
+                                           else None)
+    return plot
+
+
+FIGURES = {"returns": _returns, "accuracy": _accuracy, "variance": _variance}
+VARIANT_OF = {  # panel -> its variant; the figure each kind of study draws (the variants file names the study)
+    f"robust_{name}_{figure}": name
+    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "observables")),
+                          ("variance", ("seed_1_plateau",)),
+                          ("accuracy", ("data_seed_1", "data_seed_2", "data_seed_3", "data_seed_4",
+                                        "shared_batches", "epochs_10", "epochs_25", "epochs_100")))
+    for name in names
+}
+PANELS = {panel: FIGURES[panel.rsplit("_", 1)[-1]](name) for panel, name in VARIANT_OF.items()}
 
 
 def panels(results, out, names=None):
-    """Save one returns figure per variant present (of ``names``, default all); returns the files written."""
+    """Save one figure per variant present (of ``names``, default all); returns the files written."""
     present = _pairs(results)
     names = [n for n in names or PANELS if n not in PANELS or VARIANT_OF[n] in present]
     return draw(PANELS, results, out, names) if names else []
 
 
 def claims(results) -> list[Verdict]:
-    """Per variant, every row its base study gives, judged on the alternative's runs, with the reference's
-    verdict on the reference's runs beside it (``details``: reference, agreement)."""
+    """Per variant, every row its base study gives (or those of its ``claims``), judged on the alternative's
+    runs and, for a ``pool`` variant, on both runs' agents together, each with the reference's verdict on
+    the reference's runs beside it (``details``: reference, agreement)."""
     out = []
     for name, runs in _pairs(results).items():
-        base = BASES[_about(name)["study"]]
+        about = _about(name)
+        base, keep = BASES[about["study"]], about.get("claims")
+        judged = {name: base.claims(runs["alternative"])}
+        if about.get("pool"):
+            judged[f"{name}, {POOLED}"] = base.claims(pooled(runs))
         reference = {_row_key(v): v for v in base.claims(runs["reference"])}
-        for v in base.claims(runs["alternative"]):
-            out.append(_against(v, reference.get(_row_key(v)), name))
+        out += [_against(v, reference.get(_row_key(v)), choice, about["study"])
+                for choice, rows in judged.items() for v in rows if keep is None or v.claim in keep]
     return out
 
 
@@ -79,7 +138,7 @@ def _row_key(v: Verdict) -> tuple[str, str, str]:
     return v.claim, v.part, v.env
 
 
-def _against(alt: Verdict, ref: Verdict | None, name: str) -> Verdict:
+def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "") -> Verdict:
     """The alternative's verdict on one row, with the reference's beside it and whether they agree."""
     ref_outcome = ref.outcome if ref is not None else V.UNKNOWN
     if alt.outcome == ref_outcome:
@@ -87,9 +146,41 @@ def _against(alt: Verdict, ref: Verdict | None, name: str) -> Verdict:
     else:
         agreement = "differs"
     headline = f"{name}: {agreement} (reference: {ref_outcome}); {alt.headline}"
-    details = {"reference": ref_outcome, "agreement": agreement, "about": _about(name)["about"],
-               "alternative": alt.details, "reference_details": ref.details if ref is not None else {}}
+    details = {"reference": ref_outcome, "agreement": agreement, "about": _about(name.split(",")[0])["about"],
+               "study": study, "alternative": alt.details,
+               "reference_details": ref.details if ref is not None else {}}
     return replace(alt, headline=headline, details=details, choice=name)
+
+
+# --------------------------------------------------------------------------- every reference row's cover
+
+NOT_RERUN = {  # study -> why no variant reruns its rows (make plan's estimates on this host, 2 workers)
+    "entanglement": "not rerun: a second seed (make plan: 76 min) and Table 4's target periods C = 1, 500, "
+                    "1000, 2500 / 100, 1000, 2500, 5000 (three more C per environment, about 6 h) did not fit "
+                    "this host's budget",
+    "qubit_scaling": "not rerun on CartPole-v0: Table 5's target periods over n = 2..8 (three more C, about "
+                     "3 h for both environments) did not fit this host's budget; Acrobot-v1 is rerun with "
+                     "Table 5's observables",
+}
+
+
+def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
+    """summary.md's robustness table: every reference row (of the other notebooks' claims.json) with its verdict
+    under each variant that reruns it and whether it agrees, or why none does."""
+    others = [r for name, rows in loaded if name == NAME for r in rows]
+    by_row: dict[tuple, list[dict]] = {}
+    for r in others:
+        by_row.setdefault((r["details"].get("study"), r["id"], r["part"], r["env"]), []).append(r)
+    lines = ["| claim row | notebook | reference | under another seed or choice |", "|---|---|---|---|"]
+    for name, rows in loaded:
+        for r in rows:
+            if name == NAME or r.get("choice"):
+                continue
+            alts = by_row.get((name, r["id"], r["part"], r["env"]), [])
+            cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts) or (
+                NOT_RERUN.get(name, "not rerun: no variant of params/robustness.yaml selects its runs"))
+            lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell} |".replace("\n", " "))
+    return lines
 
 
 # --------------------------------------------------------------------------- the notebook's text
@@ -102,6 +193,18 @@ CAPTIONS = (
             reference's seed 0 (solid): every agent draws its environment, actions and initial parameters anew.
             Claim 6 survives the seed where the ordering of the curves in C stays the same.
             """),
+    Caption("A second seed: scaling_ablation (Fig. 3, 4) with seed 1", ("robust_seed_1_ablation_returns",),
+            look="""
+            The sixteen models of the ablation trained from master seed 1 (dashed) beside seed 0 (solid). Its rows
+            are judged on seed 1 alone and on both seeds' agents together (20 per model, rows marked pooled): a
+            verdict that holds on one seed and is undecided on the other is one the agents cannot yet settle.
+            """),
+    Caption("A second seed: barren_plateau (Fig. 8) with seed 1", ("robust_seed_1_plateau_variance",),
+            look="""
+            Another 1000 parameter sets per n: the variance of the first-step gradient norm and both fits, per cost
+            and seed. Claim 8 survives the seed where the global cost's variance still falls exponentially and the
+            local one's more slowly.
+            """),
     Caption("Time-limit truncation bootstrapped: scaling_ablation (Fig. 3), CartPole-v0",
             ("robust_truncation_returns",),
             look="""
@@ -109,6 +212,33 @@ CAPTIONS = (
             the 200-step limit), with the time limit as a terminal transition, as the authors' gym had it (solid),
             and bootstrapped through it, as modern DQN does (dashed). The claims that compare these models (input
             scaling, data re-uploading, gradient shapes) should not depend on the choice.
+            """),
+    Caption("More agents: claim 3's Acrobot-v1 pair with input scaling", ("robust_agents_23_returns",),
+            look="""
+            The re-uploading and baseline models with input and output scaling on Acrobot-v1, 13 more agents each
+            (agents 10 to 22 of seed 0, dashed) beside the reference's 10 (solid). The power column asked for 23
+            agents per arm; the pooled rows judge all 23.
+            """),
+    Caption("Table 5's Acrobot-v1 observables: qubit_scaling (Fig. 9), n = 2 to 8", ("robust_observables_returns",),
+            look="""
+            Table 5 measures (Z_0, Z_1...Z_{n-2}, Z_{n-1}): the first qubit, the product of the middle ones and the
+            last. The reference follows the authors' code's balanced groups. The two agree at n = 2 and 4, so only
+            n = 6 and 8 are rerun (dashed). Claim 9 on Acrobot-v1 should not depend on the choice.
+            """),
+    Caption("Five datasets: supervised (Fig. 10) with data seeds 1 to 4",
+            tuple(f"robust_data_seed_{k}_accuracy" for k in range(1, 5)),
+            look="""
+            The reference draws one make_classification dataset per n (from the master seed); each data seed draws
+            another, with the same models and shuffles. The spread of the final validation accuracies over the
+            five datasets is the dataset's own variance, which no single dataset's verdict knows.
+            """),
+    Caption("Shared batches and the epoch count: supervised (Fig. 10)",
+            ("robust_shared_batches_accuracy", "robust_epochs_10_accuracy", "robust_epochs_25_accuracy",
+             "robust_epochs_100_accuracy"),
+            look="""
+            The paper gives neither the epochs nor whether the models of one n see the same mini-batches. The
+            reference trains 50 epochs with each model's own batch order; here every model sees the same batches,
+            and training stops at 10, 25 or 100 epochs.
             """),
 )
 CLAIMS_HEADING = "Claims under each alternative, beside the reference's verdict"

@@ -39,12 +39,13 @@ PARTS = (
 READ_EPOCHS = (1, 10, 25, 50)  # the paper gives no epoch count: trends are read at these epochs and over the curve
 
 
-def _metrics(results, informative: str = "two") -> dict:
+def metrics(results, informative: str = "two") -> dict:
+    """The metrics of the runs trained on one data setting, merged (one run per family)."""
     return merge_metrics([r for r in results if r.config.informative == informative])
 
 
 def _figure(plot, setting: str):
-    return lambda results: plot(_metrics(results, setting), setting=SETTINGS[setting])
+    return lambda results: plot(metrics(results, setting), setting=SETTINGS[setting])
 
 
 PANELS = {  # the paper's Fig. 10 (performance) and Fig. 11 (gradients), once per data setting
