@@ -69,13 +69,16 @@ def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
 
 def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     ref, other = _verdict(V.HOLDS).record("paper"), robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
-                                                                         "seed_1").record("paper")
+                                                                         "seed_1", "target_period").record("paper")
     counts: dict = {}
     text = "\n".join(claims_table.markdown_rows([ref, other], counts))
     assert counts["holds"] == 1 and counts.get("not enough data", 0) == 0 and counts["choice"] == 1
     assert claims_table.CHOICE_HEADING in text
     sentence = claims_table.robustness_sentence([other])
-    assert "1 rows were judged again: 0 agree" in sentence
+    assert "1 reference rows were judged again under another seed or choice (1 judgements): 0 agree" in sentence
+    with_reference = claims_table.robustness_sentence([other], [("target_period", ref), ("entanglement", {
+        **ref, "env": "Acrobot-v1"})])
+    assert with_reference.endswith("1 rows are not rerun (entanglement; summary.md says why).")
     assert "[CartPole-v0] under seed_1: holds -> not enough data" in sentence
     assert claims_table.robustness_sentence([]).startswith("No row")
 

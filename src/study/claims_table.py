@@ -101,20 +101,33 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
              f"{every['not enough data']} have not enough data")
     others = [r for _, rs in loaded for r in rs if r.get("choice")]
     return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally,
-            "robustness": robustness_sentence(others)}
+            "robustness": robustness_sentence(others, rows)}
 
 
-def robustness_sentence(rows: list[dict]) -> str:
-    """What the rows judged under another choice say against the reference's verdicts: how many agree, which
-    differ (the row, the choice, both verdicts) and how many neither can decide."""
+def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
+    """The README's robustness paragraph: the reference rows some variant reruns (``rows``, judged under another
+    choice), grouped by whether every rerun agrees, every one is undecided, or one differs (naming the row, the
+    choice and both verdicts); with ``reference`` ((notebook, row) of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
-    by = {k: [r for r in rows if r["details"].get("agreement") == k] for k in AGREEMENT}
-    differ = "; ".join(f"{r['claim']} under {r['choice']}: {r['details']['reference']} -> {r['verdict']}"
-                       for r in by["differs"])
-    return (f"Under another choice, {len(rows)} rows were judged again: {len(by['agrees'])} agree with the "
-            f"reference's verdict, {len(by['differs'])} differ" + (f" ({differ})" if differ else "")
-            + f" and {len(by['undecided'])} not enough data under both.")
+    by_row: dict[tuple, list[dict]] = {}
+    for r in rows:
+        by_row.setdefault((r["details"].get("study", ""), r["id"], r["part"], r["env"]), []).append(r)
+    status = {k: {a["details"].get("agreement") for a in alts} for k, alts in by_row.items()}
+    agree = [k for k, s in status.items() if "differs" not in s and "agrees" in s]
+    undecided = [k for k, s in status.items() if s == {"undecided"}]
+    differ = [r for r in rows if r["details"].get("agreement") == "differs"]
+    text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
+            f"judgements): {len(agree)} agree under every rerun, {len(undecided)} stay not enough data under all, "
+            f"and {len(by_row) - len(agree) - len(undecided)} differ under at least one")
+    text += (": " + "; ".join(f"{r['claim']} under {r['choice']}: {r['details']['reference']} -> {r['verdict']}"
+                              for r in differ)) if differ else ""
+    if reference is not None:
+        left = sorted({name for name, r in reference
+                       if (name, r["id"], r["part"], r["env"]) not in by_row})
+        n_left = sum((name, r["id"], r["part"], r["env"]) not in by_row for name, r in reference)
+        text += f". {n_left} rows are not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
+    return text + "."
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:
