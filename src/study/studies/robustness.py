@@ -121,14 +121,17 @@ def claims(results) -> list[Verdict]:
     """Per variant, every row its base study gives (or those of its ``claims``), judged on the alternative's
     runs and, for a ``pool`` variant, on both runs' agents together, each with the reference's verdict on
     the reference's runs beside it (``details``: reference, agreement)."""
-    out = []
+    out, judged_before = [], {}  # the reference's runs of one study, judged once for all its variants
     for name, runs in _pairs(results).items():
         about = _about(name)
         base, keep = BASES[about["study"]], about.get("claims")
         judged = {name: base.claims(runs["alternative"])}
         if about.get("pool"):
             judged[f"{name}, {POOLED}"] = base.claims(pooled(runs))
-        reference = {_row_key(v): v for v in base.claims(runs["reference"])}
+        seen = (about["study"], tuple(r.key for r in runs["reference"]))
+        if seen not in judged_before:
+            judged_before[seen] = {_row_key(v): v for v in base.claims(runs["reference"])}
+        reference = judged_before[seen]
         out += [_against(v, reference.get(_row_key(v)), choice, about["study"])
                 for choice, rows in judged.items() for v in rows if keep is None or v.claim in keep]
     return out
