@@ -33,7 +33,7 @@ variants:
     claims: ["3"]
   observables:
     study: qubit_scaling
-    about: "Table 5's Acrobot observables (Z_0, Z_1...Z_{n-2}, Z_{n-1}) instead of the authors' code's groups"
+    about: "Table 5's Acrobot observables (Z_0, Z_1...Z_{n-2}, Z_{n-1}) instead of the authors' code's groups, both judged on n = 2 to 8"
     where:  # n = 2 and 4: Table 5 and the authors' code agree (three actions need Z0Z1 at n = 2)
       qubits=6: {model.observables: [Z0, Z1Z2Z3Z4, Z5]}
       qubits=8: {model.observables: [Z0, Z1Z2Z3Z4Z5Z6, Z7]}

@@ -130,9 +130,10 @@ def test_the_cover_table_gives_every_reference_row_its_alternatives_or_why_none(
     alone = {**V.Verdict("7", "Partial encoding needs entanglement", "Acrobot-v1", V.HOLDS, "").record("paper")}
     again = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period").record("paper")
     lines = robustness.cover([("target_period", [row]), ("entanglement", [alone]), ("robustness", [again])])
-    assert len(lines) == 4  # header, rule, one line per reference row; the robustness rows are not rows of it
+    assert len(lines) == 6  # header, rule, a line per reference row (not the robustness rows), what seed_1 is
     assert "| target_period | holds | seed_1: holds (agrees) |" in lines[2]
-    assert robustness.NOT_RERUN["entanglement"] in lines[3]
+    assert robustness.NOT_RERUN[("entanglement", None)] in lines[3]
+    assert lines[5] == f"- `seed_1` (target_period): {robustness._about('seed_1')['about']}"
 
 
 def test_every_variant_has_its_figure_and_a_caption():

@@ -157,33 +157,43 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "") -> V
 
 # --------------------------------------------------------------------------- every reference row's cover
 
-NOT_RERUN = {  # study -> why no variant reruns its rows (make plan's estimates on this host, 2 workers)
-    "entanglement": "not rerun: a second seed (make plan: 76 min) and Table 4's target periods C = 1, 500, "
-                    "1000, 2500 / 100, 1000, 2500, 5000 (three more C per environment, about 6 h) did not fit "
-                    "this host's budget",
-    "qubit_scaling": "not rerun on CartPole-v0: Table 5's target periods over n = 2..8 (three more C, about "
-                     "3 h for both environments) did not fit this host's budget; Acrobot-v1 is rerun with "
-                     "Table 5's observables",
+NOT_RERUN = {  # (study, environment or None for all) -> why no variant reruns its rows (make plan on this host)
+    ("entanglement", None): "not rerun: a second seed (make plan: 76 min on 2 workers) and Table 4's target "
+                            "periods (three more C per environment, about 6 h) did not fit this host's budget",
+    ("qubit_scaling", "CartPole-v0"): "not rerun: Table 5's target periods over n = 2..8 (three more C per "
+                                      "environment, about 3 h) did not fit this host's budget",
 }
+
+
+def _why_not(study: str, env: str, rerun: dict[str, set]) -> str:
+    """Why a reference row has no verdict under another choice."""
+    for key in ((study, env), (study, None)):
+        if key in NOT_RERUN:
+            return NOT_RERUN[key]
+    if study in rerun:
+        return f"not rerun: the variants of {study} ({', '.join(sorted(rerun[study]))}) give no such row"
+    return "not rerun: no variant of params/robustness.yaml reruns this study"
 
 
 def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
     """summary.md's robustness table: every reference row (of the other notebooks' claims.json) with its verdict
-    under each variant that reruns it and whether it agrees, or why none does."""
+    under each variant that reruns it and whether it agrees, or why none does; then what each variant changed."""
     others = [r for name, rows in loaded if name == NAME for r in rows]
     by_row: dict[tuple, list[dict]] = {}
+    rerun: dict[str, set] = {}
     for r in others:
         by_row.setdefault((r["details"].get("study"), r["id"], r["part"], r["env"]), []).append(r)
+        rerun.setdefault(r["details"].get("study"), set()).add(r["choice"].split(",")[0])
     lines = ["| claim row | notebook | reference | under another seed or choice |", "|---|---|---|---|"]
     for name, rows in loaded:
         for r in rows:
             if name == NAME or r.get("choice"):
                 continue
             alts = by_row.get((name, r["id"], r["part"], r["env"]), [])
-            cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts) or (
-                NOT_RERUN.get(name, "not rerun: no variant of params/robustness.yaml selects its runs"))
-            lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell} |".replace("\n", " "))
-    return lines
+            cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts)
+            lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell or _why_not(name, r['env'], rerun)} |")
+    used = sorted({v for names in rerun.values() for v in names})
+    return lines + ([""] + [f"- `{v}` ({_about(v)['study']}): {_about(v)['about']}" for v in used] if used else [])
 
 
 # --------------------------------------------------------------------------- the notebook's text
