@@ -57,6 +57,16 @@ def _verdict(outcome: str, env: str = "CartPole-v0") -> V.Verdict:
     return V.Verdict("6", "Larger C -> slower convergence", env, outcome, "rho -1.00")
 
 
+KEY = V.row_keys([_verdict(V.HOLDS)])[0]  # the row key of _verdict's row
+
+
+def test_a_row_is_told_apart_from_the_row_of_the_pairs_it_left_out_and_from_repeats():
+    rows = [_verdict(V.HOLDS), replace(_verdict(V.UNKNOWN), details={"left_out": ["a vs b"]}), _verdict(V.HOLDS)]
+    keys = V.row_keys(rows)
+    assert len(set(keys)) == 3 and keys[0][-1] == 1 and keys[2][-1] == 2 and keys[1][-2] is True
+    assert claims_table.record_keys([r.record("paper") for r in rows]) == keys  # claims.json rows: the same keys
+
+
 @pytest.mark.parametrize("ref, alt, agreement", [
     (V.HOLDS, V.HOLDS, "agrees"), (V.HOLDS, V.UNKNOWN, "differs"), (V.UNKNOWN, V.UNKNOWN, "undecided"),
     (V.HOLDS, "does not hold", "differs"), (None, V.HOLDS, "differs"),
@@ -69,7 +79,7 @@ def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
 
 def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     ref, other = _verdict(V.HOLDS).record("paper"), robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
-                                                                         "seed_1", "target_period").record("paper")
+                                                                         "seed_1", "target_period", KEY).record("paper")
     counts: dict = {}
     text = "\n".join(claims_table.markdown_rows([ref, other], counts))
     assert counts["holds"] == 1 and counts.get("not enough data", 0) == 0 and counts["choice"] == 1
@@ -128,7 +138,7 @@ def test_pooled_runs_add_the_reruns_agents_to_the_references():
 def test_the_cover_table_gives_every_reference_row_its_alternatives_or_why_none():
     row = {**_verdict(V.HOLDS).record("paper"), "id": "6"}
     alone = {**V.Verdict("7", "Partial encoding needs entanglement", "Acrobot-v1", V.HOLDS, "").record("paper")}
-    again = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period").record("paper")
+    again = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period", KEY).record("paper")
     lines = robustness.cover([("target_period", [row]), ("entanglement", [alone]), ("robustness", [again])])
     assert len(lines) == 6  # header, rule, a line per reference row (not the robustness rows), what seed_1 is
     assert "| target_period | holds | seed_1: holds (agrees) |" in lines[2]
@@ -145,3 +155,38 @@ def test_every_variant_has_its_figure_and_a_caption():
         kind = {"supervised": "accuracy", "barren_plateau": "variance"}.get(robustness._about(name)["study"],
                                                                            "returns")
         assert panel == f"robust_{name}_{kind}"
+
+
+def _full_metrics(rng, agents: int, steps: int, stops) -> dict:
+    """Full DQN-like metrics: each agent's loss a curve of its own plus step noise, NaN after its stop."""
+    level = rng.gamma(2.0, 1.0, (agents, 1)) * np.linspace(1, 3, steps)
+    loss = level * (1 + 0.05 * rng.normal(size=(agents, steps)))
+    clock = np.tile(np.arange(steps, dtype=float), (agents, 1))
+    for k, stop in enumerate(stops):
+        loss[k, stop:], clock[k, stop:] = np.nan, np.nan
+    return {"returns": rng.normal(0, 1, (agents, 7)), "train_env_step": clock, "loss": loss,
+            "wall_seconds": np.array(2.0)}
+
+
+@pytest.mark.parametrize("stops_a, stops_b, edges", [
+    ((400, 200, 400), (400, 320), True),  # agents stop at block edges: the blocks hold the same agents throughout
+    ((400, 213, 397), (371, 320), False),  # mid-block stops: the blocks they end in are approximate
+])
+def test_pooled_digests_give_the_digest_of_the_pooled_run(stops_a, stops_b, edges):
+    """Episode data and per-agent blocks pool exactly; the mean over agents per block too where every agent
+    has the whole block; the variance over agents misses only the within-block spread of the runs' means."""
+    from study import digest
+    from study.metrics import pool_agents
+
+    rng = np.random.default_rng(3)
+    a, b = _full_metrics(rng, 3, 400, stops_a), _full_metrics(rng, 2, 400, stops_b)
+    whole = digest.make(pool_agents([a, b]))
+    pooled = pool_agents([digest.make(a), digest.make(b)])
+    assert set(pooled) == set(whole)
+    for key in ("returns", "loss", "train_steps"):
+        np.testing.assert_allclose(pooled[key], whole[key], rtol=1e-6)
+    mean_err = np.abs(pooled["loss.agent_mean"] / whole["loss.agent_mean"] - 1)
+    var_err = np.abs(pooled["loss.agent_var"] / whole["loss.agent_var"] - 1)
+    assert np.nanmax(mean_err) < (1e-5 if edges else 0.2) and np.nanmedian(mean_err) < 1e-5
+    assert np.nanmedian(var_err) < 0.01 and np.nanmax(var_err) < (0.05 if edges else 0.5)
+    assert float(pooled["wall_seconds"]) == 4.0 and int(pooled["step_stride"]) == int(whole["step_stride"])

@@ -11,6 +11,8 @@ import json
 import re
 from pathlib import Path
 
+from .verdict import row_keys
+
 OUTCOMES = ("holds", "does not hold", "not enough data")
 AGREEMENT = ("agrees", "differs", "undecided")  # a row under another choice against the reference's (details)
 MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
@@ -21,6 +23,12 @@ INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
 COVER_HEADING = "Every reference row under another seed or choice"
 CHOICE_HEADING = "Under another choice than the reference's (docs/study.md#s11), beside the reference's verdict"
+
+
+def record_keys(records: list[dict]) -> list[tuple]:
+    """study.verdict.row_keys of claims.json records: the key by which a row judged under another choice names
+    its reference row (``details.row``)."""
+    return row_keys(records, lambda r: (r["id"], r["part"], r["env"], "left_out" in r["details"]))
 
 
 def _cell(text) -> str:
@@ -112,7 +120,7 @@ def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | No
         return "No row has been judged under another choice yet."
     by_row: dict[tuple, list[dict]] = {}
     for r in rows:
-        by_row.setdefault((r["details"].get("study", ""), r["id"], r["part"], r["env"]), []).append(r)
+        by_row.setdefault((r["details"].get("study", ""), *r["details"].get("row", ())), []).append(r)
     status = {k: {a["details"].get("agreement") for a in alts} for k, alts in by_row.items()}
     agree = [k for k, s in status.items() if "differs" not in s and "agrees" in s]
     undecided = [k for k, s in status.items() if s == {"undecided"}]
@@ -123,9 +131,10 @@ def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | No
     text += (": " + "; ".join(f"{r['claim']} under {r['choice']}: {r['details']['reference']} -> {r['verdict']}"
                               for r in differ)) if differ else ""
     if reference is not None:
-        left = sorted({name for name, r in reference
-                       if (name, r["id"], r["part"], r["env"]) not in by_row})
-        n_left = sum((name, r["id"], r["part"], r["env"]) not in by_row for name, r in reference)
+        keyed = [(name, *key) for name in dict.fromkeys(n for n, _ in reference)
+                 for key in record_keys([r for n, r in reference if n == name])]
+        left = sorted({k[0] for k in keyed if k not in by_row})
+        n_left = sum(k not in by_row for k in keyed)
         text += f". {n_left} rows are not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
     return text + "."
 

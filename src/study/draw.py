@@ -48,16 +48,20 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
     return fig
 
 
+def _run_models(config) -> list:
+    """The model configs one run trains: its model, each supervised family at each n, or the barren-plateau
+    study's full-encoding UQC at every n."""
+    if hasattr(config, "model"):
+        return [config.model]
+    if hasattr(config, "families"):
+        return [supervised_model_config(config, f, n) for f in config.families for n in config.qubits]
+    return [bp_model_config(config, n) for n in config.qubits]
+
+
 def _model_configs(sweep) -> list:
-    """One model config per family (and CZ-ring setting) of a sweep, at its smallest n of at least 4 qubits."""
-    first = sweep.runs[0].config
-    if hasattr(first, "model"):
-        models = [r.config.model for r in sweep.runs]
-    elif hasattr(first, "families"):  # supervised: one model per family and n
-        models = [supervised_model_config(r.config, f, n)
-                  for r in sweep.runs for f in r.config.families for n in r.config.qubits]
-    else:  # barren plateau: the full-encoding UQC at every n
-        models = [bp_model_config(r.config, n) for r in sweep.runs for n in r.config.qubits]
+    """One model config per family (and CZ-ring setting) of a sweep, at its smallest n of at least 4 qubits;
+    a sweep may mix run kinds (the robustness notebook)."""
+    models = [m for r in sweep.runs for m in _run_models(r.config)]
     chosen: dict = {}
     for m in sorted(models, key=lambda m: (m.n_qubits < 4, m.n_qubits)):
         chosen.setdefault((m.family, bool(m.entanglement)), m)

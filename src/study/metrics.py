@@ -17,7 +17,7 @@ the functions here, never through the raw keys.
 from __future__ import annotations
 
 import warnings
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -174,3 +174,53 @@ def merge_metrics(results) -> dict:
                 raise ValueError(f"metric {key!r} differs between the runs being merged")
             merged[key] = value
     return merged
+
+
+KEPT = ("step_stride", "digest_version")  # scalars that describe the layout, the same in every part
+
+
+def pool_agents(parts: Sequence[Mapping]) -> dict:
+    """One run's metrics from runs (or agent slices) of one config with other agents, in order: per-agent rows
+    concatenated, per-step series NaN-padded to the longest, other scalars summed (compute time). In digests
+    the per-block mean and variance over agents are recombined from each part's, weighted by the agents with
+    data in the block: exact for the mean of whole blocks, the variance from block means (docs/study.md#s11)."""
+    series = set(per_step_keys(parts[0]))
+    out: dict = {}
+    for name in parts[0]:
+        values = [np.asarray(p[name]) for p in parts]
+        if name in KEPT:
+            out[name] = values[0]
+        elif name.endswith((".agent_mean", ".agent_var")):
+            continue
+        elif values[0].ndim == 0:
+            out[name] = np.array(sum(values))
+        elif name in series:
+            width = max(v.shape[1] for v in values)
+            out[name] = np.concatenate([np.pad(v, ((0, 0), (0, width - v.shape[1])), constant_values=np.nan)
+                                        for v in values])
+        else:
+            out[name] = np.concatenate(values)
+    for name in parts[0]:
+        if name.endswith(".agent_mean"):
+            key = name.removesuffix(".agent_mean")
+            out[name], out[f"{key}.agent_var"] = _pooled_moments(parts, key)
+    return out
+
+
+def _pooled_moments(parts: Sequence[Mapping], key: str) -> tuple[np.ndarray, np.ndarray]:
+    """Per block, the mean and variance over the agents of every part, from each part's (law of total variance)."""
+    width = max(np.shape(p[f"{key}.agent_mean"])[0] for p in parts)
+    agents, first, second = np.zeros(width), np.zeros(width), np.zeros(width)
+    for p in parts:
+        m, v = (np.asarray(p[f"{key}.agent_{s}"], dtype=float) for s in ("mean", "var"))
+        n = np.sum(~np.isnan(np.asarray(p[key], dtype=float)), axis=0)[: len(m)]  # agents with data per block
+        pad = (0, width - len(m))
+        m, v, n = np.pad(m, pad), np.pad(v, pad), np.pad(n.astype(float), pad)
+        has = n > 0
+        agents += n
+        first += np.where(has, n * m, 0.0)
+        second += np.where(has, n * (v + m**2), 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(agents > 0, first / agents, np.nan)
+        var = np.where(agents > 0, np.maximum(second / agents - mean**2, 0.0), np.nan)
+    return mean.astype(np.float32), var.astype(np.float32)

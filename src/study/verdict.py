@@ -16,7 +16,7 @@ import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import Callable, Literal, Sequence
+from typing import Any, Callable, Literal, Sequence
 
 import numpy as np
 
@@ -509,11 +509,17 @@ SCAN_POINTS = 9  # grid points per documented range; flips are then located by b
 BISECTIONS = 6  # bisection steps per flip: its value is known to 1/64 of a grid step
 
 
-def _row_keys(verdicts: Sequence[Verdict]) -> list[tuple]:
+def _identity(v: Verdict) -> tuple:
+    return v.claim, v.part, v.env, "left_out" in v.details
+
+
+def row_keys(rows: Sequence, identity: Callable[[Any], tuple] = _identity) -> list[tuple]:
+    """A key per row that tells apart the rows of one claim, part and environment (a decided row and the row
+    of the pairs it left out; repeats by their order): the same row of two judgements gets the same key."""
     seen: dict[tuple, int] = {}
     keys = []
-    for v in verdicts:
-        k = (v.claim, v.part, v.env, "left_out" in v.details)
+    for v in rows:
+        k = identity(v)
         seen[k] = seen.get(k, 0) + 1
         keys.append(k + (seen[k],))
     return keys
@@ -527,7 +533,7 @@ def with_sensitivity(check: Callable[[], list[Verdict]]) -> list[Verdict]:
     outer, _MEMO = _MEMO, ({} if _MEMO is None else _MEMO)
     try:
         verdicts = check()
-        keys = _row_keys(verdicts)
+        keys = row_keys(verdicts)
         base = dict(zip(keys, (v.outcome for v in verdicts)))
         found: dict[tuple, dict] = {k: {} for k in keys}
         for name in sorted({u for v in verdicts for u in v.uses}):
@@ -548,7 +554,7 @@ def _scan(check: Callable, name: str, rows: list[tuple], base: dict) -> dict[tup
         if value not in cache:
             with overriding(name, value), overriding("BOOTSTRAP_RESAMPLES", 0):  # the observed outcome only
                 vs = check()
-            cache[value] = dict(zip(_row_keys(vs), (v.outcome for v in vs)))
+            cache[value] = dict(zip(row_keys(vs), (v.outcome for v in vs)))
         return cache[value]
 
     grid = sorted(set(np.linspace(lo, hi, SCAN_POINTS).round(6).tolist()) | {default})

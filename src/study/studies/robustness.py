@@ -12,10 +12,11 @@ from dataclasses import replace
 
 from .. import plots
 from .. import verdict as V
+from ..claims_table import record_keys
+from ..metrics import pool_agents
 from ..paths import params_file
 from ..results import Result
 from ..sweep import variants
-from ..trainers.dqn import merge_agents
 from ..verdict import Verdict
 from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 from ._panels import Caption, draw
@@ -63,7 +64,7 @@ def pooled(runs: dict[str, list]) -> list[Result]:
         config = replace(r.config, agents=r.config.agents + a.config.agents)
         spec = replace(r.spec, tags={**r.tags, "choice": POOLED}, config=config)
         out.append(Result(r.kind, f"{r.key}+{a.key}", r.path, config, r.meta,
-                          lambda r=r, a=a: merge_agents([r.metrics, a.metrics]), spec=spec))
+                          lambda r=r, a=a: pool_agents([r.metrics, a.metrics]), spec=spec))
     return out
 
 
@@ -130,18 +131,16 @@ def claims(results) -> list[Verdict]:
             judged[f"{name}, {POOLED}"] = base.claims(pooled(runs))
         seen = (about["study"], tuple(r.key for r in runs["reference"]))
         if seen not in judged_before:
-            judged_before[seen] = {_row_key(v): v for v in base.claims(runs["reference"])}
+            rows = base.claims(runs["reference"])
+            judged_before[seen] = dict(zip(V.row_keys(rows), rows))
         reference = judged_before[seen]
-        out += [_against(v, reference.get(_row_key(v)), choice, about["study"])
-                for choice, rows in judged.items() for v in rows if keep is None or v.claim in keep]
+        out += [_against(v, reference.get(key), choice, about["study"], key)
+                for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
+                if keep is None or v.claim in keep]
     return out
 
 
-def _row_key(v: Verdict) -> tuple[str, str, str]:
-    return v.claim, v.part, v.env
-
-
-def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "") -> Verdict:
+def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = ()) -> Verdict:
     """The alternative's verdict on one row, with the reference's beside it and whether they agree."""
     ref_outcome = ref.outcome if ref is not None else V.UNKNOWN
     if alt.outcome == ref_outcome:
@@ -150,7 +149,7 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "") -> V
         agreement = "differs"
     headline = f"{name}: {agreement} (reference: {ref_outcome}); {alt.headline}"
     details = {"reference": ref_outcome, "agreement": agreement, "about": _about(name.split(",")[0])["about"],
-               "study": study, "alternative": alt.details,
+               "study": study, "row": list(key), "alternative": alt.details,
                "reference_details": ref.details if ref is not None else {}}
     return replace(alt, headline=headline, details=details, choice=name)
 
@@ -182,14 +181,15 @@ def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
     by_row: dict[tuple, list[dict]] = {}
     rerun: dict[str, set] = {}
     for r in others:
-        by_row.setdefault((r["details"].get("study"), r["id"], r["part"], r["env"]), []).append(r)
+        by_row.setdefault((r["details"].get("study"), *r["details"].get("row", ())), []).append(r)
         rerun.setdefault(r["details"].get("study"), set()).add(r["choice"].split(",")[0])
     lines = ["| claim row | notebook | reference | under another seed or choice |", "|---|---|---|---|"]
     for name, rows in loaded:
-        for r in rows:
-            if name == NAME or r.get("choice"):
+        own = [r for r in rows if not r.get("choice")]
+        for key, r in zip(record_keys(own), own):
+            if name == NAME:
                 continue
-            alts = by_row.get((name, r["id"], r["part"], r["env"]), [])
+            alts = by_row.get((name, *key), [])
             cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts)
             lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell or _why_not(name, r['env'], rerun)} |")
     used = sorted({v for names in rerun.values() for v in names})

@@ -21,6 +21,7 @@ from ..config import field, require, require_device, seed_sequence
 from ..envs import env_spec, make_env, preprocess
 from ..errors import DivergedError
 from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
+from ..metrics import pool_agents
 from ..models import GROUPS, Model, ModelConfig
 from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
 from ..preflight import complex_bytes, graph_states
@@ -587,22 +588,6 @@ def is_series(name: str) -> bool:
     return name in ("loss", SERIES_CLOCK) or name.startswith("grad_norm_")
 
 
-def merge_agents(parts: list[Metrics]) -> Metrics:
-    """One run's metrics from its agent slices, in order: rows concatenated, per-step series NaN-padded."""
-    out: Metrics = {}
-    for name in parts[0]:
-        values = [np.asarray(p[name]) for p in parts]
-        if values[0].ndim == 0:
-            out[name] = np.array(sum(v for v in values))  # wall_seconds: the compute time of all slices
-        elif is_series(name):
-            width = max(v.shape[1] for v in values)
-            out[name] = np.concatenate([np.pad(v, ((0, 0), (0, width - v.shape[1])), constant_values=np.nan)
-                                        for v in values])
-        else:
-            out[name] = np.concatenate(values)
-    return out
-
-
 class DQNKind(RunKind):
     """Run kind ``dqn``: packed with runs of its circuit structure (``dqn_pack``) when small, split into
     agent slices (``dqn_shard``; agent k draws from (seed, k) whatever the slice) when big."""
@@ -632,7 +617,7 @@ class DQNShardKind(DQNKind):
         return replace(config, first_agent=config.first_agent + first, agents=agents)
 
     def merge(self, parts: list[Metrics]) -> Metrics:
-        return merge_agents(parts)
+        return pool_agents(parts)
 
 
 DQN, DQN_SHARD = DQNKind(), DQNShardKind()
