@@ -148,11 +148,14 @@ def test_executed_notebooks_show_circuit_figures_with_their_text_and_claims_last
                     if c.cell_type == "code" and "notebook.show(" in c.source)
         shown = [o for o in cell.outputs if o.get("output_type") == "display_data"]
         texts = [o["data"]["text/markdown"] for o in shown if "text/markdown" in o["data"]]
-        assert texts == [f"## {s.CIRCUITS_HEADING}\n\n{notebook.CIRCUITS_NOTE}", *(c.markdown() for c in s.CAPTIONS),
+        captions = [c for c in s.CAPTIONS  # a section whose panels have no runs here is left out
+                    if not c.panels or any((out / "figures" / name / f"{p}.png").exists() for p in c.panels)]
+        assert len(captions) > (len(s.CAPTIONS) - 4 if name == "robustness" else len(s.CAPTIONS) - 1), name
+        assert texts == [f"## {s.CIRCUITS_HEADING}\n\n{notebook.CIRCUITS_NOTE}", *(c.markdown() for c in captions),
                          f"## {s.CLAIMS_HEADING}\n\n{notebook.CLAIMS_NOTE}"], name
         kinds = ["|" if "text/markdown" in o["data"] else "p" if "image/png" in o["data"] else "o" for o in shown]
         sections = "".join(kinds).split("|")[1:]  # what stands under each heading: p a figure, o a table
-        for caption, drawn in zip(s.CAPTIONS, sections[1:]):
+        for caption, drawn in zip(captions, sections[1:]):
             assert ("p" in drawn) == bool(caption.panels), f"{name}: {caption.heading}: {drawn!r}"
             assert drawn.count("o") == len(caption.tables), f"{name}: {caption.heading}: tables"
         last = cell.outputs[-1]
@@ -160,8 +163,8 @@ def test_executed_notebooks_show_circuit_figures_with_their_text_and_claims_last
         for row in json.loads((out / "figures" / name / "claims.json").read_text()):
             assert row["numbers"] in last["data"]["text/plain"], f"{name}: claims row missing: {row['numbers']!r}"
         html = (out / f"{name}.html").read_text()
-        assert html.count("<strong>What the paper shows.</strong>") == sum(bool(c.shows) for c in s.CAPTIONS), name
-        for heading in (s.CIRCUITS_HEADING, *(c.heading for c in s.CAPTIONS), s.CLAIMS_HEADING):
+        assert html.count("<strong>What the paper shows.</strong>") == sum(bool(c.shows) for c in captions), name
+        for heading in (s.CIRCUITS_HEADING, *(c.heading for c in captions), s.CLAIMS_HEADING):
             rendered = rf"<h[23] id=[^>]*>{re.escape(heading)}<a class=\"anchor-link\""
             assert re.search(rendered, html), f"{name}: heading {heading!r} not rendered"
 

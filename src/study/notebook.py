@@ -122,14 +122,17 @@ class Notebook:
 
     def show(self) -> Notebook:
         """Display the whole notebook: the circuits under their heading, every figure section of the study's
-        ``CAPTIONS`` (heading and narrative, then its panels and tables), and the claims table last."""
+        ``CAPTIONS`` (heading and narrative, then its panels and tables; a section none of whose panels has
+        runs here is left out), and the claims table last."""
         _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{CIRCUITS_NOTE}")
         self.circuits()
         _flush_figures()
         for caption in self.study.CAPTIONS:
+            drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
+            if caption.panels and not drawn:  # none of its figures has runs here (a variant off this profile)
+                continue
             _markdown(caption.markdown())
             if caption.panels:
-                self.panels(*caption.panels)
                 _flush_figures()
             for table in caption.tables:
                 _display(getattr(self.study, table)(self.results))
