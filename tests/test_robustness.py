@@ -190,3 +190,13 @@ def test_pooled_digests_give_the_digest_of_the_pooled_run(stops_a, stops_b, edge
     assert np.nanmax(mean_err) < (1e-5 if edges else 0.2) and np.nanmedian(mean_err) < 1e-5
     assert np.nanmedian(var_err) < 0.01 and np.nanmax(var_err) < (0.05 if edges else 0.5)
     assert float(pooled["wall_seconds"]) == 4.0 and int(pooled["step_stride"]) == int(whole["step_stride"])
+
+
+def test_a_partial_rerun_is_set_beside_the_reference_runs_it_reruns_only():
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    specs = [s for s in sweep.runs if s.tags["pair"] == "seed_1"]
+    ref = [_Run(s, np.zeros((2, 3))) for s in specs if s.tags["choice"] == "reference"]
+    alt = [_Run(s, np.ones((2, 3))) for s in specs if s.tags["choice"] == "alternative"]
+    runs = robustness._pairs(ref + alt[:3])["seed_1"]
+    assert [r.spec for r in runs["reference"]] == [r.spec for r in ref[:3]] and len(runs["alternative"]) == 3
+    assert robustness._pairs(ref) == {}  # nothing rerun yet: nothing to set beside the reference

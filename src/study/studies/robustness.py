@@ -29,11 +29,14 @@ POOLED = "pooled"  # the choice suffix of rows judged on the reference's and the
 
 
 def _pairs(results) -> dict[str, dict[str, list]]:
-    """variant -> {"reference": runs, "alternative": runs}, in sweep order, for the variants with runs of both
-    (a report drawn before an alternative ran has nothing to set beside the reference)."""
+    """variant -> {"reference": runs, "alternative": runs}, in sweep order, for the variants with runs of both:
+    the reference's runs that the alternative's present reruns (a partial rerun is judged on what it has)."""
     out: dict[str, dict[str, list]] = {}
     for r in results:
         out.setdefault(r.tags["pair"], {"reference": [], "alternative": []})[r.tags["choice"]].append(r)
+    for runs in out.values():  # like with like: while reruns are missing, the reference's runs they would match wait
+        rerun = {_same_run(a) for a in runs["alternative"]}
+        runs["reference"] = [r for r in runs["reference"] if _same_run(r) in rerun]
     return {name: runs for name, runs in out.items() if runs["reference"] and runs["alternative"]}
 
 
