@@ -68,8 +68,8 @@ def test_a_row_is_told_apart_from_the_row_of_the_pairs_it_left_out_and_from_repe
 
 
 @pytest.mark.parametrize("ref, alt, agreement", [
-    (V.HOLDS, V.HOLDS, "agrees"), (V.HOLDS, V.UNKNOWN, "differs"), (V.UNKNOWN, V.UNKNOWN, "undecided"),
-    (V.HOLDS, "does not hold", "differs"), (None, V.HOLDS, "differs"),
+    (V.HOLDS, V.HOLDS, "agrees"), (V.HOLDS, V.UNKNOWN, "leaves open"), (V.UNKNOWN, V.UNKNOWN, "undecided"),
+    (V.HOLDS, "does not hold", "differs"), (None, V.HOLDS, "decides"), (V.UNKNOWN, "does not hold", "decides"),
 ])
 def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
     row = robustness._against(_verdict(alt), None if ref is None else _verdict(ref), "seed_1")
@@ -89,7 +89,9 @@ def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     with_reference = claims_table.robustness_sentence([other], [("target_period", ref), ("entanglement", {
         **ref, "env": "Acrobot-v1"})])
     assert with_reference.endswith("1 rows are not rerun (entanglement; summary.md says why).")
-    assert "[CartPole-v0] under seed_1: holds -> not enough data" in sentence
+    assert "in 1, a rerun leaves open what the reference decided (6. Larger C -> slower convergence " \
+           "[CartPole-v0] under seed_1: holds -> not enough data)" in sentence
+    assert "in 0, a rerun gives the opposite verdict" in sentence
     assert claims_table.robustness_sentence([]).startswith("No row")
 
 

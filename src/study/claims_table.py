@@ -14,7 +14,13 @@ from pathlib import Path
 from .verdict import row_keys
 
 OUTCOMES = ("holds", "does not hold", "not enough data")
-AGREEMENT = ("agrees", "differs", "undecided")  # a row under another choice against the reference's (details)
+AGREEMENT = {  # a row under another choice against the reference's verdict (details.agreement), docs/study.md#s11
+    "agrees": "the same decided verdict",
+    "undecided": "not enough data under both",
+    "decides": "decided where the reference has not enough data",
+    "leaves open": "not enough data where the reference decided",
+    "differs": "the opposite decided verdict",
+}
 MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
            "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->"),
            "robustness": ("<!-- robustness:begin -->", "<!-- robustness:end -->"),
@@ -114,22 +120,30 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
 
 def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
     """The README's robustness paragraph: the reference rows some variant reruns (``rows``, judged under another
-    choice), grouped by whether every rerun agrees, every one is undecided, or one differs (naming the row, the
-    choice and both verdicts); with ``reference`` ((notebook, row) of the reference), how many are not rerun."""
+    choice): how many agree under every rerun or stay undecided under all, and the rows a rerun decides, leaves
+    open or reverses (AGREEMENT), each with the choice and both verdicts; with ``reference`` ((notebook, row)
+    of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
     by_row: dict[tuple, list[dict]] = {}
     for r in rows:
         by_row.setdefault((r["details"].get("study", ""), *r["details"].get("row", ())), []).append(r)
     status = {k: {a["details"].get("agreement") for a in alts} for k, alts in by_row.items()}
-    agree = [k for k, s in status.items() if "differs" not in s and "agrees" in s]
+    agree = [k for k, s in status.items() if s == {"agrees"}]
     undecided = [k for k, s in status.items() if s == {"undecided"}]
-    differ = [r for r in rows if r["details"].get("agreement") == "differs"]
+
+    def listed(kind: str) -> str:  # each such row: the choice, and both verdicts with their robustness
+        return "; ".join(f"{r['claim']} under {r['choice']}: {r['details'].get('reference_label', '?')} -> "
+                         f"{r.get('verdict_label', r['verdict'])}"
+                         for r in rows if r["details"].get("agreement") == kind)
+
     text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
-            f"judgements): {len(agree)} agree under every rerun, {len(undecided)} stay not enough data under all, "
-            f"and {len(by_row) - len(agree) - len(undecided)} differ under at least one")
-    text += (": " + "; ".join(f"{r['claim']} under {r['choice']}: {r['details']['reference']} -> {r['verdict']}"
-                              for r in differ)) if differ else ""
+            f"judgements): {len(agree)} agree under every rerun, {len(undecided)} stay not enough data under all")
+    for kind, what in (("decides", "a rerun decides what the reference left open"),
+                       ("leaves open", "a rerun leaves open what the reference decided"),
+                       ("differs", "a rerun gives the opposite verdict")):
+        n = sum(kind in s for s in status.values())
+        text += f"; in {n}, {what}" + (f" ({listed(kind)})" if n else "")
     if reference is not None:
         keyed = [(name, *key) for name in dict.fromkeys(n for n, _ in reference)
                  for key in record_keys([r for n, r in reference if n == name])]

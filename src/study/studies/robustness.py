@@ -148,10 +148,13 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key:
     ref_outcome = ref.outcome if ref is not None else V.UNKNOWN
     if alt.outcome == ref_outcome:
         agreement = "undecided" if alt.outcome == V.UNKNOWN else "agrees"
+    elif V.UNKNOWN in (alt.outcome, ref_outcome):
+        agreement = "decides" if ref_outcome == V.UNKNOWN else "leaves open"
     else:
         agreement = "differs"
     headline = f"{name}: {agreement} (reference: {ref_outcome}); {alt.headline}"
-    details = {"reference": ref_outcome, "agreement": agreement, "about": _about(name.split(",")[0])["about"],
+    details = {"reference": ref_outcome, "reference_label": ref.label if ref is not None else V.UNKNOWN,
+               "agreement": agreement, "about": _about(name.split(",")[0])["about"],
                "study": study, "row": list(key), "alternative": alt.details,
                "reference_details": ref.details if ref is not None else {}}
     return replace(alt, headline=headline, details=details, choice=name)
