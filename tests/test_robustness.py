@@ -202,3 +202,8 @@ def test_a_partial_rerun_is_set_beside_the_reference_runs_it_reruns_only():
     runs = robustness._pairs(ref + alt[:3])["seed_1"]
     assert [r.spec for r in runs["reference"]] == [r.spec for r in ref[:3]] and len(runs["alternative"]) == 3
     assert robustness._pairs(ref) == {}  # nothing rerun yet: nothing to set beside the reference
+    obs = [s for s in sweep.runs if s.tags["pair"] == "observables"]
+    same = [_Run(s, np.zeros((2, 3))) for s in obs if s.tags["qubits"] in ("2", "4")]  # one run per n for both
+    for r in same:
+        r.key = str(r.config.model.n_qubits)
+    assert robustness._pairs(same) == {}  # only the runs the variant leaves as they are: nothing to compare yet

@@ -35,9 +35,11 @@ def _pairs(results) -> dict[str, dict[str, list]]:
     for r in results:
         out.setdefault(r.tags["pair"], {"reference": [], "alternative": []})[r.tags["choice"]].append(r)
     for runs in out.values():  # like with like: while reruns are missing, the reference's runs they would match wait
-        rerun = {_same_run(a) for a in runs["alternative"]}
+        rerun = {_same_run(a): a.key for a in runs["alternative"]}
         runs["reference"] = [r for r in runs["reference"] if _same_run(r) in rerun]
-    return {name: runs for name, runs in out.items() if runs["reference"] and runs["alternative"]}
+        runs["changed"] = any(rerun[_same_run(r)] != r.key for r in runs["reference"])
+    return {name: {k: runs[k] for k in ("reference", "alternative")} for name, runs in out.items()
+            if runs["changed"]}  # a rerun so far only of runs the variant leaves as they are changes nothing yet
 
 
 @functools.lru_cache(maxsize=1)
