@@ -34,12 +34,13 @@ def _pairs(results) -> dict[str, dict[str, list]]:
     out: dict[str, dict[str, list]] = {}
     for r in results:
         out.setdefault(r.tags["pair"], {"reference": [], "alternative": []})[r.tags["choice"]].append(r)
-    for runs in out.values():  # like with like: while reruns are missing, the reference's runs they would match wait
+    pairs = {}
+    for name, runs in out.items():
         rerun = {_same_run(a): a.key for a in runs["alternative"]}
-        runs["reference"] = [r for r in runs["reference"] if _same_run(r) in rerun]
-        runs["changed"] = any(rerun[_same_run(r)] != r.key for r in runs["reference"])
-    return {name: {k: runs[k] for k in ("reference", "alternative")} for name, runs in out.items()
-            if runs["changed"]}  # a rerun so far only of runs the variant leaves as they are changes nothing yet
+        reference = [r for r in runs["reference"] if _same_run(r) in rerun]  # like with like while reruns are missing
+        if any(rerun[_same_run(r)] != r.key for r in reference):  # not only runs the variant leaves as they are
+            pairs[name] = {"reference": reference, "alternative": runs["alternative"]}
+    return pairs
 
 
 @functools.lru_cache(maxsize=1)
