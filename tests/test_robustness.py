@@ -64,7 +64,7 @@ def test_a_row_is_told_apart_from_the_row_of_the_pairs_it_left_out_and_from_repe
     rows = [_verdict(V.HOLDS), replace(_verdict(V.UNKNOWN), details={"left_out": ["a vs b"]}), _verdict(V.HOLDS)]
     keys = V.row_keys(rows)
     assert len(set(keys)) == 3 and keys[0][-1] == 1 and keys[2][-1] == 2 and keys[1][-2] is True
-    assert claims_table.record_keys([r.record("paper") for r in rows]) == keys  # claims.json rows: the same keys
+    assert [r["row"] for r in V.records(rows, "paper")] == [list(k) for k in keys]  # claims.json names them so
 
 
 @pytest.mark.parametrize("ref, alt, agreement", [
@@ -78,7 +78,7 @@ def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
 
 
 def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
-    ref, other = _verdict(V.HOLDS).record("paper"), robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
+    ref, other = V.records([_verdict(V.HOLDS)], "paper")[0], robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
                                                                          "seed_1", "target_period", KEY).record("paper")
     counts: dict = {}
     text = "\n".join(claims_table.markdown_rows([ref, other], counts))
@@ -138,8 +138,8 @@ def test_pooled_runs_add_the_reruns_agents_to_the_references():
 
 
 def test_the_cover_table_gives_every_reference_row_its_alternatives_or_why_none():
-    row = {**_verdict(V.HOLDS).record("paper"), "id": "6"}
-    alone = {**V.Verdict("7", "Partial encoding needs entanglement", "Acrobot-v1", V.HOLDS, "").record("paper")}
+    (row,) = V.records([_verdict(V.HOLDS)], "paper")
+    (alone,) = V.records([V.Verdict("7", "Partial encoding needs entanglement", "Acrobot-v1", V.HOLDS, "")])
     again = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period", KEY).record("paper")
     lines = robustness.cover([("target_period", [row]), ("entanglement", [alone]), ("robustness", [again])])
     assert len(lines) == 6  # header, rule, a line per reference row (not the robustness rows), what seed_1 is

@@ -11,8 +11,6 @@ import json
 import re
 from pathlib import Path
 
-from .verdict import row_keys
-
 OUTCOMES = ("holds", "does not hold", "not enough data")
 AGREEMENT = {  # a row under another choice against the reference's verdict (details.agreement), docs/study.md#s11
     "agrees": "the same decided verdict",
@@ -29,12 +27,6 @@ INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
 COVER_HEADING = "Every reference row under another seed or choice"
 CHOICE_HEADING = "Under another choice than the reference's (docs/study.md#s11), beside the reference's verdict"
-
-
-def record_keys(records: list[dict]) -> list[tuple]:
-    """study.verdict.row_keys of claims.json records: the key by which a row judged under another choice names
-    its reference row (``details.row``)."""
-    return row_keys(records, lambda r: (r["id"], r["part"], r["env"], "left_out" in r["details"]))
 
 
 def _cell(text) -> str:
@@ -145,8 +137,7 @@ def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | No
         n = sum(kind in s for s in status.values())
         text += f"; in {n}, {what}" + (f" ({listed(kind)})" if n else "")
     if reference is not None:
-        keyed = [(name, *key) for name in dict.fromkeys(n for n, _ in reference)
-                 for key in record_keys([r for n, r in reference if n == name])]
+        keyed = [(name, *r.get("row", ())) for name, r in reference]
         left = sorted({k[0] for k in keyed if k not in by_row})
         n_left = sum(k not in by_row for k in keyed)
         text += f". {n_left} rows are not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""

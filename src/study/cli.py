@@ -33,6 +33,7 @@ from .scheduling import check_store, forecast
 from .store import Store
 from .sweep import SweepError, command, load_sweep, parse_assignments, sweep_profiles
 from .validate import validate
+from .verdict import records as claim_records
 from .verdict import verdict_table
 from .verify import DEFAULT_EPISODES, SAMPLE, verify
 
@@ -431,7 +432,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
         return EXIT_FAILED
     verdicts = study.claims(results)
     if args.json:
-        records = [v.record(sweep.profile) for v in verdicts]
+        records = claim_records(verdicts, sweep.profile)
         print(json.dumps({"claims": records, "reference": reference.describe(), "reference_claims": reference.records}
                          if reference else records, indent=2, default=str))
     else:

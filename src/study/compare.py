@@ -31,6 +31,7 @@ from .store import Store
 from .studies import STUDIES
 from .sweep import Sweep, describe_overrides, load_sweep
 from .verdict import VerdictTable, settings_note
+from .verdict import records as claim_records
 
 GREY = {"color": "0.6", "linestyle": (0, (4, 2)), "linewidth": 1.0, "zorder": 1.5}  # the reference's curves
 
@@ -92,7 +93,7 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
     if digests and report.exists():  # the report drawn from these digests
         records = json.loads(report.read_text())
     else:
-        records = [v.record(profile) for v in study_of(sweep).claims(results)]
+        records = claim_records(study_of(sweep).claims(results), profile)
     return Reference(folder, profile, results, records)
 
 
@@ -134,7 +135,7 @@ class SideBySide(VerdictTable):
 
 def side_by_side(verdicts, profile: str, reference: Reference) -> SideBySide:
     """This run's verdicts next to the reference's."""
-    return SideBySide([v.record(profile) for v in verdicts], reference.records, profile, reference.describe())
+    return SideBySide(claim_records(verdicts, profile), reference.records, profile, reference.describe())
 
 
 def print_claims(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.PathLike) -> SideBySide:
@@ -218,7 +219,7 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
     path.write_text("\n".join(lines))
     (target / "compare.json").write_text(json.dumps(
         {"profile": sweep.profile, "overrides": sweep.shown_overrides, "reference": ref.describe(),
-         "claims": [v.record(sweep.profile) for v in verdicts], "reference_claims": ref.records},
+         "claims": claim_records(verdicts, sweep.profile), "reference_claims": ref.records},
         indent=2, default=str))
     print(table)
     print(f"[compare] wrote {shown_path(path)} and {len(figures) // 2} figures beside it")

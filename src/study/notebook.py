@@ -39,7 +39,7 @@ from .paths import params_file, resolve_dir
 from .scheduling import forecast
 from .studies import study
 from .sweep import Sweep, check_overrides, command, describe_overrides, load_sweep
-from .verdict import Verdict, verdict_table
+from .verdict import Verdict, records, verdict_table
 
 KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "epochs": "epochs", "seed": "seed"}
 """Short names a notebook's ``overrides`` takes for the study's knobs, and the config keys they set."""
@@ -308,6 +308,6 @@ def fixed_precision(obj, digits: int = FLOAT_DIGITS):
 def finish(folder: Path, verdicts: list[Verdict], info: Mapping | list[Mapping]):
     """Write claims.json and run_info.json into folder; return the verdict table for display."""
     profile = (info[0] if isinstance(info, list) and info else info or {}).get("profile")
-    write_json(folder / "claims.json", fixed_precision([v.record(profile) for v in verdicts]), default=str)
+    write_json(folder / "claims.json", fixed_precision(records(verdicts, profile)), default=str)
     write_json(folder / "run_info.json", fixed_precision(info), default=str)
     return verdict_table(verdicts, profile)  # never cuts a cell; marked unless the paper's settings

@@ -525,6 +525,12 @@ def row_keys(rows: Sequence, identity: Callable[[Any], tuple] = _identity) -> li
     return keys
 
 
+def records(verdicts: Sequence[Verdict], profile: str | None = None) -> list[dict]:
+    """claims.json entries of ``verdicts``, each with its ``row`` key (:func:`row_keys`), by which a row judged
+    under another choice names it (docs/study.md#s11)."""
+    return [{**v.record(profile), "row": list(k)} for v, k in zip(verdicts, row_keys(verdicts))]
+
+
 def with_sensitivity(check: Callable[[], list[Verdict]]) -> list[Verdict]:
     """check()'s verdicts, each with its sensitivity: per threshold it reads (Verdict.uses), the interval
     of the documented range (RANGES) over which its outcome stands, the values where it flips, and

@@ -12,7 +12,6 @@ from dataclasses import replace
 
 from .. import plots
 from .. import verdict as V
-from ..claims_table import record_keys
 from ..metrics import pool_agents
 from ..paths import params_file
 from ..results import Result
@@ -194,11 +193,10 @@ def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
         rerun.setdefault(r["details"].get("study"), set()).add(r["choice"].split(",")[0])
     lines = ["| claim row | notebook | reference | under another seed or choice |", "|---|---|---|---|"]
     for name, rows in loaded:
-        own = [r for r in rows if not r.get("choice")]
-        for key, r in zip(record_keys(own), own):
-            if name == NAME:
+        for r in rows:
+            if name == NAME or r.get("choice"):
                 continue
-            alts = by_row.get((name, *key), [])
+            alts = by_row.get((name, *r.get("row", ())), [])
             cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts)
             lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell or _why_not(name, r['env'], rerun)} |")
     used = sorted({v for names in rerun.values() for v in names})
