@@ -177,9 +177,12 @@ def _why_not(study: str, env: str, rerun: dict[str, set]) -> str:
     for key in ((study, env), (study, None)):
         if key in NOT_RERUN:
             return NOT_RERUN[key]
+    waiting = sorted(n for n, v in _variants().items() if v.get("study") == study and n not in rerun.get(study, ()))
     if study in rerun:
-        return f"not rerun: the variants of {study} ({', '.join(sorted(rerun[study]))}) give no such row"
-    return "not rerun: no variant of params/robustness.yaml reruns this study"
+        why = f"not rerun: the variants of {study} here ({', '.join(sorted(rerun[study]))}) give no such row"
+    else:
+        why = "not rerun: no variant of params/robustness.yaml reruns this study"
+    return why + (f"; not run yet: {', '.join(waiting)} (docs/study.md#s11)" if waiting else "")
 
 
 def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
