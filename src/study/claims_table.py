@@ -12,12 +12,10 @@ import re
 from pathlib import Path
 
 OUTCOMES = ("holds", "does not hold", "not enough data")
-AGREEMENT = {  # a row under another choice against the reference's verdict (details.agreement), docs/study.md#s11
-    "agrees": "the same decided verdict",
-    "undecided": "not enough data under both",
-    "decides": "decided where the reference has not enough data",
-    "leaves open": "not enough data where the reference decided",
-    "differs": "the opposite decided verdict",
+CHANGED = {  # how a rerun's verdict can move from the reference's (details.agreement; docs/study.md#s11)
+    "decides": "a rerun decides what the reference left open",
+    "leaves open": "a rerun leaves open what the reference decided",
+    "differs": "a rerun gives the opposite verdict",
 }
 MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
            "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->"),
@@ -113,7 +111,7 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
 def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
     """The README's robustness paragraph: the reference rows some variant reruns (``rows``, judged under another
     choice): how many agree under every rerun or stay undecided under all, and the rows a rerun decides, leaves
-    open or reverses (AGREEMENT), each with the choice and both verdicts; with ``reference`` ((notebook, row)
+    open or reverses (CHANGED), each with the choice and both verdicts; with ``reference`` ((notebook, row)
     of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
@@ -131,9 +129,7 @@ def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | No
 
     text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
             f"judgements): {len(agree)} agree under every rerun, {len(undecided)} stay not enough data under all")
-    for kind, what in (("decides", "a rerun decides what the reference left open"),
-                       ("leaves open", "a rerun leaves open what the reference decided"),
-                       ("differs", "a rerun gives the opposite verdict")):
+    for kind, what in CHANGED.items():
         n = sum(kind in s for s in status.values())
         text += f"; in {n}, {what}" + (f" ({listed(kind)})" if n else "")
     if reference is not None:

@@ -16,7 +16,7 @@ import zlib
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from statistics import NormalDist
-from typing import Any, Callable, Literal, Sequence
+from typing import Callable, Literal, Sequence
 
 import numpy as np
 
@@ -509,17 +509,13 @@ SCAN_POINTS = 9  # grid points per documented range; flips are then located by b
 BISECTIONS = 6  # bisection steps per flip: its value is known to 1/64 of a grid step
 
 
-def _identity(v: Verdict) -> tuple:
-    return v.claim, v.part, v.env, "left_out" in v.details
-
-
-def row_keys(rows: Sequence, identity: Callable[[Any], tuple] = _identity) -> list[tuple]:
+def row_keys(verdicts: Sequence[Verdict]) -> list[tuple]:
     """A key per row that tells apart the rows of one claim, part and environment (a decided row and the row
     of the pairs it left out; repeats by their order): the same row of two judgements gets the same key."""
     seen: dict[tuple, int] = {}
     keys = []
-    for v in rows:
-        k = identity(v)
+    for v in verdicts:
+        k = (v.claim, v.part, v.env, "left_out" in v.details)
         seen[k] = seen.get(k, 0) + 1
         keys.append(k + (seen[k],))
     return keys
