@@ -163,6 +163,11 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
     assert index["notebooks"] == ["barren_plateau", "supervised"] and len(index["runs"]) == len(sweep.runs)
     assert index["missing"] and all(m.startswith("supervised: ") for m in index["missing"])
     shutil.rmtree(results)  # a fresh clone: no results store
+    # Exporting again from a store that did not survive keeps every digest already exported.
+    before = {p.name: p.read_bytes() for p in folder.glob("*.npz")}
+    index = json.loads(export("smoke", tmp_path / "new-store", folder, ["barren_plateau"]).read_text())
+    assert len(index["runs"]) == len(sweep.runs) and not any(m.startswith("barren_plateau") for m in index["missing"])
+    assert {p.name: p.read_bytes() for p in folder.glob("*.npz")} == before
     served, info = digest.Digests(reports / "smoke" / "digests").serve(sweep)
     assert info["computed"] == 0 and info["cached"] == len(sweep.runs) == len(served)
     summary = report("smoke", reports=reports, notebooks=["barren_plateau"], progress=False)

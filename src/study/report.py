@@ -51,11 +51,16 @@ def export_run(folder: Path, spec, result) -> dict:
     return {"label": spec.label, "bytes": path.stat().st_size}
 
 
-def _kept_index(folder: Path, profile: str, names: list[str]) -> dict[str, Any]:
-    """The folder's index without what ``names`` contributed (they are about to be exported again)."""
+def _previous_index(folder: Path, profile: str) -> dict[str, Any]:
+    """The folder's index as last exported, or {} where it holds another profile or digest version."""
     old = json.loads((folder / digest.INDEX_FILE).read_text()) if digest.is_digest_folder(folder) else {}
     if old.get("digest_version") != digest.DIGEST_VERSION or old.get("profile") != profile:
-        old = {}
+        return {}
+    return old
+
+
+def _kept_index(old: dict[str, Any], profile: str, names: list[str]) -> dict[str, Any]:
+    """The previous index without what ``names`` contributed (they are about to be exported again)."""
     runs = {}
     for key, entry in old.get("runs", {}).items():
         keep = [n for n in entry.get("notebooks", []) if n not in names]
@@ -80,26 +85,35 @@ def export(profile: str, results: str | os.PathLike = "results", folder: str | o
            notebooks: list[str] | None = None) -> Path:
     """Digest every stored run of the notebooks' sweeps under ``profile`` into folder; returns index.json.
 
-    The digests of other notebooks already in folder are kept; those of no notebook are removed."""
+    The digests of other notebooks already in folder are kept; those of no notebook are removed. A run
+    not in the store whose digest this folder already holds keeps it: the digest's name is the hash of
+    the run's whole config, so it is that run's result, and a results store that did not survive (a new
+    machine, a fresh clone) costs nothing already exported."""
     store = Store(resolve_dir(results))
     folder = resolve_dir(folder or Path("reports") / profile / DIGESTS)
     folder.mkdir(parents=True, exist_ok=True)
     names = notebooks or available_notebooks(project_root())
-    index = _kept_index(folder, profile, names)
+    previous = _previous_index(folder, profile)
+    index, kept = _kept_index(previous, profile, names), 0
     for name in names:
         for spec in load(name, profile).runs:
+            key = digest.match_key(spec.kind, spec.config)
             result = _stored(store, spec)
-            if result is None:
+            if result is not None:
+                entry = export_run(folder, spec, result)
+            elif name in (old := previous.get("runs", {}).get(key, {})).get("notebooks", []) \
+                    and (folder / f"{key}.npz").exists():
+                entry, kept = {k: v for k, v in old.items() if k != "notebooks"}, kept + 1
+            else:
                 index["missing"].append(f"{name}: {spec.label}")
                 continue
-            key = digest.match_key(spec.kind, spec.config)
             shared = index["runs"].get(key, {}).get("notebooks", [])
-            index["runs"][key] = {**export_run(folder, spec, result), "notebooks": list(dict.fromkeys([*shared, name]))}
+            index["runs"][key] = {**entry, "notebooks": list(dict.fromkeys([*shared, name]))}
     write_json(folder / digest.INDEX_FILE, index, sort_keys=True, default=str)
     _prune(folder, index["runs"])
     total = sum(r["bytes"] for r in index["runs"].values())
-    print(f"[report] {len(index['runs'])} digests ({total / 1e6:.1f} MB) in {folder}; "
-          f"{len(index['missing'])} runs not in {results}")
+    print(f"[report] {len(index['runs'])} digests ({total / 1e6:.1f} MB) in {folder}, {kept} of them kept from "
+          f"the last export; {len(index['missing'])} runs not in {results}")
     return folder / digest.INDEX_FILE
 
 
