@@ -84,15 +84,22 @@ def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     text = "\n".join(claims_table.markdown_rows([ref, other], counts))
     assert counts["holds"] == 1 and counts.get("not enough data", 0) == 0 and counts["choice"] == 1
     assert claims_table.CHOICE_HEADING in text
-    sentence = claims_table.robustness_sentence([other])
-    assert "1 reference rows were judged again under another seed or choice (1 judgements): 0 agree" in sentence
-    with_reference = claims_table.robustness_sentence([other], [("target_period", ref), ("entanglement", {
+    summary = claims_table.robustness_summary([other])
+    assert summary.startswith("1 reference rows were judged again under another seed or choice (1 judgements): 0 "
+                              "agree under every rerun that decides them, 0 stay not enough data under all, and 1 move "
+                              "under some rerun "
+                              "(0 where a rerun decides what the reference left open, 1 where a rerun leaves open")
+    assert "| 6. Larger C -> slower convergence [CartPole-v0] | holds | leaves open: not enough data under seed_1 |" \
+           in summary.splitlines()
+    with_reference = claims_table.robustness_summary([other], [("target_period", ref), ("entanglement", {
         **ref, "env": "Acrobot-v1"})])
-    assert with_reference.endswith("1 rows are not rerun (entanglement; summary.md says why).")
-    assert "in 1, a rerun leaves open what the reference decided (6. Larger C -> slower convergence " \
-           "[CartPole-v0] under seed_1: holds -> not enough data)" in sentence
-    assert "in 0, a rerun gives the opposite verdict" in sentence
-    assert claims_table.robustness_sentence([]).startswith("No row")
+    assert "1 rows are not rerun (entanglement; summary.md says why)." in with_reference
+    agreeing = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period", KEY).record("p")
+    partial = robustness._against(_verdict(V.UNKNOWN), _verdict(V.UNKNOWN), "truncation", "target_period", KEY)
+    both = claims_table.robustness_summary([agreeing, partial.record("p")])  # a partial rerun, undecided on its runs
+    assert "1 reference rows" in both and "1 agree under every rerun that decides them, 0 stay" in both
+    assert "|" not in both  # nothing moves: no table
+    assert claims_table.robustness_summary([]).startswith("No row")
 
 
 def test_where_changes_only_the_runs_its_selection_names():

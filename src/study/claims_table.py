@@ -105,39 +105,44 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
              f"{every['not enough data']} have not enough data")
     others = [r for _, rs in loaded for r in rs if r.get("choice")]
     return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally,
-            "robustness": robustness_sentence(others, rows)}
+            "robustness": robustness_summary(others, rows)}
 
 
-def robustness_sentence(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
-    """The README's robustness paragraph: the reference rows some variant reruns (``rows``, judged under another
-    choice): how many agree under every rerun or stay undecided under all, and the rows a rerun decides, leaves
-    open or reverses (CHANGED), each with the choice and both verdicts; with ``reference`` ((notebook, row)
-    of the reference), how many are not rerun."""
+def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
+    """The README's robustness block for the reference rows some variant reruns (``rows``, judged under another
+    choice): how many agree under every rerun or stay undecided under all, then a table of the rest, one line
+    per row with each rerun that decides, leaves open or reverses it (CHANGED); with ``reference`` ((notebook,
+    row) of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
     by_row: dict[tuple, list[dict]] = {}
     for r in rows:
         by_row.setdefault((r["details"].get("study", ""), *r["details"].get("row", ())), []).append(r)
     status = {k: {a["details"].get("agreement") for a in alts} for k, alts in by_row.items()}
-    agree = [k for k, s in status.items() if s == {"agrees"}]
+    # a rerun of part of a row is set beside the reference's verdict on those runs, which may be undecided
+    agree = [k for k, s in status.items() if "agrees" in s and s <= {"agrees", "undecided"}]
     undecided = [k for k, s in status.items() if s == {"undecided"}]
-
-    def listed(kind: str) -> str:  # each such row: the choice, and both verdicts with their robustness
-        return "; ".join(f"{r['claim']} under {r['choice']}: {r['details'].get('reference_label', '?')} -> "
-                         f"{r.get('verdict_label', r['verdict'])}"
-                         for r in rows if r["details"].get("agreement") == kind)
-
+    moved = [k for k, s in status.items() if s & set(CHANGED)]
+    kinds = ", ".join(f"{sum(kind in s for s in status.values())} where {what}" for kind, what in CHANGED.items())
     text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
-            f"judgements): {len(agree)} agree under every rerun, {len(undecided)} stay not enough data under all")
-    for kind, what in CHANGED.items():
-        n = sum(kind in s for s in status.values())
-        text += f"; in {n}, {what}" + (f" ({listed(kind)})" if n else "")
+            f"judgements): {len(agree)} agree under every rerun that decides them, {len(undecided)} stay not enough "
+            f"data under all, "
+            f"and {len(moved)} move under some rerun ({kinds})")
     if reference is not None:
         keyed = [(name, *r.get("row", ())) for name, r in reference]
         left = sorted({k[0] for k in keyed if k not in by_row})
         n_left = sum(k not in by_row for k in keyed)
         text += f". {n_left} rows are not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
-    return text + "."
+    text += "."
+    if moved:  # each such row once: its reference verdict, and every rerun that moves it with its verdict
+        lines = ["", "", "| row | reference | the reruns that move it |", "|---|---|---|"]
+        for k in moved:
+            alts = by_row[k]
+            moves = "; ".join(f"{a['details']['agreement']}: {a.get('verdict_label', a['verdict'])} under "
+                              f"{a['choice']}" for a in alts if a["details"].get("agreement") in CHANGED)
+            lines.append(f"| {alts[0]['claim']} | {alts[0]['details'].get('reference_label', '?')} | {moves} |")
+        text += "\n".join(lines)
+    return text
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:
