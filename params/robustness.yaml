@@ -70,6 +70,54 @@ variants:
     study: supervised
     about: "100 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 100}
+  # Tables 4 and 5 give the UQC studies Table 3's target periods; the reference runs C = 1 (CartPole-v0) and
+  # 250 (Acrobot-v1, as scaling_ablation). One variant per other C, n = 2 to 8 (qubit_scaling) and 2, 4
+  # (entanglement): docs/study.md#s11 has their compute.
+  uqc_C500_100:
+    study: qubit_scaling
+    about: "Table 5's target period C = 500 (CartPole-v0) and 100 (Acrobot-v1) instead of 1 and 250"
+    where: {group=CartPole-v0: {dqn.target_every: 500}, group=Acrobot-v1: {dqn.target_every: 100}}
+    only: ["qubits=2,4,6,8"]
+  uqc_C1000:
+    study: qubit_scaling
+    about: "Table 5's target period C = 1000 on both environments instead of 1 and 250"
+    set: {dqn.target_every: 1000}
+    only: ["qubits=2,4,6,8"]
+  uqc_C2500:
+    study: qubit_scaling
+    about: "Table 5's target period C = 2500 on both environments instead of 1 and 250"
+    set: {dqn.target_every: 2500}
+    only: ["qubits=2,4,6,8"]
+  uqc_C5000:
+    study: qubit_scaling
+    about: "Table 5's target period C = 5000 (Acrobot-v1) instead of 250"
+    set: {dqn.target_every: 5000}
+    only: [group=Acrobot-v1, "qubits=2,4,6,8"]
+  entanglement_C500_100:
+    study: entanglement
+    about: "Table 4's target period C = 500 (CartPole-v0) and 100 (Acrobot-v1) instead of 1 and 250"
+    where: {group=CartPole-v0: {dqn.target_every: 500}, group=Acrobot-v1: {dqn.target_every: 100}}
+    only: ["qubits=2,4"]
+  entanglement_C1000:
+    study: entanglement
+    about: "Table 4's target period C = 1000 on both environments instead of 1 and 250"
+    set: {dqn.target_every: 1000}
+    only: ["qubits=2,4"]
+  entanglement_C2500:
+    study: entanglement
+    about: "Table 4's target period C = 2500 on both environments instead of 1 and 250"
+    set: {dqn.target_every: 2500}
+    only: ["qubits=2,4"]
+  entanglement_C5000:
+    study: entanglement
+    about: "Table 4's target period C = 5000 (Acrobot-v1) instead of 250"
+    set: {dqn.target_every: 5000}
+    only: [group=Acrobot-v1, "qubits=2,4"]
+  seed_1_entanglement:
+    study: entanglement
+    about: "a second master seed (seed 1), everything else equal"
+    set: {seed: 1}
+    pool: true
 profiles:
   paper: {}
   quick: {}

@@ -276,6 +276,11 @@ def test_summary_says_which_runs_a_partial_notebook_lacks(tmp_path):
     assert len(partial) == 1 and "2 of the sweep's runs" in partial[0] and "qubits=12" in partial[0]
     section = text.split("## qubit_scaling", 1)[1].split("\n## ", 1)[0]
     assert partial[0] in section
+    variants = ["Acrobot-v1 pair=observables choice=alternative qubits=6", "Acrobot-v1 pair=observables "
+                "choice=alternative qubits=8", "make_classification pair=data_seed_2 choice=alternative"]
+    (out / "figures" / "qubit_scaling" / "run_info.json").write_text(json.dumps({"runs": 10, "missing": variants}))
+    partial = [line for line in summary_markdown("paper", out).splitlines() if line.startswith("**Partial**")]
+    assert "3 of the sweep's runs are not in it yet (observables: 2 runs; data_seed_2: 1 run)" in partial[0]
 
 
 def _tiny_notebook(path: Path, source: str) -> None:

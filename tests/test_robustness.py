@@ -151,7 +151,8 @@ def test_the_cover_table_gives_every_reference_row_its_alternatives_or_why_none(
     lines = robustness.cover([("target_period", [row]), ("entanglement", [alone]), ("robustness", [again])])
     assert len(lines) == 6  # header, rule, a line per reference row (not the robustness rows), what seed_1 is
     assert "| target_period | holds | seed_1: holds (agrees) |" in lines[2]
-    assert robustness.NOT_RERUN[("entanglement", None)] in lines[3]
+    assert "not rerun: no variant of params/robustness.yaml reruns this study; not run yet: " in lines[3]
+    assert "entanglement_C1000" in lines[3] and "seed_1_entanglement" in lines[3]  # the file's, not yet run
     assert lines[5] == f"- `seed_1` (target_period): {robustness._about('seed_1')['about']}"
 
 

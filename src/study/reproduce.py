@@ -295,6 +295,14 @@ def _versions() -> dict:
     return meta.get("versions", meta)
 
 
+def _listed(labels: list[str]) -> str:
+    """Run labels, one by one; those of a variants file's sweep counted per variant (its ``pair=`` tag)."""
+    pairs = [next((t[5:] for t in label.split() if t.startswith("pair=")), None) for label in labels]
+    if None in pairs:
+        return "; ".join(labels)
+    return "; ".join(f"{pair}: {pairs.count(pair)} run{'s' * (pairs.count(pair) > 1)}" for pair in dict.fromkeys(pairs))
+
+
 def _section(out: Path, status: dict, counts: dict) -> list[str]:
     name = status["notebook"]
     folder = out / "figures" / name
@@ -315,7 +323,7 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
         body += [f"Overrides: `{describe_overrides(overrides[0])}`.", ""]
     absent = (info if isinstance(info, dict) else {}).get("missing") or []
     if absent:  # drawn and judged from the runs there are; say which are not
-        body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({'; '.join(absent)}); the "
+        body += [f"**Partial**: {len(absent)} of the sweep's runs are not in it yet ({_listed(absent)}); the "
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []

@@ -105,9 +105,12 @@ def _variance(name: str):
 
 
 FIGURES = {"returns": _returns, "accuracy": _accuracy, "variance": _variance}
+UQC_C = ("C500_100", "C1000", "C2500", "C5000")  # Tables 4 and 5's other target periods (params/robustness.yaml)
+UQC_PERIODS = tuple(f"uqc_{c}" for c in UQC_C)
 VARIANT_OF = {  # panel -> its variant; the figure each kind of study draws (the variants file names the study)
     f"robust_{name}_{figure}": name
-    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "observables")),
+    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "observables",
+                                       *UQC_PERIODS, *(f"entanglement_{c}" for c in UQC_C), "seed_1_entanglement")),
                           ("variance", ("seed_1_plateau",)),
                           ("accuracy", ("data_seed_1", "data_seed_2", "data_seed_3", "data_seed_4",
                                         "shared_batches", "epochs_10", "epochs_25", "epochs_100")))
@@ -164,19 +167,9 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key:
 
 # --------------------------------------------------------------------------- every reference row's cover
 
-NOT_RERUN = {  # (study, environment or None for all) -> why no variant reruns its rows (make plan on this host)
-    ("entanglement", None): "not rerun: a second seed (make plan: 76 min on 2 workers) and Table 4's target "
-                            "periods (three more C per environment, about 6 h) did not fit this host's budget",
-    ("qubit_scaling", "CartPole-v0"): "not rerun: Table 5's target periods over n = 2..8 (three more C per "
-                                      "environment, about 3 h) did not fit this host's budget",
-}
-
-
-def _why_not(study: str, env: str, rerun: dict[str, set]) -> str:
-    """Why a reference row has no verdict under another choice."""
-    for key in ((study, env), (study, None)):
-        if key in NOT_RERUN:
-            return NOT_RERUN[key]
+def _why_not(study: str, rerun: dict[str, set]) -> str:
+    """Why a reference row has no verdict under another choice: the variants that would rerun it and have not
+    run yet (docs/study.md#s11 gives their compute), or that none exists."""
     waiting = sorted(n for n, v in _variants().items() if v.get("study") == study and n not in rerun.get(study, ()))
     if study in rerun:
         why = f"not rerun: the variants of {study} here ({', '.join(sorted(rerun[study]))}) give no such row"
@@ -201,7 +194,7 @@ def cover(loaded: list[tuple[str, list[dict]]]) -> list[str]:
                 continue
             alts = by_row.get((name, *r.get("row", ())), [])
             cell = "; ".join(f"{a['choice']}: {a['verdict']} ({a['details']['agreement']})" for a in alts)
-            lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell or _why_not(name, r['env'], rerun)} |")
+            lines.append(f"| {r['claim']} | {name} | {r['verdict']} | {cell or _why_not(name, rerun)} |")
     used = sorted({v for names in rerun.values() for v in names})
     return lines + ([""] + [f"- `{v}` ({_about(v)['study']}): {_about(v)['about']}" for v in used] if used else [])
 
@@ -247,6 +240,21 @@ CAPTIONS = (
             Table 5 measures (Z_0, Z_1...Z_{n-2}, Z_{n-1}): the first qubit, the product of the middle ones and the
             last. The reference follows the authors' code's balanced groups. The two agree at n = 2 and 4, so only
             n = 6 and 8 are rerun (dashed). Claim 9 on Acrobot-v1 should not depend on the choice.
+            """),
+    Caption("Tables 4 and 5's target periods: qubit_scaling (Fig. 9), n = 2 to 8",
+            tuple(f"robust_{name}_returns" for name in UQC_PERIODS),
+            look="""
+            Tables 4 and 5 give the UQC studies Table 3's target periods: C = 1, 500, 1000, 2500 on CartPole-v0 and
+            100, 1000, 2500, 5000 on Acrobot-v1. The reference runs one value per environment (C = 1 and 250, as
+            scaling_ablation); each figure reruns n = 2 to 8 under one other C (dashed). Claim 9 should hold under
+            every C if it is a statement about the qubit count.
+            """),
+    Caption("Tables 4 and 5's target periods and a second seed: entanglement (Fig. 7)",
+            (*(f"robust_entanglement_{c}_returns" for c in UQC_C), "robust_seed_1_entanglement_returns"),
+            look="""
+            The 2- and 4-qubit UQC models, full and partial encoding, with and without the CZ ring, under each other
+            target period of Table 4 (dashed); then every entanglement run again from master seed 1. Claim 7 (partial
+            encoding needs entanglement, full encoding does not) should survive both.
             """),
     Caption("Five datasets: supervised (Fig. 10) with data seeds 1 to 4",
             tuple(f"robust_data_seed_{k}_accuracy" for k in range(1, 5)),
