@@ -150,7 +150,11 @@ def test_executed_notebooks_show_circuit_figures_with_their_text_and_claims_last
         texts = [o["data"]["text/markdown"] for o in shown if "text/markdown" in o["data"]]
         captions = [c for c in s.CAPTIONS  # a section whose panels have no runs here is left out
                     if not c.panels or any((out / "figures" / name / f"{p}.png").exists() for p in c.panels)]
-        assert len(captions) > (len(s.CAPTIONS) - 4 if name == "robustness" else len(s.CAPTIONS) - 1), name
+        if name == "robustness":  # a section per kind of change the smoke profile runs, the others left out
+            ran = {r.tags["pair"] for r in notebook.load(name, "smoke").runs}
+            assert captions == [c for c in s.CAPTIONS if {s.VARIANT_OF[p] for p in c.panels} & ran]
+        else:
+            assert len(captions) > len(s.CAPTIONS) - 1, name
         assert texts == [f"## {s.CIRCUITS_HEADING}\n\n{notebook.CIRCUITS_NOTE}", *(c.markdown() for c in captions),
                          f"## {s.CLAIMS_HEADING}\n\n{notebook.CLAIMS_NOTE}"], name
         kinds = ["|" if "text/markdown" in o["data"] else "p" if "image/png" in o["data"] else "o" for o in shown]
