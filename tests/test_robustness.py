@@ -215,3 +215,15 @@ def test_a_partial_rerun_is_set_beside_the_reference_runs_it_reruns_only():
     for r in same:
         r.key = str(r.config.model.n_qubits)
     assert robustness._pairs(same) == {}  # only the runs the variant leaves as they are: nothing to compare yet
+
+
+def test_a_rerun_the_variant_leaves_unchanged_is_drawn_once():
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    runs = [_Run(s, np.full((2, 30), -400.0 + i)) for i, s in enumerate(sweep.runs) if s.tags["pair"] == "observables"]
+    for r in runs:  # n = 2, 4: the reference's own run under both choices
+        r.key = r.key if r.tags["qubits"] in ("6", "8") else f"same{r.tags['qubits']}"
+    fig = robustness._returns("observables")(runs)
+    labels = [line.get_label() for ax in fig.axes for line in ax.get_lines() if not line.get_label().startswith("_")]
+    changed = {r.tags["qubits"] for r in runs if r.tags["qubits"] in ("6", "8")}
+    assert sum("alternative" in label for label in labels) == len(changed) > 0
+    assert sum("reference" in label for label in labels) == len({r.tags["qubits"] for r in runs})

@@ -74,10 +74,13 @@ def pooled(runs: dict[str, list]) -> list[Result]:
 
 
 def _returns(name: str):
-    """Returns of the reference's runs (solid) and the alternative's (dashed) per environment."""
+    """Returns of the reference's runs (solid) and the alternative's (dashed) per environment; a rerun the
+    variant leaves unchanged (observables at n = 2, 4) is the reference's own run, drawn once."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
-        return plots.plot_runs(runs["reference"] + runs["alternative"], ("returns",), skip=("pair",), window=10,
+        own = {r.key for r in runs["reference"]}
+        changed = [a for a in runs["alternative"] if a.key not in own]
+        return plots.plot_runs(runs["reference"] + changed, ("returns",), skip=("pair",), window=10,
                                envs_across=True, note=f"{name}: {_about(name)['about']}; choice: reference or "
                                                       "alternative")
     return plot
