@@ -220,7 +220,8 @@ def _panel(ax, runs, line_styles, metric: str, label: Callable, window: int, ste
     if not ax.get_lines():
         ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center", color="0.5")
     ax.set(xlabel=xlabel, ylabel=ylabel)
-    if log and any(line.get_ydata().size and np.nanmin(line.get_ydata()) > 0 for line in ax.get_lines()):
+    if log and any(np.isfinite(y).any() and np.nanmin(y) > 0
+                   for y in (np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines())):
         ax.set_yscale("log")
     _integer_x(ax)
     if xlabel == "training step":  # steps 1, 2, 5 x 10^k only (no 2.5k, 7.5k): short labels that never touch
