@@ -126,8 +126,7 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
     kinds = ", ".join(f"{sum(kind in s for s in status.values())} where {what}" for kind, what in CHANGED.items())
     text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
             f"judgements): {len(agree)} agree under every rerun that decides them, {len(undecided)} stay not enough "
-            f"data under all, "
-            f"and {len(moved)} move under some rerun ({kinds})")
+            f"data under all, and {len(moved)} move under some rerun ({kinds})")
     if reference is not None:
         keyed = [(name, *r.get("row", ())) for name, r in reference]
         left = sorted({k[0] for k in keyed if k not in by_row})

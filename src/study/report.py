@@ -98,11 +98,10 @@ def export(profile: str, results: str | os.PathLike = "results", folder: str | o
     for name in names:
         for spec in load(name, profile).runs:
             key = digest.match_key(spec.kind, spec.config)
-            result = _stored(store, spec)
+            result, old = _stored(store, spec), previous.get("runs", {}).get(key, {})
             if result is not None:
                 entry = export_run(folder, spec, result)
-            elif name in (old := previous.get("runs", {}).get(key, {})).get("notebooks", []) \
-                    and (folder / f"{key}.npz").exists():
+            elif name in old.get("notebooks", []) and (folder / f"{key}.npz").exists():
                 entry, kept = {k: v for k, v in old.items() if k != "notebooks"}, kept + 1
             else:
                 index["missing"].append(f"{name}: {spec.label}")

@@ -22,6 +22,7 @@ import html
 import json
 import logging
 import time
+from collections import Counter
 from pathlib import Path
 
 from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
@@ -297,10 +298,10 @@ def _versions() -> dict:
 
 def _listed(labels: list[str]) -> str:
     """Run labels, one by one; those of a variants file's sweep counted per variant (its ``pair=`` tag)."""
-    pairs = [next((t[5:] for t in label.split() if t.startswith("pair=")), None) for label in labels]
+    pairs = Counter(next((t[5:] for t in label.split() if t.startswith("pair=")), None) for label in labels)
     if None in pairs:
         return "; ".join(labels)
-    return "; ".join(f"{pair}: {pairs.count(pair)} run{'s' * (pairs.count(pair) > 1)}" for pair in dict.fromkeys(pairs))
+    return "; ".join(f"{pair}: {n} run{'s' * (n > 1)}" for pair, n in pairs.items())
 
 
 def _section(out: Path, status: dict, counts: dict) -> list[str]:
