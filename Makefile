@@ -1,4 +1,4 @@
-# qrl-study: `make help` lists the targets and variables. Every target builds .venv from environment.lock first
+# qrl-study: `make help` lists the targets and variables. Every target but help, lock and clean builds .venv from environment.lock first
 # when missing. Override a variable on the command line: make reproduce PROFILE=quick NOTEBOOK=supervised
 PYTHON ?= python3.11
 VENV   := .venv
@@ -83,7 +83,7 @@ compare: setup  ## run NOTEBOOK (what is missing) and draw it against the refere
 reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into REPORTS/PROFILE/ with summary.md
 	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS) $(SET_ARGS)
 
-report: setup  ## redraw reports/PROFILE/ from its committed digests in about a minute, no training
+report: setup  ## redraw reports/PROFILE/ from its committed digests in 1 to 2 minutes, no training
 	$(PY) -m study report --profile $(PROFILE) $(NOTEBOOK_ARGS)
 
 digests: setup  ## write the digests of PROFILE's stored runs (results/) into reports/PROFILE/digests/, then report
