@@ -31,6 +31,13 @@ variants:
     only: [group=Acrobot-v1, input_scaling=True, output_scaling=True]
     pool: true
     claims: ["3"]
+  agents_39:
+    study: entanglement
+    about: "29 more agents (seed 0, agents 10 to 38) for claim 7's Acrobot partial-encoding runs, 39 per arm"
+    set: {first_agent: 10, agents: 29}  # the power column's 39 per arm (docs/study.md#s11)
+    only: [group=Acrobot-v1, family=uqc_partial]
+    pool: true
+    claims: ["7"]
   observables:
     study: qubit_scaling
     about: "Table 5's Acrobot observables (Z_0, Z_1...Z_{n-2}, Z_{n-1}) instead of the authors' code's groups, both judged on n = 2 to 8"

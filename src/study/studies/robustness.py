@@ -112,8 +112,9 @@ UQC_C = ("C500_100", "C1000", "C2500", "C5000")  # Tables 4 and 5's other target
 UQC_PERIODS = tuple(f"uqc_{c}" for c in UQC_C)
 VARIANT_OF = {  # panel -> its variant; the figure each kind of study draws (the variants file names the study)
     f"robust_{name}_{figure}": name
-    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "observables",
-                                       *UQC_PERIODS, *(f"entanglement_{c}" for c in UQC_C), "seed_1_entanglement")),
+    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "agents_39",
+                                       "observables", *UQC_PERIODS, *(f"entanglement_{c}" for c in UQC_C),
+                                       "seed_1_entanglement")),
                           ("variance", ("seed_1_plateau",)),
                           ("accuracy", ("data_seed_1", "data_seed_2", "data_seed_3", "data_seed_4",
                                         "shared_batches", "epochs_10", "epochs_25", "epochs_100")))
@@ -237,6 +238,12 @@ CAPTIONS = (
             The re-uploading and baseline models with input and output scaling on Acrobot-v1, 13 more agents each
             (agents 10 to 22 of seed 0, dashed) beside the reference's 10 (solid). The power column asked for 23
             agents per arm; the pooled rows judge all 23.
+            """),
+    Caption("More agents: claim 7's Acrobot-v1 partial-encoding runs", ("robust_agents_39_returns",),
+            look="""
+            The 2- and 4-qubit partial-encoding UQC models on Acrobot-v1, with and without the CZ ring, 29 more
+            agents each (agents 10 to 38 of seed 0, dashed) beside the reference's 10 (solid). The power column
+            asked for 39 agents per arm to tell the CZ runs from the learned line; the pooled rows judge all 39.
             """),
     Caption("Table 5's Acrobot-v1 observables: qubit_scaling (Fig. 9), n = 2 to 8", ("robust_observables_returns",),
             look="""
