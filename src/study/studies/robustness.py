@@ -173,8 +173,8 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key:
 
 def _why_not(study: str, rerun: dict[str, set]) -> str:
     """Why a reference row has no verdict under another choice: the variants that would rerun it and have not
-    run yet (docs/study.md#s11 gives their compute), or that none exists."""
-    waiting = sorted(n for n, v in _variants().items() if v.get("study") == study and n not in rerun.get(study, ()))
+    run yet, in the variants file's order (docs/study.md#s11 gives their compute), or that none exists."""
+    waiting = [n for n, v in _variants().items() if v.get("study") == study and n not in rerun.get(study, ())]
     if study in rerun:
         why = f"not rerun: the variants of {study} here ({', '.join(sorted(rerun[study]))}) give no such row"
     else:
