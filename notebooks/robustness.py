@@ -20,7 +20,7 @@
 
 # %% tags=["parameters"]
 # Parameters (papermill sets these): the profile, what to change in it, and where and how it runs.
-profile = "quick"  # "quick" (minutes), "paper" (the paper's settings: hours per variant, `make plan NOTEBOOK=robustness` says how many; announced first) or "smoke" (seconds)
+profile = "quick"  # "quick" (minutes), "paper" (the paper's settings: hours per variant, `make plan` says how many; announced first) or "smoke" (seconds)
 overrides = {}  # what the runs compute, in both the reference and the alternative: the knobs agents, episodes, seed, and any config key, dotted; a dict or the text SET takes, e.g. {"agents": 3}
 options = {}  # where and how it runs, not what: device ("cpu", "cuda" or "auto"), scheduler, workers, results_dir, figures_dir, reference, stored_only; help(notebook.RunOptions) says each
 

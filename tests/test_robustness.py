@@ -227,3 +227,21 @@ def test_a_rerun_the_variant_leaves_unchanged_is_drawn_once():
     changed = {r.tags["qubits"] for r in runs if r.tags["qubits"] in ("6", "8")}
     assert sum("alternative" in label for label in labels) == len(changed) > 0
     assert sum("reference" in label for label in labels) == len({r.tags["qubits"] for r in runs})
+
+
+def test_a_rerun_of_some_runs_gives_only_the_rows_those_runs_can_judge(monkeypatch):
+    """truncation reruns 4 of scaling_ablation's models: a row that needs the others (no such runs, no
+    bootstrap) stays the reference's; seed_1 reruns every run, so its undecided rows are shown."""
+    def claims(runs):
+        return [replace(_verdict(V.HOLDS), robustness=0.9), V.unknown("1", "needs runs it lacks", "CartPole-v0",
+                                                                      "no runs without output scaling")]
+    monkeypatch.setitem(robustness.BASES, "scaling_ablation", type("Base", (), {"claims": staticmethod(claims)}))
+    monkeypatch.setitem(robustness.BASES, "target_period", type("Base", (), {"claims": staticmethod(claims)}))
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    runs = [_Run(s, np.full((2, 3), float(s.tags["choice"] == "alternative"))) for s in sweep.runs
+            if s.tags["pair"] in ("truncation", "seed_1")]
+    rows = {}
+    for v in robustness.claims(runs):
+        rows.setdefault(v.choice.split(",")[0], []).append(v.claim)
+    assert rows["truncation"] == ["6"]
+    assert sorted(set(rows["seed_1"])) == ["1", "6"]

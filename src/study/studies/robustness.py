@@ -133,7 +133,8 @@ def panels(results, out, names=None):
 def claims(results) -> list[Verdict]:
     """Per variant, every row its base study gives (or those of its ``claims``), judged on the alternative's
     runs and, for a ``pool`` variant, on both runs' agents together, each with the reference's verdict on
-    the reference's runs beside it (``details``: reference, agreement)."""
+    the reference's runs beside it (``details``: reference, agreement). A variant of some runs (``only``)
+    gives only the rows those runs can judge."""
     out, judged_before = [], {}  # the reference's runs of one study, judged once for all its variants
     for name, runs in _pairs(results).items():
         about = _about(name)
@@ -146,10 +147,17 @@ def claims(results) -> list[Verdict]:
             rows = base.claims(runs["reference"])
             judged_before[seen] = dict(zip(V.row_keys(rows), rows))
         reference = judged_before[seen]
+        some = "only" in about  # a rerun of some runs leaves to the reference the rows that need the others
         out += [_against(v, reference.get(key), choice, about["study"], key)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
-                if keep is None or v.claim in keep]
+                if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
     return out
+
+
+def _unjudged(v: Verdict | None) -> bool:
+    """A row its runs cannot judge at all (the runs it needs are absent or too short: no bootstrap), not one
+    judged and left undecided."""
+    return v is None or (v.outcome == V.UNKNOWN and v.robustness is None)
 
 
 def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = ()) -> Verdict:
