@@ -21,6 +21,12 @@ def test_timing_best_median_and_cache():
     assert calibrate.cached(("test", 1), lambda: 4) == 3
 
 
+@pytest.mark.parametrize("seconds, text", [(None, "?"), (4.25, "4.2 s"), (45, "45 s"), (720, "12 min"),
+                                           (5400, "1 h 30 min"), (7199, "2 h 0 min"), (12_000, "3 h 20 min")])
+def test_wall_times_read_as_people_write_them(seconds, text):
+    assert calibrate.fmt_seconds(seconds) == text
+
+
 def test_busy_machine_is_noticed_and_widens_the_band(monkeypatch):
     monkeypatch.setattr(calibrate, "_SPREADS", [])
     monkeypatch.setattr(calibrate, "cores", lambda: 2)

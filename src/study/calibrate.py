@@ -145,4 +145,5 @@ def fmt_seconds(s: float | None) -> str:
         return f"{s:.0f} s"
     if s < 5400:
         return f"{s / 60:.0f} min"
-    return f"{int(s // 3600)} h {int(round(s % 3600 / 60))} min"
+    hours, minutes = divmod(round(s / 60), 60)  # whole minutes first: 7199 s is 2 h 0 min, not 1 h 60 min
+    return f"{hours} h {minutes} min"
