@@ -1,5 +1,6 @@
-# qrl-study: `make help` lists the targets and variables. Every target but help, lock and clean builds .venv from environment.lock first
-# when missing. Override a variable on the command line: make reproduce PROFILE=quick NOTEBOOK=supervised
+# qrl-study: `make help` lists the targets and variables. Every target but help, lock and clean builds .venv
+# from environment.lock first when missing. Override a variable on the command line:
+# make reproduce PROFILE=quick NOTEBOOK=supervised
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
