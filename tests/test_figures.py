@@ -233,3 +233,23 @@ def test_the_collision_check_sees_touching_labels():
         assert tick_collisions(fig), "five-digit labels every 6000 on a 2-inch axis must touch"
     finally:
         plt.close(fig)
+
+
+def test_long_legends_widen_the_figure_not_squeeze_its_panels():
+    """16 runs per environment side by side, labelled as entanglement's variants are (about 70 characters), over
+    the paper's 1000 CartPole-v0 episodes: the legends take room of their own and the episode ticks stay apart."""
+    rng = np.random.default_rng(0)
+    results = []
+    for env in ENVS:
+        for i in range(16):
+            c = NS(env=env, agents=3, model=NS(family="uqc"))
+            tags = {"choice": ("reference", "alternative")[i // 8], "family": f"UQC, partial encoding {i}",
+                    "entanglement": "with entanglement", "qubits": f"n = {2 + i % 2 * 2}"}
+            results.append(NS(config=c, tags=tags, kind="dqn",
+                              metrics={"returns": rng.normal(50, 10, (3, 1000))}))
+    fig = plots.plot_runs(results, ("returns",), envs_across=True, label=lambda r: ", ".join(r.tags.values()),
+                          window=10)
+    try:
+        assert not tick_collisions(fig)
+    finally:
+        plt.close(fig)

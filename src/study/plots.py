@@ -175,6 +175,12 @@ def _block_legend(fig: plt.Figure, axes: list) -> None:
                      fontsize=7, frameon=False, borderaxespad=0.0)
 
 
+def _legend_inches(labels) -> float:
+    """About how wide a block legend of these labels is (7-point text): the figure widens by it, so that the
+    panels keep their width and their tick labels never touch however long the labels are."""
+    return 0.3 + 0.055 * max((len(t) for t in labels), default=0)
+
+
 def _integer_x(*axes) -> None:
     """Whole-number ticks on episode and step axes, also when a curve has a single point."""
     for ax in axes:
@@ -255,9 +261,10 @@ def plot_runs(results, metrics: Sequence[str] = ("returns",), split: Callable | 
     n_env = len(groups)
     rows, cols = (rows_b, cols_b * n_env) if envs_across else (rows_b * n_env, cols_b)
     width = 3.6 if cols_b * (n_env if envs_across else 1) > 2 else 4.6
-    fig, axes = plt.subplots(rows, cols, figsize=(width * cols + 2.8, 2.9 * rows), squeeze=False,
-                             layout="constrained")
     label = label or (lambda r: describe(r, skip))
+    legends = (n_env if envs_across else 1) * _legend_inches(label(r) for r in results)
+    fig, axes = plt.subplots(rows, cols, figsize=(width * cols + max(2.8, legends), 2.9 * rows), squeeze=False,
+                             layout="constrained")
     cache: dict = {}
     for b, (env, runs) in enumerate(groups.items()):
         r0, c0 = (0, b * cols_b) if envs_across else (b * rows_b, 0)
