@@ -58,11 +58,12 @@ def _acrobot_features(obs: np.ndarray) -> np.ndarray:
 
 
 ENVS = {
-    # episode_fraction, per stack of the reference runs: CartPole 0.76 to 0.95 (mean 0.88, 14 stacks); Acrobot 0.5
-    # (6 to 12 qubits, whose agents learn the swing-up, which ends episodes early) to 1.0 (mean 0.82, 12 stacks).
-    # tests/test_dqn_calibrate.py checks that these rounded values stay within 0.05 of the means.
-    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, episode_fraction=0.9, unbounded=True),
-    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=0.85),
+    # episode_fraction, per stack of the reference runs: CartPole 0.44 (a large target period C, which learns late)
+    # to 0.95 (mean 0.80, 27 stacks); Acrobot 0.5 (6 to 12 qubits, whose agents learn the swing-up, which ends
+    # episodes early) to 1.0 (mean 0.88, 35 stacks). tests/test_dqn_calibrate.py checks that these values,
+    # rounded to 0.05, stay within 0.05 of the means.
+    "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, episode_fraction=0.8, unbounded=True),
+    "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=0.9),
 }
 
 
