@@ -14,10 +14,10 @@ if TESTS not in sys.path:
 if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
     # `make test` runs one worker per core. Torch's default of one thread per core in every worker
     # oversubscribes the machine, and OpenMP's spinning threads then slow each small circuit op several fold.
-    # The environment variable carries the share to the kernels and CLI processes the tests start. The numbers do
+    # OMP_NUM_THREADS carries the share to the kernels and CLI processes the tests start. The numbers do
     # not depend on the thread count (tests/test_layout.py::test_torch_threads_do_not_change_the_bits).
-    _share = str(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))
-    os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = _share
-    import torch
+    import torch  # noqa: F401  (imported now, so the count below reaches torch too)
 
-    torch.set_num_threads(int(_share))
+    from study.executors import set_torch_threads
+
+    set_torch_threads(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))

@@ -82,7 +82,8 @@ def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
-def _set_torch_threads(n: int | None) -> None:
+def set_torch_threads(n: int | None) -> None:
+    """Torch's thread count here, and OMP / MKL's for the processes this one starts (None: leave as is)."""
     if n is None:
         return
     os.environ["OMP_NUM_THREADS"] = os.environ["MKL_NUM_THREADS"] = str(n)
@@ -94,10 +95,10 @@ def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
     """Execute one run and write it to the store; ``sink`` receives progress messages."""
     if task.kind not in runs_mod.KINDS:
         runs_mod.KINDS[task.kind] = task.entry
-    _set_torch_threads(task.torch_threads)
+    set_torch_threads(task.torch_threads)
     execute = runs_mod.kind(task.kind).execute  # imports the kind (and torch, if it uses it)
     environment_meta()  # pinned now (cached per process): the commit of the code that runs, not HEAD at its end
-    _set_torch_threads(task.torch_threads)
+    set_torch_threads(task.torch_threads)
     if task.backend == "dask":  # a cluster worker checks its own device and memory before computing
         check_worker(task.kind, task.config, task.label)
     last = [0.0]
