@@ -1,6 +1,7 @@
 """study.verdict (outcomes, tables, bootstrap, statistics) and claims 8 and 10 on synthetic data."""
 from __future__ import annotations
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,6 +12,8 @@ from study.studies import barren_plateau as bps
 from study.studies import supervised as svs
 from study.trainers.supervised import SupervisedConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN, Verdict
+
+_KEYS = itertools.count()  # a fake run's store key: distinct runs draw distinct resamples
 
 LONG = "a headline that runs well past fifty characters, so that a truncating table would cut it: END"
 
@@ -40,13 +43,24 @@ def test_codes_three_outcomes():
 
 def test_resampler_is_deterministic_within_each_run():
     a, b = V.Resampler("k"), V.Resampler("k")
-    run1, run2 = object(), object()
+    run1, run2 = SimpleNamespace(key="run1"), SimpleNamespace(key="run2")
     w = a.weights(run1, 5)
     assert w.shape == (1 + V.BOOTSTRAP_RESAMPLES, 5) and np.allclose(w.sum(1), 1) and np.allclose(w[0], 0.2)
     assert np.array_equal(w, b.weights(run1, 5)) and a.weights(run1, 5) is w
     assert not np.array_equal(w, a.weights(run2, 5))  # independent between runs
+    assert not np.array_equal(w, V.Resampler("other row").weights(run1, 5))  # and between rows
     x = np.arange(5.0)
     assert V.wmean(w, x)[0] == pytest.approx(2.0) and V.wvar(w, x, ddof=1)[0] == pytest.approx(np.var(x, ddof=1))
+
+
+def test_resampler_weights_do_not_depend_on_the_other_runs():
+    """A run's resamples are the same whichever runs were drawn before it: adding a run to a study
+    leaves every other run's weights, and so their rows' robustness, unchanged."""
+    alone, after_others = V.Resampler("k"), V.Resampler("k")
+    for other in ("x", "y", "z"):
+        after_others.weights(SimpleNamespace(key=other), 7)
+    run = SimpleNamespace(key="run")
+    assert np.array_equal(alone.weights(run, 5), after_others.weights(run, 5))
 
 
 def test_spearman_constant_series_is_nan():
@@ -74,7 +88,8 @@ def bp_run(cost, var_of_n, qubits=(2, 4, 6, 8, 10, 12), agents=2000, seed=0):
     rng = np.random.default_rng(seed)
     q = np.array(qubits)
     norms = 1 + rng.standard_normal((len(q), agents)) * np.sqrt(var_of_n(q))[:, None]
-    return SimpleNamespace(config=SimpleNamespace(cost=cost), metrics={"qubits": q, "grad_norm": norms})
+    return SimpleNamespace(config=SimpleNamespace(cost=cost), metrics={"qubits": q, "grad_norm": norms},
+                           key=f"run-{next(_KEYS)}")
 
 
 def claim8(local, global_, **kw):

@@ -282,22 +282,23 @@ class Resampler:
 
     ``weights(run, n)`` is (1 + resamples, n): row 0 is uniform (the observed data), every other row
     the multinomial counts of one resample divided by n. A run keeps its weights for every statistic
-    of one verdict, so the statistics of one resample all come from the same agents.
+    of one verdict, so the statistics of one resample all come from the same agents. Each run's draw
+    is seeded by (verdict key, run key), so it does not depend on which other runs the verdict reads,
+    nor in which order (docs/study.md#s9).
     """
 
     def __init__(self, key: str, resamples: int | None = None, seed: int = BOOTSTRAP_SEED):
         resamples = BOOTSTRAP_RESAMPLES if resamples is None else resamples  # read now: a scan sets it to 0
-        self.key, self.resamples = key, resamples
-        self._rng = np.random.default_rng([seed, zlib.crc32(key.encode())])
-        self._cache: dict[int, np.ndarray] = {}
+        self.key, self.resamples, self.seed = key, resamples, seed
+        self._cache: dict[str, np.ndarray] = {}
 
     def weights(self, run, n: int) -> np.ndarray:
-        key = id(run)
-        if key not in self._cache:
-            counts = self._rng.multinomial(n, np.full(n, 1.0 / n), size=self.resamples) if n > 0 else None
+        if run.key not in self._cache:
+            rng = np.random.default_rng([self.seed, zlib.crc32(self.key.encode()), zlib.crc32(run.key.encode())])
+            counts = rng.multinomial(n, np.full(n, 1.0 / n), size=self.resamples) if n > 0 else None
             observed = np.full((1, n), 1.0 / max(n, 1))
-            self._cache[key] = observed if counts is None else np.vstack([observed, counts / n])
-        return self._cache[key]
+            self._cache[run.key] = observed if counts is None else np.vstack([observed, counts / n])
+        return self._cache[run.key]
 
 
 def wmean(w: np.ndarray, x: np.ndarray) -> np.ndarray:
