@@ -93,7 +93,7 @@ def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
            in summary.splitlines()
     with_reference = claims_table.robustness_summary([other], [("target_period", ref), ("entanglement", {
         **ref, "env": "Acrobot-v1"})])
-    assert "1 rows are not rerun (entanglement; summary.md says why)." in with_reference
+    assert "1 row is not rerun (entanglement; summary.md says why)." in with_reference
     agreeing = robustness._against(_verdict(V.HOLDS), _verdict(V.HOLDS), "seed_1", "target_period", KEY).record("p")
     partial = robustness._against(_verdict(V.UNKNOWN), _verdict(V.UNKNOWN), "truncation", "target_period", KEY)
     both = claims_table.robustness_summary([agreeing, partial.record("p")])  # a partial rerun, undecided on its runs

@@ -131,7 +131,8 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
         keyed = [(name, *r.get("row", ())) for name, r in reference]
         left = sorted({k[0] for k in keyed if k not in by_row})
         n_left = sum(k not in by_row for k in keyed)
-        text += f". {n_left} rows are not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
+        rows_are = "1 row is" if n_left == 1 else f"{n_left} rows are"
+        text += f". {rows_are} not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
     text += "."
     if moved:  # each such row once: its reference verdict, and every rerun that moves it with its verdict
         lines = ["", "", "| row | reference | the reruns that move it |", "|---|---|---|"]
