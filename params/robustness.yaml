@@ -38,6 +38,20 @@ variants:
     only: [group=Acrobot-v1, family=uqc_partial]
     pool: true
     claims: ["7"]
+  agents_46:
+    study: scaling_ablation
+    about: "36 more agents (seed 0, agents 10 to 45) for claim 2's CartPole re-uploading pair, 46 per arm"
+    set: {first_agent: 10, agents: 36}  # the power column's 46 per arm (docs/study.md#s11)
+    only: [group=CartPole-v0, family=skolik_reuploading, output_scaling=True]
+    pool: true
+    claims: ["2"]
+  agents_74:
+    study: scaling_ablation
+    about: "64 more agents (seed 0, agents 10 to 73) for claim 3's Acrobot pair with input scaling, 74 per arm"
+    set: {first_agent: 10, agents: 64}  # after agents_23 left it open, the power column asked for 74 (agents 10-22 are agents_23's)
+    only: [group=Acrobot-v1, input_scaling=True, output_scaling=True]
+    pool: true
+    claims: ["3"]
   observables:
     study: qubit_scaling
     about: "Table 5's Acrobot observables (Z_0, Z_1...Z_{n-2}, Z_{n-1}) instead of the authors' code's groups, both judged on n = 2 to 8"
