@@ -112,7 +112,8 @@ UQC_C = ("C500_100", "C1000", "C2500", "C5000")  # Tables 4 and 5's other target
 UQC_PERIODS = tuple(f"uqc_{c}" for c in UQC_C)
 VARIANT_OF = {  # panel -> its variant; the figure each kind of study draws (the variants file names the study)
     f"robust_{name}_{figure}": name
-    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "agents_39",
+    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "agents_74",
+                                       "agents_46", "agents_39",
                                        "observables", *UQC_PERIODS, *(f"entanglement_{c}" for c in UQC_C),
                                        "seed_1_entanglement")),
                           ("variance", ("seed_1_plateau",)),
@@ -246,6 +247,19 @@ CAPTIONS = (
             The re-uploading and baseline models with input and output scaling on Acrobot-v1, 13 more agents each
             (agents 10 to 22 of seed 0, dashed) beside the reference's 10 (solid). The power column asked for 23
             agents per arm; the pooled rows judge all 23.
+            """),
+    Caption("More agents again: claim 3's Acrobot-v1 pair with input scaling, 74 per arm",
+            ("robust_agents_74_returns",),
+            look="""
+            The same two models, 64 more agents each (agents 10 to 73 of seed 0, dashed) beside the reference's 10
+            (solid). With 23 per arm the pair stayed undecided, and the power column then asked for 74; the pooled
+            rows judge all 74. Agents 10 to 22 are agents_23's: an agent's numbers do not depend on its stack.
+            """),
+    Caption("More agents: claim 2's CartPole-v0 re-uploading pair", ("robust_agents_46_returns",),
+            look="""
+            The re-uploading model with output scaling on CartPole-v0, with and without input scaling, 36 more agents
+            each (agents 10 to 45 of seed 0, dashed) beside the reference's 10 (solid). The power column asked for
+            46 agents per arm to decide the seed-0 pair; the pooled rows judge all 46.
             """),
     Caption("More agents: claim 7's Acrobot-v1 partial-encoding runs", ("robust_agents_39_returns",),
             look="""
