@@ -290,15 +290,15 @@ class Resampler:
     def __init__(self, key: str, resamples: int | None = None, seed: int = BOOTSTRAP_SEED):
         resamples = BOOTSTRAP_RESAMPLES if resamples is None else resamples  # read now: a scan sets it to 0
         self.key, self.resamples, self.seed = key, resamples, seed
-        self._cache: dict[str, np.ndarray] = {}
+        self._cache: dict[tuple[str, int], np.ndarray] = {}
 
     def weights(self, run, n: int) -> np.ndarray:
-        if run.key not in self._cache:
+        if (run.key, n) not in self._cache:
             rng = np.random.default_rng([self.seed, zlib.crc32(self.key.encode()), zlib.crc32(run.key.encode())])
             counts = rng.multinomial(n, np.full(n, 1.0 / n), size=self.resamples) if n > 0 else None
             observed = np.full((1, n), 1.0 / max(n, 1))
-            self._cache[run.key] = observed if counts is None else np.vstack([observed, counts / n])
-        return self._cache[run.key]
+            self._cache[run.key, n] = observed if counts is None else np.vstack([observed, counts / n])
+        return self._cache[run.key, n]
 
 
 def wmean(w: np.ndarray, x: np.ndarray) -> np.ndarray:
