@@ -245,3 +245,20 @@ def test_a_rerun_of_some_runs_gives_only_the_rows_those_runs_can_judge(monkeypat
         rows.setdefault(v.choice.split(",")[0], []).append(v.claim)
     assert rows["truncation"] == ["6"]
     assert sorted(set(rows["seed_1"])) == ["1", "6"]
+
+
+def test_a_variant_not_run_in_full_gives_only_the_rows_its_runs_can_judge(monkeypatch):
+    """seed_1 with one rerun still missing is judged like a rerun of some runs: the row its present runs
+    cannot judge (no bootstrap) stays the reference's, instead of reading as a rerun that left it undecided."""
+    def claims(runs):
+        return [replace(_verdict(V.HOLDS), robustness=0.9), V.unknown("1", "needs runs it lacks", "CartPole-v0",
+                                                                      "no runs without output scaling")]
+    monkeypatch.setitem(robustness.BASES, "target_period", type("Base", (), {"claims": staticmethod(claims)}))
+    sweep = load_sweep(params_file("robustness"), "smoke")
+    runs = [_Run(s, np.full((2, 3), float(s.tags["choice"] == "alternative"))) for s in sweep.runs
+            if s.tags["pair"] == "seed_1"]
+    missing = next(r for r in runs if r.tags["choice"] == "alternative")
+    partial = [r for r in runs if r is not missing]
+    assert robustness._pairs(partial)["seed_1"]["missing"] and not robustness._pairs(runs)["seed_1"]["missing"]
+    assert sorted({v.claim for v in robustness.claims(partial)}) == ["6"]
+    assert sorted({v.claim for v in robustness.claims(runs)}) == ["1", "6"]

@@ -28,8 +28,9 @@ POOLED = "pooled"  # the choice suffix of rows judged on the reference's and the
 
 
 def _pairs(results) -> dict[str, dict[str, list]]:
-    """variant -> {"reference": runs, "alternative": runs}, in sweep order, for the variants with runs of both:
-    the reference's runs that the alternative's present reruns (a partial rerun is judged on what it has)."""
+    """variant -> {"reference": runs, "alternative": runs, "missing": runs}, in sweep order, for the variants with
+    runs of both: the reference's runs that the alternative's present reruns (a partial rerun is judged on what
+    it has), and the reference's runs it does not rerun yet."""
     out: dict[str, dict[str, list]] = {}
     for r in results:
         out.setdefault(r.tags["pair"], {"reference": [], "alternative": []})[r.tags["choice"]].append(r)
@@ -38,7 +39,8 @@ def _pairs(results) -> dict[str, dict[str, list]]:
         rerun = {_same_run(a): a.key for a in runs["alternative"]}
         reference = [r for r in runs["reference"] if _same_run(r) in rerun]  # like with like while reruns are missing
         if any(rerun[_same_run(r)] != r.key for r in reference):  # not only runs the variant leaves as they are
-            pairs[name] = {"reference": reference, "alternative": runs["alternative"]}
+            pairs[name] = {"reference": reference, "alternative": runs["alternative"],
+                           "missing": [r for r in runs["reference"] if _same_run(r) not in rerun]}
     return pairs
 
 
@@ -148,7 +150,9 @@ def claims(results) -> list[Verdict]:
             rows = base.claims(runs["reference"])
             judged_before[seen] = dict(zip(V.row_keys(rows), rows))
         reference = judged_before[seen]
-        some = "only" in about  # a rerun of some runs leaves to the reference the rows that need the others
+        # a rerun of some runs (``only``, or a variant not run in full yet) leaves to the reference the rows
+        # that need the others: the reference's same runs cannot judge them either
+        some = "only" in about or bool(runs["missing"])
         out += [_against(v, reference.get(key), choice, about["study"], key)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
                 if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
