@@ -25,6 +25,7 @@ class Run:
     config: Any
     metrics: dict
     tags: dict
+    key: str  # the store key: a run's bootstrap resamples are drawn by it
 
 
 def tiny_config(target_every: int, seed: int = 1) -> DQNRunConfig:
@@ -92,8 +93,9 @@ def verdict_rows(verdicts) -> list[tuple]:
 def test_digest_verdicts_equal_full_verdicts(stored):
     from study.studies import qubit_scaling, target_period
 
-    full = [Run(r.config, r.metrics, {"dqn.target_every": r.config.dqn.target_every}) for r in stored]
-    small = [Run(r.config, digest.of_result(r), {"dqn.target_every": r.config.dqn.target_every}) for r in stored]
+    full = [Run(r.config, r.metrics, {"dqn.target_every": r.config.dqn.target_every}, r.key) for r in stored]
+    small = [Run(r.config, digest.of_result(r), {"dqn.target_every": r.config.dqn.target_every}, r.key)
+             for r in stored]
     for study, kwargs in ((target_period, {"random_returns": RANDOM}), (qubit_scaling, {})):
         a, b = study.claims(full, **kwargs), study.claims(small, **kwargs)
         assert verdict_rows(a) == verdict_rows(b)
