@@ -2,19 +2,17 @@
 each weakness of the earlier checks tested at its boundary."""
 from __future__ import annotations
 
-import itertools
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from test_verdict import fake_key
 
 from study import verdict as V
 from study.config import from_dict, to_dict
 from study.studies import _rl, entanglement, qubit_scaling, scaling_ablation, target_period
 from study.trainers.dqn import DQNRunConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN
-
-_KEYS = itertools.count()  # a fake run's store key: distinct runs draw distinct resamples
 
 RANDOM = {"CartPole-v0": 22.0, "Acrobot-v1": -490.0}
 CART, ACRO = "CartPole-v0", "Acrobot-v1"
@@ -42,7 +40,7 @@ def run(returns, env=CART, norms=None, solved=None, loss=None, target_every=1, *
         "grad_norm_total": np.ones((A, 10)) if norms is None else norms,
         "loss": np.ones((A, 10)) if loss is None else loss,
     }
-    return SimpleNamespace(config=cfg, metrics=metrics, key=f"run-{next(_KEYS)}")
+    return SimpleNamespace(config=cfg, metrics=metrics, key=fake_key())
 
 
 def flat(value, agents=4, episodes=50, noise=0.0, seed=0):

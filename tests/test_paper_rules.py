@@ -2,20 +2,17 @@
 describes them give "holds", the mirrored data "does not hold", and flat noise "not enough data"."""
 from __future__ import annotations
 
-import itertools
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from test_claims import ACRO, CART, RANDOM, flat, hump, run
-from test_verdict import bp_run
+from test_verdict import bp_run, fake_key
 
 from study import verdict as V
 from study.studies import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 from study.trainers.supervised import SupervisedConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN
-
-_KEYS = itertools.count()  # a fake run's store key: distinct runs draw distinct resamples
 
 
 def main(verdicts, claim=None, env=None):
@@ -237,7 +234,7 @@ def sv_run(family, informative, val, norm, var, qubits=(2, 4, 6, 8, 10, 12), mod
                f"{family}.mse": 0.5 - acc / 2, f"{family}.val_mse": 0.5 - acc / 2,
                f"{family}.grad_norm": norms.copy(),
                f"{family}.grad_norm_var": np.broadcast_to(np.asarray(var, float)[:, None], (Q, epochs)).copy()}
-    return SimpleNamespace(config=cfg, metrics=metrics, key=f"run-{next(_KEYS)}")
+    return SimpleNamespace(config=cfg, metrics=metrics, key=fake_key())
 
 
 N = np.array([2, 4, 6, 8, 10, 12.0])

@@ -13,7 +13,12 @@ from study.studies import supervised as svs
 from study.trainers.supervised import SupervisedConfig
 from study.verdict import FAILS, HOLDS, UNKNOWN, Verdict
 
-_KEYS = itertools.count()  # a fake run's store key: distinct runs draw distinct resamples
+_KEYS = itertools.count()
+
+
+def fake_key() -> str:
+    """A stand-in run's store key: distinct runs draw distinct bootstrap resamples (verdict.Resampler)."""
+    return f"run-{next(_KEYS)}"
 
 LONG = "a headline that runs well past fifty characters, so that a truncating table would cut it: END"
 
@@ -89,7 +94,7 @@ def bp_run(cost, var_of_n, qubits=(2, 4, 6, 8, 10, 12), agents=2000, seed=0):
     q = np.array(qubits)
     norms = 1 + rng.standard_normal((len(q), agents)) * np.sqrt(var_of_n(q))[:, None]
     return SimpleNamespace(config=SimpleNamespace(cost=cost), metrics={"qubits": q, "grad_norm": norms},
-                           key=f"run-{next(_KEYS)}")
+                           key=fake_key())
 
 
 def claim8(local, global_, **kw):
