@@ -66,7 +66,7 @@ def pennylane_rate(env: str, steps: int) -> float:
     hp, spec = cfg.dqn, env_spec(env)
     model = build_model(cfg.model)
     m = cfg.model
-    circuit = qnode(m.family, m.n_qubits, m.n_layers, m.entanglement, tuple(m.observables))
+    circuit = qnode(m.family, m.n_qubits, m.n_layers, m.entanglement, tuple(m.observables), m.encoding)
     init = model.init_params([0])
     online = {k: v[0].clone().requires_grad_(True) for k, v in init.items()}
     target = {k: v.detach().clone() for k, v in online.items()}

@@ -308,3 +308,38 @@ def test_uqc_single_layer_gradients_exist():
     q = model(params, torch.randn(2, 4, model.config.input_dim))
     grads = torch.autograd.grad(q.sum(), [params["w"], params["b"], params["phi"]])
     assert grads[0].abs().max() < 1e-6 and grads[1].abs().max() < 1e-6 and grads[2].abs().sum() > 1e-3
+
+
+@pytest.mark.parametrize("family", ["skolik_baseline", "skolik_reuploading"])
+def test_linear_encoding_matches_pennylane(family):
+    """``encoding: linear`` (angle lam s, docs/study.md#s1-2) against the oracle, on angles past pi/2 where it and
+    atan(lam s) part."""
+    cfg = make_config(family, 4, 3, encoding="linear", rescaling="skolik")
+    model = build_model(cfg)
+    gen = torch.Generator().manual_seed(11)
+    params = random_params(model, 2, gen)
+    x = 3 * torch.rand((2, 2, 4), generator=gen) - 1.5
+    weights = 2 * torch.rand((2, 2, model.config.n_actions), generator=gen) - 1
+    e, q, g = study_values_and_grads(model, params, x, weights)
+    e_ref, q_ref, g_ref = oracle_values_and_grads(model.config, params, x, weights)
+    torch.testing.assert_close(q.double(), q_ref, atol=1e-5, rtol=0)
+    for k in g_ref:
+        torch.testing.assert_close(g[k].double(), g_ref[k], atol=1e-5, rtol=0, msg=lambda m, k=k: f"grad {k}: {m}")
+    atan_q = study_values_and_grads(build_model({**cfg, "encoding": "atan"}), params, x, weights)[1]
+    assert (atan_q - q).abs().max() > 1e-2  # the two encodings are different circuits
+
+
+def test_encoding_keeps_the_keys_of_runs_made_before_it():
+    """``encoding: atan`` (the default) is left out of a run's identity, so committed digests keep their keys;
+    ``linear`` is a new run; a UQC family refuses ``linear`` in one line."""
+    from study.config import to_dict
+    from study.identity import config_hash
+    from study.trainers.dqn import DQNRunConfig
+
+    plain = {"model": {"family": "skolik_reuploading"}}
+    assert config_hash("dqn", plain) == config_hash("dqn", {"model": {**plain["model"], "encoding": "atan"}})
+    assert config_hash("dqn", plain) != config_hash("dqn", {"model": {**plain["model"], "encoding": "linear"}})
+    assert "encoding" not in to_dict(from_dict(DQNRunConfig, plain))["model"]
+    assert to_dict(from_dict(DQNRunConfig, {"model": {"encoding": "linear"}}))["model"]["encoding"] == "linear"
+    with pytest.raises(ConfigError, match="model.encoding='linear'"):
+        ModelConfig(family="uqc_full", n_qubits=2, encoding="linear")

@@ -23,12 +23,17 @@ class ConfigError(ValueError):
     """A config value is missing, unknown or of the wrong type or range."""
 
 
-def field(default: Any = dataclasses.MISSING, doc: str = "", **kw) -> Any:
-    """A dataclass field with a one-line doc (shown in errors and `python -m study plan`)."""
+def field(default: Any = dataclasses.MISSING, doc: str = "", implicit: bool = False, **kw) -> Any:
+    """A dataclass field with a one-line doc (shown in errors and `python -m study plan`).
+
+    ``implicit``: a field added after runs were keyed; :func:`to_dict` leaves it out while it holds its
+    default, so every run keyed before it keeps its hash (docs/store.md#identity).
+    """
+    meta = {"doc": doc, "implicit": implicit}
     if isinstance(default, (list, dict, set)):
         kw["default_factory"] = lambda d=default: type(d)(d)
-        return dataclasses.field(metadata={"doc": doc}, **kw)
-    return dataclasses.field(default=default, metadata={"doc": doc}, **kw)
+        return dataclasses.field(metadata=meta, **kw)
+    return dataclasses.field(default=default, metadata=meta, **kw)
 
 
 def _union(value: Any, tp: Any, path: str) -> Any:
@@ -123,9 +128,11 @@ def from_dict(cls: type[T], data: dict, path: str = "") -> T:
 
 
 def to_dict(cfg: Any) -> Any:
-    """Plain (JSON/YAML-ready) form of a config: dataclasses to dicts, tuples to lists."""
+    """Plain (JSON/YAML-ready) form of a config: dataclasses to dicts, tuples to lists; an implicit field
+    at its default is left out (see :func:`field`)."""
     if dataclasses.is_dataclass(cfg):
-        return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+        return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)
+                if not (f.metadata.get("implicit") and getattr(cfg, f.name) == f.default)}
     if isinstance(cfg, (list, tuple)):
         return [to_dict(v) for v in cfg]
     if isinstance(cfg, dict):

@@ -37,7 +37,7 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
     params = {k: torch.zeros(shape, dtype=torch.float64) for k, shape in family.shapes().items()}
     s = torch.zeros(small.input_dim, dtype=torch.float64)
     circuit = pennylane_ref.qnode(small.family, small.n_qubits, small.n_layers, bool(small.entanglement),
-                                  tuple(small.observables))
+                                  tuple(small.observables), small.encoding)
     if text:
         return qml.draw(circuit, decimals=None)(params, s)
     fig, ax = qml.draw_mpl(circuit, decimals=None, style="pennylane")(params, s)

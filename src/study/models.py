@@ -41,6 +41,9 @@ class ModelConfig:
     input_scaling: bool = field(True, "train the input scaling (Skolik lambda, UQC w and b)")
     output_scaling: bool = field(True, "train the output weights w_out (else fixed at 1)")
     rescaling: Literal["skolik", "expectation"] = field("skolik", "f(e) = (e+1)/2 (skolik) or e (docs/study.md#s1-4)")
+    encoding: Literal["atan", "linear"] = field(
+        "atan", "Skolik encoding angle: atan(lam s) (authors' later code) or lam s (their CartPole figures' code); "
+        "docs/study.md#s1-2", implicit=True)
     init: Literal["paper", "uniform_2pi"] = field(
         "paper", "paper: docs/study.md#s1-5; uniform_2pi: phi, w, b ~ U[0, 2pi] (docs/study.md#s6)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
@@ -55,6 +58,9 @@ class ModelConfig:
         require(self.rescaling in ("skolik", "expectation"), "model.rescaling", self.rescaling,
                 "must be 'skolik' or 'expectation'")
         require(self.init in ("paper", "uniform_2pi"), "model.init", self.init, "must be 'paper' or 'uniform_2pi'")
+        forms = circuits.get(self.family).angle_forms
+        require(self.encoding in forms, "model.encoding", self.encoding,
+                f"{self.family} computes {' or '.join(repr(e) for e in forms)}")
         require(len(self.observables) >= 1, "model.observables", self.observables, "list at least one Pauli string")
         for obs in self.observables:
             try:

@@ -20,8 +20,8 @@ import torch
 _PAULI = {"X": qml.PauliX, "Y": qml.PauliY, "Z": qml.PauliZ}
 
 
-def _cfg(config: Any, key: str):
-    return config[key] if isinstance(config, Mapping) else getattr(config, key)
+def _cfg(config: Any, key: str, default: Any = None):
+    return config.get(key, default) if isinstance(config, Mapping) else getattr(config, key, default)
 
 
 def pauli_observable(label: str):
@@ -45,28 +45,36 @@ def _variational(theta_l: torch.Tensor, n: int) -> None:
         qml.RZ(theta_l[..., q, 1], wires=q)
 
 
-def _skolik_baseline(n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
-    """S1.1: RX(atan(lam s)) once, then L x (RY, RZ, CZ ring)."""
+def _angle(encoding: str, scaled: torch.Tensor) -> torch.Tensor:
+    """S1.2's encoding angle: atan(lam s), or lam s itself (``linear``)."""
+    return scaled if encoding == "linear" else torch.atan(scaled)
+
+
+def _skolik_baseline(encoding: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor],
+                     s: torch.Tensor) -> None:
+    """S1.1: RX(angle(lam s)) once, then L x (RY, RZ, CZ ring)."""
     for q in range(n):
-        qml.RX(torch.atan(p["lam"][..., q] * s[..., q]), wires=q)
+        qml.RX(_angle(encoding, p["lam"][..., q] * s[..., q]), wires=q)
     for i in range(L):
         _variational(p["theta"][..., i, :, :], n)
         if entanglement:
             cz_ring(n)
 
 
-def _skolik_reuploading(n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
+def _skolik_reuploading(encoding: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor],
+                        s: torch.Tensor) -> None:
     """S1.2, variational layer first and last (authors' code)."""
     for i in range(L):
         _variational(p["theta"][..., i, :, :], n)
         if entanglement:
             cz_ring(n)
         for q in range(n):
-            qml.RX(torch.atan(p["lam"][..., i, q] * s[..., q]), wires=q)
+            qml.RX(_angle(encoding, p["lam"][..., i, q] * s[..., q]), wires=q)
     _variational(p["theta"][..., L, :, :], n)
 
 
-def _uqc(partial: bool, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
+def _uqc(partial: bool, encoding: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor],
+         s: torch.Tensor) -> None:
     """S1.3: RZ(2 (w . s + b)) then RY(2 phi) per qubit; qubit q sees chunk q of s when partial."""
     d = s.shape[-1]
     for i in range(L):
@@ -79,7 +87,7 @@ def _uqc(partial: bool, n: int, L: int, entanglement: bool, p: Mapping[str, torc
             cz_ring(n)
 
 
-# One entry per circuit family of study.circuits: gates(n, L, entanglement, params, inputs).
+# One entry per circuit family of study.circuits: gates(encoding, n, L, entanglement, params, inputs).
 GATES: dict[str, Callable[..., None]] = {
     "skolik_baseline": _skolik_baseline,
     "skolik_reuploading": _skolik_reuploading,
@@ -89,21 +97,22 @@ GATES: dict[str, Callable[..., None]] = {
 }
 
 
-def gates(family: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor) -> None:
+def gates(family: str, n: int, L: int, entanglement: bool, p: Mapping[str, torch.Tensor], s: torch.Tensor,
+          encoding: str = "atan") -> None:
     """Queue the gates of one agent's circuit (parameters p without agent dim) on inputs s (..., d)."""
     if family not in GATES:
         raise ValueError(f"unknown family {family!r}")
-    GATES[family](n, L, entanglement, p, s)
+    GATES[family](encoding, n, L, entanglement, p, s)
 
 
 @lru_cache(maxsize=None)
-def qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[str, ...]):
+def qnode(family: str, n: int, L: int, entanglement: bool, observables: tuple[str, ...], encoding: str = "atan"):
     """A cached torch/backprop QNode ``circuit(p, s) -> [<O_a>]`` of one circuit family."""
     dev = qml.device("default.qubit", wires=n)
 
     @qml.qnode(dev, interface="torch", diff_method="backprop")
     def circuit(p, s):
-        gates(family, n, L, entanglement, p, s)
+        gates(family, n, L, entanglement, p, s, encoding)
         return [qml.expval(pauli_observable(o)) for o in observables]
 
     return circuit
@@ -117,6 +126,7 @@ def expectations(config: Any, params: Mapping[str, torch.Tensor], k: int, s: tor
         _cfg(config, "n_layers"),
         bool(_cfg(config, "entanglement")),
         tuple(_cfg(config, "observables")),
+        _cfg(config, "encoding", "atan"),
     )
     p = {name: t[k] for name, t in params.items()}
     dtype = p["w_out"].dtype

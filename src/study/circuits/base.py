@@ -27,6 +27,8 @@ class CircuitFamily:
     groups: ClassVar[dict[str, tuple[str, ...]]]
     # The ModelConfig switches the study varies for this family (named when a run is described).
     switches: ClassVar[tuple[str, ...]] = ()
+    # The model.encoding values the family computes (docs/study.md#s1-2); the first is the default's.
+    angle_forms: ClassVar[tuple[str, ...]] = ("atan",)
 
     def __init__(self, config: Any, entangled: Sequence[bool] | None = None):
         """``entangled``: per agent (A,), whether its CZ ring is on (a packed stack, see :meth:`agent_switches`);

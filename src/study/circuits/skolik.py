@@ -1,7 +1,7 @@
 """The Skolik families (docs/study.md#s1): baseline (one encoding) and data re-uploading.
 
 Parameters: theta (variational, RY then RZ angles per qubit) and lam (input scaling); the encoding
-angle of feature s_q is atan(lam_q s_q).
+angle of feature s_q is atan(lam_q s_q) or, with ``model.encoding: linear``, lam_q s_q (docs/study.md#s1-2).
 """
 from __future__ import annotations
 
@@ -24,14 +24,20 @@ class _Skolik(CircuitFamily):
     groups = {"variational": ("theta",), "input_scaling": ("lam",)}
     switches = ("input_scaling", "output_scaling")
 
+    angle_forms = ("atan", "linear")
+
     @classmethod
     def check(cls, config: Any) -> None:
         require(config.input_dim == config.n_qubits, "model.n_qubits", config.n_qubits,
                 f"Skolik models encode one feature per qubit: n_qubits must equal the input size d={config.input_dim}")
 
+    def angle(self, scaled: torch.Tensor) -> torch.Tensor:
+        """The encoding angle of lam * s: atan of it, or itself under ``linear`` (docs/study.md#s1-2)."""
+        return scaled if self.config.encoding == "linear" else torch.atan(scaled)
+
     @classmethod
     def observe(cls, features: np.ndarray, env: Any) -> np.ndarray:
-        """Raw, unbounded observations are squashed by arctan before atan(lam s) (docs/study.md#s3)."""
+        """Raw, unbounded observations are squashed by arctan before the encoding angle (docs/study.md#s3)."""
         return np.arctan(features) if env.unbounded else features
 
     def init(self, g: torch.Generator) -> dict[str, torch.Tensor]:
@@ -49,7 +55,7 @@ class _Skolik(CircuitFamily):
 
 @register
 class SkolikBaseline(_Skolik):
-    """Encoding RX(atan(lam s)) once, then L x (RY, RZ, CZ ring) (docs/study.md#s1)."""
+    """Encoding RX(angle(lam s)) once, then L x (RY, RZ, CZ ring) (docs/study.md#s1)."""
 
     name = "skolik_baseline"
     label = "Skolik baseline"
@@ -58,7 +64,7 @@ class SkolikBaseline(_Skolik):
         return {"theta": (self.L, self.n, 2), "lam": (self.n,)}
 
     def gates(self, params: Params, x: torch.Tensor) -> list[Layer]:
-        layers: list[Layer] = [Rotation("x", torch.atan(params["lam"][:, None, :] * x))]
+        layers: list[Layer] = [Rotation("x", self.angle(params["lam"][:, None, :] * x))]
         for i in range(self.L):
             layers += self.variational(params["theta"][:, None, i])
             if self.config.entanglement:
@@ -69,7 +75,7 @@ class SkolikBaseline(_Skolik):
         """Fast path: RX(x) on |0...0> (the only per-sample gates), then the shared layers as dense or blocked
         products (see the samples-last section of study.simulator)."""
         xt, cz = self.samples_last(x)
-        half = torch.atan(params["lam"][:, :, None] * xt) / 2  # (A, n, B)
+        half = self.angle(params["lam"][:, :, None] * xt) / 2  # (A, n, B)
         zero = torch.zeros_like(half)
         col = torch.complex(torch.stack([torch.cos(half), zero], -2), torch.stack([zero, -torch.sin(half)], -2))
         psi = sim.kron_vectors(col.to(self.cdtype).movedim(-1, 1)).transpose(-1, -2)  # RX|0> = (cos, -i sin)
@@ -89,7 +95,7 @@ class SkolikBaseline(_Skolik):
 
 @register
 class SkolikReuploading(_Skolik):
-    """L x (RY, RZ, CZ ring, RX(atan(lam_l s))), then a final RY, RZ layer (docs/study.md#s1, authors' order)."""
+    """L x (RY, RZ, CZ ring, RX(angle(lam_l s))), then a final RY, RZ layer (docs/study.md#s1, authors' order)."""
 
     name = "skolik_reuploading"
     label = "Skolik re-uploading"
@@ -98,7 +104,7 @@ class SkolikReuploading(_Skolik):
         return {"theta": (self.L + 1, self.n, 2), "lam": (self.L, self.n)}
 
     def gates(self, params: Params, x: torch.Tensor) -> list[Layer]:
-        enc = torch.atan(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n)
+        enc = self.angle(params["lam"][:, None, :, :] * x[:, :, None, :])  # (A, B, L, n)
         layers: list[Layer] = []
         for i in range(self.L):
             layers += self.variational(params["theta"][:, None, i])
@@ -112,7 +118,7 @@ class SkolikReuploading(_Skolik):
         n, L, cd = self.n, self.L, self.cdtype
         xt, cz = self.samples_last(x)
         col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
-        D = sim.rz_phases(torch.atan(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
+        D = sim.rz_phases(self.angle(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
         psi = sim.kron_vectors(col0)  # (A, 2^n): V_0 |0>
         if n <= sim.DENSE_MAX:
             HC = sim.constant("hcz" if cz is not None else "hd", n, cd, xt.device)  # H^n diag(cz)
