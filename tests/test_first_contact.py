@@ -247,7 +247,7 @@ def test_reproduce_exit_status_counts_failures_not_notebooks_without_digests(tmp
         _report(out, "target_period", {"ok": True, "seconds": 1, "computed": 1, "cached": 0})
         return out / "summary.md"
 
-    monkeypatch.setattr("study.cli.reproduce", fake_reproduce)  # the name the command calls
+    monkeypatch.setattr("study.reproduce.reproduce", fake_reproduce)  # the name the command imports when it runs
     argv = ["reproduce", "--profile", "smoke", "--notebook", "target_period", "--reports", str(tmp_path / "reports"),
             "--results", str(tmp_path / "results")]
     assert main(argv) == code

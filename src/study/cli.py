@@ -4,6 +4,10 @@ Each command is one function registered with :func:`subcommand`; its
 ``arguments`` callback adds its options (the helpers below add the shared
 ones). Bad input (unknown key, wrong type or value, missing profile or file)
 exits with status 2 and a one-line message before any compute starts.
+
+A command imports the modules it uses when it runs, not when the parser is built: ``python -m study --help``
+loads argparse, numpy and this module (0.2 s) instead of torch, matplotlib, scipy and the whole package
+(5 to 7 s), and a command loads only its own layer (``study ls`` never loads matplotlib).
 """
 from __future__ import annotations
 
@@ -18,24 +22,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .calibrate import conditions, fmt_seconds
-from .compare import compare, load_reference, print_claims, side_by_side, study_of, wanted
 from .config import ConfigError
-from .errors import one_line
-from .executors import SweepRunError, run_sweep
-from .notebook import run
 from .paths import params_file, project_root, work_root
-from .preflight import available_memory, fmt_bytes, memory_estimate
-from .report import report
-from .reproduce import failed, notebook_names, reproduce, statuses
-from .runs import kind as run_kind
-from .scheduling import check_store, forecast
-from .store import Store
-from .sweep import SweepError, command, load_sweep, parse_assignments, sweep_profiles
-from .validate import validate
-from .verdict import records as claim_records
-from .verdict import verdict_table
-from .verify import DEFAULT_EPISODES, SAMPLE, verify
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -123,6 +111,7 @@ def executor_arguments(p: argparse.ArgumentParser) -> None:
 def parse_overrides(items: list[str], device: str | None = None) -> dict[str, Any]:
     """``["a.b=3", "c=[x, y] d=1"]`` -> ``{"a.b": 3, "c": ["x", "y"], "d": 1}`` (values parsed as YAML; one
     ``--set`` may hold several assignments, as make's ``SET="k=v k2=v2"`` passes them)."""
+    from .sweep import SweepError, parse_assignments
     try:
         out = parse_assignments(items)
     except SweepError as e:
@@ -137,6 +126,7 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 
 
 def load_sweep_from_args(args: argparse.Namespace):
+    from .sweep import load_sweep
     sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device), args.only)
     if sweep.note:
         print(sweep.note, file=sys.stderr)
@@ -155,6 +145,10 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("plan", "print the runs of a sweep, their work and estimated wall time", _plan_arguments)
 def cmd_plan(args: argparse.Namespace) -> int:
+    from .calibrate import conditions, fmt_seconds
+    from .preflight import available_memory
+    from .runs import kind as run_kind
+    from .store import Store
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     sweep = load_sweep_from_args(args)
@@ -206,6 +200,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
     """Makespan of the missing runs as study.scheduling will run them (packs, shards), with its band."""
+    from .calibrate import fmt_seconds
+    from .scheduling import forecast
     span, tasks = forecast([s for s in sweep.runs if not store.contains(s.kind, s.config)], store, workers)
     return (f"{fmt_seconds(span)} (band {fmt_seconds(span.low)} to {fmt_seconds(span.high)}) for the {n_missing} "
             f"runs not in {results} as {tasks} tasks (packed and sharded) on {min(workers, tasks)} local workers")
@@ -213,6 +209,9 @@ def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
 
 def _plan_row(spec, store, work_fn, est_fn, failures: list[str], free: float | None):
     """(row of the plan table, estimated seconds, work with agents, cached) of one run."""
+    from .calibrate import fmt_seconds
+    from .errors import one_line
+    from .preflight import fmt_bytes, memory_estimate
     work = dict(work_fn(spec.config)) if work_fn else {}
     memory = sum(memory_estimate(spec.kind, spec.config).values()) or None
     est = None
@@ -256,6 +255,9 @@ def reference_argument(p: argparse.ArgumentParser) -> None:
 
 @subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
 def cmd_run(args: argparse.Namespace) -> int:
+    from .compare import print_claims
+    from .executors import run_sweep
+    from .store import Store
     if args.workers is not None and args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
     sweep = load_sweep_from_args(args)
@@ -278,15 +280,20 @@ def _validate_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("validate", "learning check: 10 agents of the Fig. 3 CartPole re-uploading model", _validate_arguments)
 def cmd_validate(args: argparse.Namespace) -> int:
+    from .validate import validate
     if args.episodes is not None and args.episodes < 1:  # 0 would otherwise mean the 300-episode default
         raise UsageError(f"--episodes {args.episodes}: must be 1 or more")
     print(validate(args.results, episodes=args.episodes, device=args.device))
     return EXIT_OK
 
 
+VERIFY_EPISODES = 100  # study.verify.DEFAULT_EPISODES, written here so that --help need not load the trainers
+# (tests/test_cli.py checks the two agree)
+
+
 def _verify_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=None,
-                   help=f"DQN episodes retrained per run (default: {DEFAULT_EPISODES}; 3.5 min for the sample here)")
+                   help=f"DQN episodes retrained per run (default: {VERIFY_EPISODES}; 3.5 min for the sample here)")
     p.add_argument("--reference", default="reports/paper/digests", metavar="DIR",
                    help="the digests to check (default: reports/paper/digests)")
     p.add_argument("--run", dest="runs", action="append", default=[], metavar="KEY",
@@ -296,6 +303,7 @@ def _verify_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("verify", "retrain the beginning of a sample of reference runs and compare with their digests",
             _verify_arguments)
 def cmd_verify(args: argparse.Namespace) -> int:
+    from .verify import DEFAULT_EPISODES, SAMPLE, verify
     if args.episodes is not None and args.episodes < 1:
         raise UsageError(f"--episodes {args.episodes}: must be 1 or more")
     reference = folder(args.reference)
@@ -325,6 +333,8 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("reproduce", "execute every notebook headless into reports/<profile>/ with summary.md",
             _reproduce_arguments)
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .reproduce import failed, notebook_names, reproduce, statuses
+    from .sweep import sweep_profiles
     known = notebook_names()
     for name in args.notebook or []:
         if name not in known:
@@ -350,6 +360,8 @@ def _ls_arguments(p: argparse.ArgumentParser) -> None:
 
 def _ls_sweep(sweep, store) -> int:
     """Print one sweep's runs, stored or missing, label next to hash; returns how many are missing."""
+    from .calibrate import fmt_seconds
+    from .sweep import command
     print(f"{sweep.name}, profile {sweep.profile}: {sweep.description}".rstrip(": "))
     missing = 0
     for spec in sweep.runs:
@@ -375,6 +387,8 @@ def _ls_sweep(sweep, store) -> int:
 
 @subcommand("ls", "list what the results store holds and lacks per sweep (labels next to hashes)", _ls_arguments)
 def cmd_ls(args: argparse.Namespace) -> int:
+    from .store import Store
+    from .sweep import load_sweep, sweep_profiles
     files = args.sweep or sorted(str(p) for p in (project_root() / "params").glob("*.yaml"))
     store = Store(folder(args.results))
     empty = "" if store.root.is_dir() else " (no such folder: nothing is stored there yet)"
@@ -399,6 +413,8 @@ def _store_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("store", "verify the results store (checksums, configs) and remove stale temporary folders",
             _store_arguments)
 def cmd_store(args: argparse.Namespace) -> int:
+    from .scheduling import check_store
+    from .store import Store
     if not os.path.isdir(args.results):
         raise UsageError(f"--results {args.results}: no results store there (not a folder)")
     found = check_store(Store(args.results), repair=args.repair)
@@ -417,6 +433,11 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("claims", "print a study's verdict table from stored results or digests (nothing is trained)",
             _claims_arguments)
 def cmd_claims(args: argparse.Namespace) -> int:
+    from .compare import load_reference, side_by_side, study_of, wanted
+    from .notebook import run
+    from .sweep import command
+    from .verdict import records as claim_records
+    from .verdict import verdict_table
     sweep = load_sweep_from_args(args)
     study = study_of(sweep)
     reference = load_reference(sweep, wanted(folder(args.reference), sweep)) if args.reference else None
@@ -456,6 +477,7 @@ def _compare_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("compare", "run a sweep (what is missing) and draw it against the reference, both verdicts side by side",
             _compare_arguments)
 def cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare
     sweep = load_sweep_from_args(args)
     print(f"results store: {folder(args.results)}", flush=True)
     compare(sweep, folder(args.results), args.reference and folder(args.reference), folder(args.out),
@@ -475,6 +497,8 @@ def _report_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("report", "redraw every figure, claims table and summary.md of a profile from its digests (no training)",
             _report_arguments)
 def cmd_report(args: argparse.Namespace) -> int:
+    from .report import report
+    from .reproduce import failed, notebook_names, statuses
     for name in args.notebook or []:
         if name not in notebook_names():
             raise UsageError(f"--notebook {name!r}: unknown; choose from {', '.join(notebook_names())}")
@@ -553,8 +577,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _describe(e: Exception) -> tuple[int, str]:
     """(exit status, message) of an error: usage errors exit 2, failed runs list one line each."""
+    from .errors import one_line
+
+    executors = sys.modules.get("study.executors")  # not loaded: the error cannot be one of its SweepRunErrors
     if isinstance(e, ConfigError):
         return EXIT_USAGE, f"error: {one_line(e)}"
-    if isinstance(e, SweepRunError):
+    if executors is not None and isinstance(e, executors.SweepRunError):
         return EXIT_FAILED, str(e)
     return EXIT_FAILED, f"error: {one_line(e)} (--debug shows the traceback)"
