@@ -32,7 +32,7 @@ from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
 from .config import ConfigError, field, from_dict
 from .digest import Digests, open_results
-from .draw import draw_circuits
+from .draw import OWN, draw_circuits, drawer
 from .executors import run_sweep
 from .fileio import write_json
 from .paths import params_file, resolve_dir
@@ -47,8 +47,17 @@ KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "ep
 CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
                  "(the tests' gate-by-gate reference); without `pennylane` (`pip install \"qrl-study[test]\"`) "
                  "no circuit is drawn.")
+CIRCUITS_NOTE_OWN = ("The first two layers, gate names without angles (a box per rotation, two joined dots per CZ), "
+                     "drawn by the package's own drawer `study.draw` from the gate list the simulator evolves: "
+                     "PennyLane, which draws the tests' gate-by-gate reference `study.pennylane_ref`, is not "
+                     "installed here (`pip install \"qrl-study[test]\"`).")
 CLAIMS_NOTE = ("Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the "
                "profile is too small to tell. With a reference, its numbers and verdict stand beside this run's.")
+
+
+def circuits_note() -> str:
+    """The line above the circuit drawings, naming the drawer that draws them in this process."""
+    return CIRCUITS_NOTE_OWN if drawer() == OWN else CIRCUITS_NOTE
 
 
 @dataclass(frozen=True)
@@ -106,7 +115,7 @@ class Notebook:
     reference: Any = None  # study.compare.Reference, or None
 
     def circuits(self) -> list:
-        """A drawing of each model family of the sweep (empty without PennyLane)."""
+        """A drawing of each model family of the sweep, by PennyLane or the package's own drawer (study.draw)."""
         return draw_circuits(self.sweep)
 
     def panels(self, *names: str) -> None:
@@ -124,7 +133,7 @@ class Notebook:
         """Display the whole notebook: the circuits under their heading, every figure section of the study's
         ``CAPTIONS`` (heading and narrative, then its panels and tables; a section none of whose panels has
         runs here is left out), and the claims table last."""
-        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{CIRCUITS_NOTE}")
+        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{circuits_note()}")
         self.circuits()
         _flush_figures()
         for caption in self.study.CAPTIONS:

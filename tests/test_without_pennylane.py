@@ -1,0 +1,101 @@
+"""The package without PennyLane (a `pip install .` without the test extra), and a light command line.
+
+Each test runs the command in a subprocess whose ``sitecustomize`` sets ``sys.modules["pennylane"] = None``, so
+that ``import pennylane`` fails there as on an install without it, in the notebook kernels papermill starts too.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BLOCK = 'import sys\nsys.modules["pennylane"] = None  # an install without the test extra\n'
+
+
+@pytest.fixture(scope="module")
+def blocked(tmp_path_factory) -> dict:
+    """The environment of a process (and of its notebook kernels) that cannot import PennyLane."""
+    site = tmp_path_factory.mktemp("no_pennylane")
+    (site / "sitecustomize.py").write_text(BLOCK)
+    path = os.pathsep.join([str(site), str(ROOT / "src"), os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "PYTHONPATH": path}
+
+
+def study(args, env, cwd=ROOT, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "study", *map(str, args)], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_pennylane_is_blocked_in_the_subprocess(blocked):
+    code = "import importlib.util as u, sys\ntry:\n    import pennylane\nexcept ImportError:\n    sys.exit(7)"
+    assert subprocess.run([sys.executable, "-c", code], env=blocked).returncode == 7
+
+
+def test_help_loads_no_command_module(blocked):
+    done = study(["--help"], blocked)
+    assert done.returncode == 0, done.stderr
+    assert "report" in done.stdout and "claims" in done.stdout
+    code = ("import sys, study.cli; study.cli.build_parser(); "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('study', 'torch', 'matplotlib', 'scipy')))")
+    loaded = subprocess.run([sys.executable, "-c", code], env=blocked, capture_output=True, text=True, check=True)
+    assert json.loads(loaded.stdout.replace("'", '"')) == ["study", "study.cli", "study.config", "study.paths"]
+
+
+def test_every_command_help_answers(blocked):
+    from study.cli import COMMANDS
+
+    for name in COMMANDS:
+        done = study([name, "--help"], blocked, timeout=120)
+        assert done.returncode == 0, f"{name}: {done.stderr}"
+
+
+def test_verify_help_names_the_default_of_study_verify():
+    from study import cli, verify
+
+    assert cli.VERIFY_EPISODES == verify.DEFAULT_EPISODES
+
+
+def test_claims_from_the_reference_digests(blocked):
+    done = study(["claims", "params/barren_plateau.yaml", "--results", "reports/paper/digests"], blocked)
+    assert done.returncode == 0, done.stderr
+    assert "barren_plateau, profile paper: 3 verdicts" in done.stdout
+
+
+def test_circuits_are_drawn_by_the_own_drawer(blocked):
+    code = ("from study import draw, notebook\nfrom study.sweep import load_sweep\n"
+            "print(draw.drawer(), notebook.circuits_note() == notebook.CIRCUITS_NOTE_OWN)\n"
+            "print(len(draw.draw_circuits(load_sweep('params/entanglement.yaml', 'smoke'))))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=blocked, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["study.draw", "True", "5"]
+
+
+def test_own_drawer_draws_the_gate_list():
+    from study.draw import _text, gate_columns
+    from study.models import ModelConfig
+
+    config = ModelConfig(family="skolik_reuploading", n_qubits=3, n_layers=1, input_dim=3,
+                         observables=("Z0", "Z1"))
+    columns = gate_columns(config)
+    # L = 1: V_0 (RY, RZ), the CZ ring (0-1, 1-2, 2-0), the encoding RX, then the last V (RY, RZ)
+    assert columns == [("RY",) * 3, ("RZ",) * 3, (0, 1), (1, 2), (2, 0), ("RX",) * 3, ("RY",) * 3, ("RZ",) * 3]
+    assert _text(columns, 3).splitlines()[0] == "0: ─RY─RZ─●─────●──RX─RY─RZ─┤"
+
+
+@pytest.mark.slow
+def test_report_of_one_notebook(blocked, tmp_path):
+    """`study report` executes the notebook in a kernel that cannot import PennyLane either; the figures are
+    the reference's bytes, and the notebook names the drawer of its circuits."""
+    done = study(["report", "--reports", tmp_path, "--notebook", "barren_plateau"], blocked, cwd=tmp_path, timeout=600)
+    assert done.returncode == 0, done.stderr + done.stdout
+    out = tmp_path / "paper"
+    assert "drawn by the package's own drawer `study.draw`" in (out / "barren_plateau.ipynb").read_text()
+    for figure in (out / "figures" / "barren_plateau").iterdir():
+        assert figure.read_bytes() == (ROOT / "reports" / "paper" / "figures" / "barren_plateau" /
+                                       figure.name).read_bytes(), figure.name
