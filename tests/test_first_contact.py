@@ -203,14 +203,13 @@ def test_ordered_axes_avoid_viridis_yellow_and_ticks_are_integers():
 def test_every_figure_has_a_footer_with_profile_agents_and_shading(tmp_path):
     import matplotlib.pyplot as plt
 
-    plots.set_context("smoke")
-    fig = plots.plot_returns(_fake_runs([{"model.entanglement": True}, {"model.entanglement": False}], agents=2))
+    with plots.drawing(plots.FigureContext("smoke")):
+        fig = plots.plot_returns(_fake_runs([{"model.entanglement": True}, {"model.entanglement": False}], agents=2))
     texts = " ".join(t.get_text() for t in fig.texts)
     assert "profile smoke" in texts and "2 agents" in texts and "shading" in texts
     paths = plots.save(fig, tmp_path, "fig")
     assert [p.suffix for p in paths] == [".png", ".pdf"] and all(p.stat().st_size > 1000 for p in paths)
     plt.close(fig)
-    plots.set_context(None)
 
 
 # --------------------------------------------------------------------------- reports
@@ -345,7 +344,6 @@ def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=2)
     out = capsys.readouterr().out
     assert out.startswith("WARNING: profile 'paper'") and "8 of 8 runs" in out and "about 2 h 0 min on 2" in out
-    plots.set_context(None)
 
 
 def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
@@ -355,7 +353,6 @@ def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=1)
     out = capsys.readouterr().out
     assert "8 of 8 runs are not stored" in out and " on 1 local worker)" in out, out
-    plots.set_context(None)
 
 
 def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
@@ -369,4 +366,3 @@ def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
     results, info = notebook.run(sweep, tmp_path / "results", stored_only=True)
     assert len(results) == 1 and info["computed"] == 0 and len(info["missing"]) == 7
     assert "missing (7): CartPole-v0 target_every=500" in capsys.readouterr().out
-    plots.set_context(None)

@@ -165,12 +165,10 @@ def store(tmp_path_factory):
 def test_footers_and_run_info_name_the_overrides(store, tmp_path):
     nb = notebook.setup("target_period", "smoke", f"{FAST} {KNOB}",
                         {"reference": False, "results_dir": store, "figures_dir": tmp_path, "stored_only": True})
-    try:
+    with plots.drawing(nb.context):
         fig = plots.plot_returns(nb.results)
-        footer = " ".join(t.get_text() for t in fig.texts)
-        assert "profile smoke" in footer and "overrides" in footer and KNOB in footer
-    finally:
-        plots.set_context(None)
+    footer = " ".join(t.get_text() for t in fig.texts)
+    assert "profile smoke" in footer and "overrides" in footer and KNOB in footer
     nb.claims()
     info = json.loads((tmp_path / "target_period" / "run_info.json").read_text())
     assert info["overrides"] == {"agents": 1, "dqn.episodes": 1, "lr.variational": 0.01}

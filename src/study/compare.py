@@ -204,11 +204,8 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
     over = describe_overrides(sweep.shown_overrides)
     target = Path(out) / sweep.name
     versus = f"grey dashed: the reference, {ref.describe()}"
-    plots.set_context(sweep.profile, over if sweep.shown_overrides else "", versus)
-    try:
+    with plots.drawing(plots.FigureContext(sweep.profile, over if sweep.shown_overrides else "", versus)):
         figures = draw(study, results, ref, target)
-    finally:
-        plots.set_context(None)
     verdicts = study.claims(results)
     table = side_by_side(verdicts, sweep.profile, ref)
     lines = [f"# {sweep.name}: profile {sweep.profile}, overrides {over}, against {ref.describe()}", "",

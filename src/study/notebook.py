@@ -118,9 +118,15 @@ class Notebook:
         """A drawing of each model family of the sweep, by PennyLane or the package's own drawer (study.draw)."""
         return draw_circuits(self.sweep)
 
+    @property
+    def context(self) -> plots.FigureContext:
+        """What this notebook's figure footers name: its profile and overrides (:func:`figure_context`)."""
+        return figure_context(self.sweep)
+
     def panels(self, *names: str) -> None:
         """Draw and save the study's panels ``names`` (default: all) into the output folder."""
-        self.study.panels(self.results, self.out, list(names) or None)
+        with plots.drawing(self.context):
+            self.study.panels(self.results, self.out, list(names) or None)
 
     def claims(self):
         """Judge the paper's claims on these runs, write claims.json and run_info.json, and return the table:
@@ -137,7 +143,8 @@ class Notebook:
         self.circuits()
         _flush_figures()
         for caption in self.study.CAPTIONS:
-            drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
+            with plots.drawing(self.context):
+                drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
             if caption.panels and not drawn:  # none of its figures has runs here (a variant off this profile)
                 continue
             _markdown(caption.markdown())
@@ -218,9 +225,14 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
     sweep = load_sweep(params_file(name), profile, clean)
     if sweep.note:  # where device auto put the runs, in the notebook's output
         print(sweep.note)
-    shown = sweep.shown_overrides
-    plots.set_context(profile, describe_overrides(shown) if shown else "")  # every footer names them
     return sweep
+
+
+def figure_context(sweep: Sweep, versus: str = "") -> plots.FigureContext:
+    """The footer context of ``sweep``'s figures: its profile and the overrides it shows (``versus``: what a
+    comparison draws in grey)."""
+    shown = sweep.shown_overrides
+    return plots.FigureContext(sweep.profile, describe_overrides(shown) if shown else "", versus)
 
 
 def _when(missing: list, store, workers: int | None) -> str:

@@ -12,9 +12,12 @@ or adds to the paper's figure.
 """
 from __future__ import annotations
 
+import contextlib
 import textwrap
+from contextvars import ContextVar
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -27,13 +30,34 @@ from .metrics import gradient_stats, loss_curve, return_stats, rolling_mean
 STYLES = ("-", "--", ":", "-.")
 NO_DATES = {"png": {}, "pdf": {"CreationDate": None, "ModDate": None}}  # savefig metadata: matplotlib dates PDFs only
 FOOTER_WIDTH = 190  # characters per footer line
-CONTEXT: dict = {"profile": None, "overrides": "", "versus": ""}  # set by study.notebook.load, in every footer
 
 
-def set_context(profile: str | None = None, overrides: str = "", versus: str = "") -> None:
-    """What the footer of every figure drawn from now on names: the profile, the config overrides
-    (``lr.variational=0.01``) and, for a comparison, what the grey dashed lines are."""
-    CONTEXT.update(profile=profile, overrides=overrides, versus=versus)
+@dataclass(frozen=True)
+class FigureContext:
+    """What every footer of a notebook's figures names besides the figure's own text: the profile, the config
+    overrides (``lr.variational=0.01``) and, for a comparison, what the grey dashed lines are. A notebook owns
+    one (``study.notebook.Notebook.context``) and draws its panels inside :func:`drawing`; a figure drawn outside
+    any names none of them."""
+
+    profile: str | None = None
+    overrides: str = ""
+    versus: str = ""
+
+
+NO_CONTEXT = FigureContext()  # a figure drawn outside any notebook
+_DRAWING: ContextVar[FigureContext | None] = ContextVar("study_figure_context", default=None)
+
+
+@contextlib.contextmanager
+def drawing(context: FigureContext) -> Iterator[FigureContext]:
+    """Every figure drawn inside the ``with`` block names ``context`` in its footer; the context before the block
+    comes back after it (a ContextVar: each thread and task keeps its own), so two notebooks in one process never
+    see each other's."""
+    token = _DRAWING.set(context)
+    try:
+        yield context
+    finally:
+        _DRAWING.reset(token)
 
 
 def family_name(family: str) -> str:
@@ -147,11 +171,13 @@ def _agents(results) -> str:
     return "/".join(map(str, counts)) or "?"
 
 
-def footer(fig: plt.Figure, text: str) -> None:
+def footer(fig: plt.Figure, text: str, context: FigureContext | None = None) -> None:
     """A footer below the axes: profile and overrides, then ``text`` (agents, shading, smoothing; a second line,
     after a newline, says what the figure leaves out of or adds to the paper's), then what a comparison draws
-    in grey."""
-    profile, overrides, versus = (CONTEXT.get(k) for k in ("profile", "overrides", "versus"))
+    in grey. ``context`` (default: that of the enclosing :func:`drawing`) names the profile, overrides and
+    comparison."""
+    context = context or _DRAWING.get() or NO_CONTEXT
+    profile, overrides, versus = context.profile, context.overrides, context.versus
     line = "; ".join(x for x in (f"profile {profile}" if profile else "",
                                  f"overrides {overrides}" if overrides else "", text) if x)
     line += f"\n{versus}" if versus else ""
