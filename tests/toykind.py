@@ -18,8 +18,9 @@ from typing import Literal
 
 import numpy as np
 
+from study import runs
 from study.config import field, require
-from study.runs import KINDS, RunKind
+from study.runs import RunKind
 
 NAME = "toy"
 CRASH_ENV = "STUDY_TOY_CRASH_FILE"
@@ -149,7 +150,7 @@ KIND = ToyKind()
 
 def register() -> None:
     """Add the toy kind to study.runs.KINDS (executors carry it to their workers)."""
-    KINDS[NAME] = "toykind:KIND"
+    runs.register(NAME, "toykind:KIND")
 
 
 register()

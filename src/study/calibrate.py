@@ -20,6 +20,9 @@ MODEL_ERROR = 0.3  # +-30%: what an estimate aims at on a quiet machine
 BUSY_LOAD = 0.9  # load average per usable core above which timings are taken to be disturbed
 BUSY_SPREAD = 0.25  # median over best repeat above which timings are taken to be disturbed
 
+# Timings of this machine, one per key the caller builds from everything the timing depends on (for DQN: the
+# config's shapes, precision and device, study.trainers.dqn); nothing invalidates one within a process, as the
+# machine stays the same. They shape estimates (`study plan`, scheduling's packing), never a run's result.
 _CACHE: dict[Any, Any] = {}
 _SPREADS: list[float] = []  # of every timing this process made
 

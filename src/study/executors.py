@@ -93,8 +93,7 @@ def set_torch_threads(n: int | None) -> None:
 
 def run_task(task: Task, sink: Callable[[tuple], None] | None = None) -> dict:
     """Execute one run and write it to the store; ``sink`` receives progress messages."""
-    if task.kind not in runs_mod.KINDS:
-        runs_mod.KINDS[task.kind] = task.entry
+    runs_mod.register(task.kind, task.entry)  # a fresh worker process learns the kinds its tasks carry
     set_torch_threads(task.torch_threads)
     execute = runs_mod.kind(task.kind).execute  # imports the kind (and torch, if it uses it)
     environment_meta()  # pinned now (cached per process): the commit of the code that runs, not HEAD at its end

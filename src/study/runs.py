@@ -103,6 +103,15 @@ KINDS: dict[str, str] = {  # name -> "module:object"
 }
 
 
+def register(name: str, entry: str) -> None:
+    """Add kind ``name`` (``"module:object"``) to :data:`KINDS`, the registry of this process. A pool or Dask
+    worker registers the kind its task carries (a kind registered at run time, like the tests' toy kind, is not
+    in a fresh process's table); a name keeps its first entry: another one for it is an error, not a swap."""
+    known = KINDS.setdefault(name, entry)
+    if known != entry:
+        raise ValueError(f"kind {name!r} is {known!r} here; refusing to register it as {entry!r}")
+
+
 def kind(name: str) -> RunKind:
     """The registered kind ``name`` (its module imported on first use); unknown names fail naming the choices."""
     if name not in KINDS:

@@ -209,6 +209,8 @@ def _hadamards(n: int) -> torch.Tensor:
     return (torch.tensor([[1.0, 1.0], [1.0, -1.0]], dtype=torch.float64) / math.sqrt(2)).expand(n, 2, 2)
 
 
+# Read-only tables, keyed by everything they depend on (table, n, dtype, device): each is a pure function of
+# its key, so none is ever invalidated; the tensors are never written to (callers multiply, never assign).
 _CONST: dict = {}
 _TABLES = {
     "z": _z_table,

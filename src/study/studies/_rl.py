@@ -75,7 +75,7 @@ def enough_returns(runs) -> bool:
 
 # --------------------------------------------------------------------------- random play and "learned"
 
-_RANDOM: dict = {}
+_RANDOM: dict = {}  # (env, episodes, seed) -> mean return: a pure function of its key, never invalidated
 
 
 def random_policy_return(env_id: str, n_episodes: int = 50, seed: int = 0) -> float:
