@@ -64,7 +64,8 @@ def circuits_note() -> str:
 class RunOptions:
     """A notebook's ``options``: where and how it runs, not what it computes (that is ``overrides``)."""
 
-    device: str = field("cpu", "cpu, cuda or auto (CUDA where it measures faster); set on every run's config")
+    device: str = field("cpu", "cpu, cuda or auto (CUDA where it measures faster); set on every run's "
+                                "config, so part of each run's identity (docs/store.md#device-is-identity)")
     scheduler: str | None = field(None, "a Dask scheduler address such as tcp://127.0.0.1:8786; None: local processes")
     workers: int | None = field(None, "local worker processes; None uses every core, 0 runs in this kernel")
     results_dir: str | os.PathLike = field("results", "the results store, shared by all notebooks; relative: from "
