@@ -30,7 +30,7 @@ def cache_path() -> Path:
 
 def _machine() -> str:
     """The key of this machine's choices: GPU name and torch version."""
-    import torch  # heavy: only a sweep with device auto asks, and only where CUDA is there
+    import torch  # 3.7 s for a bare import of study.devices (a sweep loads it through its kind's module anyway)
 
     return f"{torch.cuda.get_device_name(0)} torch {torch.__version__}"
 
@@ -70,7 +70,7 @@ def choose(kind: str, config: Any, estimate: Callable[[Any], float] | None, choi
 
 def resolve(runs: Sequence, cuda: bool | None = None) -> tuple[list, str]:
     """Every run (RunSpec, loaded with device cpu) on cpu or cuda as ``auto`` chooses, and a line saying so."""
-    import torch  # heavy: loaded by a sweep only where one of its runs has device auto
+    import torch  # 3.7 s for a bare import, as above
 
     cuda = torch.cuda.is_available() if cuda is None else cuda
     if not cuda:

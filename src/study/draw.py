@@ -50,7 +50,7 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
     if drawer() == OWN:
         columns = gate_columns(small)
         return _text(columns, small.n_qubits) if text else _figure(columns, small.n_qubits, title)
-    import pennylane as qml  # optional (the test extra), 1.8 s: loaded only when PennyLane draws
+    import pennylane as qml  # optional (the test extra), 5 s: only when PennyLane draws
 
     from . import pennylane_ref  # imports pennylane: only here
 

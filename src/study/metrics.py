@@ -155,16 +155,6 @@ def loss_curve(metrics: Mapping, window: int = 100) -> np.ndarray:
     return _smoothed(metrics, "loss", "mean", steps, window, whole=False)
 
 
-def solved_fraction(solved_episode: np.ndarray) -> float:
-    """Fraction of agents that met the solve rule."""
-    return float(np.mean(np.asarray(solved_episode) >= 0))
-
-
-def final_return(returns: np.ndarray, last: int = 100) -> float:
-    """Mean over agents of the mean return over their last ``last`` episodes."""
-    return float(np.nanmean(returns[:, -last:]))
-
-
 def merge_metrics(results) -> dict:
     """One metrics dict from several runs whose keys are disjoint except for equal shared axes."""
     merged: dict = {}

@@ -159,15 +159,15 @@ class Notebook:
 
 
 def _display(obj) -> None:
-    from IPython.display import display  # heavy (IPython): loaded only when a notebook is shown
+    from IPython.display import display  # 0.2 s (IPython), not in study claims: only when a notebook is shown
 
     display(obj)
 
 
 def _markdown(text: str) -> None:
     """Text shown as rendered markdown in Jupyter and in the HTML export; printed as it is elsewhere."""
-    from IPython import get_ipython  # heavy (IPython): loaded only when a notebook is shown
-    from IPython.display import Markdown  # heavy, as above
+    from IPython import get_ipython  # 0.2 s (IPython), not in study claims: only when a notebook is shown
+    from IPython.display import Markdown  # as above
 
     if get_ipython() is None:
         print(text)

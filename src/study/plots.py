@@ -333,11 +333,6 @@ def plot_gradients(results, label: Callable | None = None, window: int = 100, **
     return plot_runs(results, ("norm", "var"), label=label, steps_window=window, **layout)
 
 
-def plot_loss(results, label: Callable | None = None, window: int = 100, **layout) -> plt.Figure:
-    """Mean loss over agents per training step, rolling mean, a block per environment."""
-    return plot_runs(results, ("loss",), label=label, steps_window=window, **layout)
-
-
 def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
     """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place); closes nothing.
 

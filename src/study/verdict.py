@@ -237,7 +237,7 @@ class VerdictTable:
     columns = ("claim", "paper", "numbers", "verdict")
 
     def __init__(self, verdicts: Sequence[Verdict], profile: str | None = None):
-        import pandas as pd  # heavy: loaded only when a table is made (verdicts themselves need numpy only)
+        import pandas as pd  # 0.7 s where study.compare is not loaded: only for a table
 
         self.verdicts = list(verdicts)
         self.note = settings_note(profile)
@@ -330,7 +330,7 @@ def spearman(x: Sequence[float], y: np.ndarray) -> np.ndarray | float:
     NaN where either side is constant or has fewer than SPEARMAN_MIN_POINTS values: a constant
     series carries no trend, so a check reads it as "not enough data", never as evidence.
     """
-    from scipy.stats import rankdata  # heavy: loaded only when a trend is tested
+    from scipy.stats import rankdata  # 1.7 s (nothing else loads scipy): only when a trend is tested
 
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     if len(x) < SPEARMAN_MIN_POINTS:
@@ -360,7 +360,7 @@ class LineFits:
         return self.slope - half, self.slope + half
 
     def half_width(self, level: float = CI_LEVEL) -> np.ndarray:
-        from scipy.stats import t  # heavy: loaded only when a fit's interval is asked for
+        from scipy.stats import t  # 1.7 s: only when a fit's interval is asked for
 
         if self.points <= 2:
             return np.full_like(self.slope, np.inf)

@@ -109,12 +109,6 @@ def goal(env_id: str, share: float, random_returns: dict | None) -> float:
 # --------------------------------------------------------------------------- per-agent statistics, resampled
 
 
-def final_returns(r, rs: Resampler, last: int = 100) -> np.ndarray:
-    """Mean over (resampled) agents of each agent's mean return over its last ``last`` episodes: (B,)."""
-    per_agent = np.nanmean(np.asarray(r.metrics["returns"], dtype=float)[:, -last:], axis=1)
-    return V.wmean(rs.weights(r, len(per_agent)), per_agent)
-
-
 def mean_returns(r, rs: Resampler) -> np.ndarray:
     """Mean over (resampled) agents of the mean return over all episodes (area under the curve): (B,)."""
     per_agent = np.nanmean(np.asarray(r.metrics["returns"], dtype=float), axis=1)

@@ -34,7 +34,7 @@ def curves(results) -> dict[str, dict]:
 
 def variance_table(results):
     """Variance over agents of the first-step gradient norm, one column per cost, rows n."""
-    import pandas as pd  # heavy: loaded only for the notebook's tables
+    import pandas as pd  # 0.7 s in study reproduce's own process: only the notebook's tables
 
     c = curves(results)
     qubits = next(iter(c.values()))["qubits"] if c else []
@@ -43,7 +43,7 @@ def variance_table(results):
 
 def fit_table(results):
     """Exponential and polynomial fit of each cost: slope, intercept, R^2, standard error."""
-    import pandas as pd  # heavy: loaded only for the notebook's tables
+    import pandas as pd  # 0.7 s in study reproduce's own process: only the notebook's tables
 
     rows = [{"cost": cost, "fit": kind, **vars(v[kind])} for cost, v in curves(results).items()
             for kind in ("exponential", "polynomial") if v[kind] is not None]

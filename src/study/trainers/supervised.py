@@ -136,8 +136,8 @@ def make_dataset(
     n: int, n_samples: int = 500, validation_fraction: float = 0.2, seed: int = 0, informative: str = "two"
 ) -> Dataset:
     """make_classification with n features, a stratified seeded split, training-set standardisation."""
-    from sklearn.datasets import make_classification  # heavy: loaded only by this kind's runs
-    from sklearn.model_selection import train_test_split  # heavy, as above
+    from sklearn.datasets import make_classification  # 2.6 s with the line below: only this kind's runs
+    from sklearn.model_selection import train_test_split  # as above
 
     n_inf, n_red = (2, min(2, n - 2)) if informative == "two" else (n, 0)
     x, y = make_classification(
