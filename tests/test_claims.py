@@ -2,6 +2,7 @@
 each weakness of the earlier checks tested at its boundary."""
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -242,7 +243,7 @@ def test_needs_more_qubits_is_not_best_of_many():
 # --------------------------------------------------------------------------- claim 9
 
 
-def test_same_order_barren_plateau_decline_does_not_hold(monkeypatch):
+def test_same_order_barren_plateau_decline_does_not_hold():
     """A barren-plateau fall (norm 2^-n/2, variance 2^-n) fails; a steady 3x / 9.8x fall over n = 2..12 passes
     the max/min < 10 test and the whole-rate bound, and fails at a quarter of the rate (the sensitivity)."""
     qubits = [2, 4, 6, 8, 10, 12]
@@ -253,16 +254,18 @@ def test_same_order_barren_plateau_decline_does_not_hold(monkeypatch):
     decline = {"norm": (3.0 ** (-(n - 2) / 10))[None], "var": (9.8 ** (-(n - 2) / 10))[None]}
     holds, fails, numbers = qubit_scaling.judge_levels(qubits, decline)
     assert holds[0] and numbers["var"]["max_over_min"] < 10
-    monkeypatch.setattr(V, "BP_RATE_SHARE", 0.25)
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, decline)
+    quarter = dataclasses.replace(V.th(), BP_RATE_SHARE=0.25)
+    with V.judging(quarter):
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, decline)
     assert not holds[0] and fails[0]
     rng = np.random.default_rng(0)
     level = {"norm": (1 + 0.05 * rng.standard_normal(6))[None], "var": (1 + 0.1 * rng.standard_normal(6))[None]}
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, level)
-    assert holds[0] and not fails[0]
     wild = {"norm": np.array([[1, 3, 0.4, 2, 0.5, 1.5]]), "var": np.ones((1, 6))}
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, wild)  # no trend, but too noisy to bound it
-    assert not holds[0] and not fails[0]
+    with V.judging(quarter):
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, level)
+        assert holds[0] and not fails[0]
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, wild)  # no trend, but too noisy to bound it
+        assert not holds[0] and not fails[0]
 
 
 def scaled_runs(norm_of_n, spread_of_n, qubits=(2, 4, 6, 8, 10, 12)):

@@ -51,7 +51,7 @@ def test_claim1_poor_without_output_scaling():
     assert main(scaling_ablation.no_output_scaling(paper, RANDOM)) == [HOLDS]
     mirrored = fig3(CART, {(True, False): 180, (False, False): 170}, {(True, False): 175, (False, False): 160})
     assert main(scaling_ablation.no_output_scaling(mirrored, RANDOM)) == [FAILS]
-    line = 22 + V.LEARNED_GAP * (195 - 22)  # flat noise around the learned line cannot tell
+    line = 22 + V.th().LEARNED_GAP * (195 - 22)  # flat noise around the learned line cannot tell
     rows = [run(noisy(line, seed=s), output_scaling=False, input_scaling=bool(s)) for s in range(2)]
     assert main(scaling_ablation.no_output_scaling(rows, RANDOM)) == [UNKNOWN]
 
@@ -146,7 +146,7 @@ def test_claim7_entanglement():
     rows = entanglement.needs_entanglement(mirrored, CART, RANDOM) + \
         [entanglement.full_without_entanglement(mirrored, CART, RANDOM)]
     assert main(rows) == [FAILS, FAILS]
-    line = 22 + V.LEARNED_GAP * (195 - 22)
+    line = 22 + V.th().LEARNED_GAP * (195 - 22)
     at_line = fig7(line, line, line, noise=60)
     rows = entanglement.needs_entanglement(at_line, CART, RANDOM) + \
         [entanglement.full_without_entanglement(at_line + [uqc(190, "uqc_full", True)], CART, RANDOM)]

@@ -50,7 +50,7 @@ def test_resampler_is_deterministic_within_each_run():
     a, b = V.Resampler("k"), V.Resampler("k")
     run1, run2 = SimpleNamespace(key="run1"), SimpleNamespace(key="run2")
     w = a.weights(run1, 5)
-    assert w.shape == (1 + V.BOOTSTRAP_RESAMPLES, 5) and np.allclose(w.sum(1), 1) and np.allclose(w[0], 0.2)
+    assert w.shape == (1 + V.th().BOOTSTRAP_RESAMPLES, 5) and np.allclose(w.sum(1), 1) and np.allclose(w[0], 0.2)
     assert np.array_equal(w, b.weights(run1, 5)) and a.weights(run1, 5) is w
     assert not np.array_equal(w, a.weights(run2, 5))  # independent between runs
     assert not np.array_equal(w, V.Resampler("other row").weights(run1, 5))  # and between rows
@@ -154,3 +154,32 @@ def test_claim10_accuracy_within_the_models_noise_is_not_enough_data():
     assert v.outcome == UNKNOWN and v.details["val_diff"][-1] < 0 < v.details["val_stderr"][-1], v
     far = fig10(sk_val=FIG10["sk_val"][:-1] + [0.98])  # below by 0.05 with a spread of 0.005: against
     assert svs.claims(far)[0].outcome == FAILS
+
+
+def test_two_sensitivity_scans_at_once_give_their_sequential_results():
+    """Thresholds are data (verdict.Thresholds, judged under verdict.judging): scans in two threads never see
+    each other's modified copies, and no module global is rewritten."""
+    import threading
+    import time
+
+    part = V.Part("0", "a difference", "quote", "where", ("NOISE_Z",))
+
+    def check(estimate):
+        def run():
+            time.sleep(0.001)  # let the other thread's scan interleave
+            side = V.beyond(np.array([estimate]), np.array([1.0]))
+            return [part.decide("env", V.codes(side > 0, side < 0), "h", {})]
+        return run
+
+    checks = {"a": check(2.0), "b": check(2.3)}
+    sequential = {k: V.with_sensitivity(c)[0].sensitivity for k, c in checks.items()}
+    assert sequential["a"]["NOISE_Z"]["flips"][0]["at"] == pytest.approx(2.0, abs=0.02)
+    threaded: dict = {}
+    workers = [threading.Thread(target=lambda k=k, c=c: threaded.__setitem__(k, V.with_sensitivity(c)[0].sensitivity))
+               for k, c in checks.items()]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert threaded == sequential
+    assert V.th() == V.Thresholds() and not hasattr(V, "NOISE_Z")

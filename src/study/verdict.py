@@ -11,9 +11,9 @@ from __future__ import annotations
 import dataclasses
 import html
 import math
-import sys
 import zlib
 from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from statistics import NormalDist
 from typing import Callable, Literal, Sequence
@@ -29,48 +29,83 @@ OUTCOMES: tuple[Outcome, ...] = (HOLDS, FAILS, UNKNOWN)  # outcome codes 0, 1, 2
 # --------------------------------------------------------------------------- thresholds, with their reasons
 
 PAPER_PROFILES = ("paper",)  # profiles that use the paper's settings; any other is marked as not
-BOOTSTRAP_RESAMPLES = 1000  # resamples per verdict: a robustness of 97% is then known to about +-0.5%
 BOOTSTRAP_SEED = 0  # fixed: the same data give the same robustness on every machine
 MIN_EPISODES = 20  # fewer episodes per agent than this: returns say nothing yet
 MIN_TRAIN_STEPS = 300  # fewer training steps before the first stop: no gradient trend to read
 MIN_SOLVE_EPISODES = 300  # shorter runs are not expected to meet the 100-episode solve rule
-# The one noise rule. Every comparison (two arms, a trend, a fitted slope, a value against a stated
-# number) counts only when its estimate lies more than NOISE_Z standard errors from the value it is
-# compared with: a two-sided normal test at the 5% level, the level the power figures use too. Within
-# NOISE_Z standard errors the comparison is "not enough data" (:func:`beyond`). The standard error of
-# a mean over agents is its ddof-1 sample SE; of a fitted slope, the least-squares SE; of a Spearman
-# rho over k points, Fieller's sqrt(1.06 / (k - 3)) on atanh(rho); of a statistic without a formula
-# (a peak over curves), the spread of its bootstrap resamples of the agents.
-NOISE_Z = 1.96
 POWER = 0.8  # power figures: agents per arm for an 80% chance of clearing NOISE_Z
 FRAGILE = 0.8  # a verdict fewer than 80% of the resamples reach is fragile: its cell says what would decide it
-# "learned", one line for claims 1 and 7, halfway from random play to the solve threshold. The paper's
-# words set both sides of it: below lie agents that "perform very poorly, no better than random
-# guessing" (claim 1) and that "lack the necessary information to achieve (near) optimal policies"
-# (claim 7); above lie models "capable of learning (sub-)optimal policies" (claim 7). Halfway is the
-# point nearer solving than random play. An agent's final return is compared with the line under the
-# noise rule.
-LEARNED_GAP = 0.5
-SOLVED_SHARE = 0.5  # "solves the environment": at least half of the agents meet the solve rule
-MAJORITY = 0.5  # "most settings" and per-environment curve votes: strictly more than half
-PEAK_DROP = 0.8  # a curve "rises then falls" when its start and end lie below 80% of its peak
 START_SHARE = 20  # the start of a curve is the mean of its first 1/20th
-PEAK_WINDOW = 2.0  # "around the 10000 training-step mark": the peak lies within a factor 2 of the stated step
+EDGE_SHARE = 0.05  # a curve's maximum in its first or last 5% is no interior peak: "still rising when cut"
 PEAK_SPAN = 1.5  # the peak location is judged only on series that reach 1.5x the stated step
 SPEARMAN_MIN_POINTS = 3  # a rank correlation over fewer points says nothing (its noise needs 4)
-R2_MIN = 0.9  # a fit with a lower R^2 does not describe the decay (claim 8)
-R2_MARGIN = 0.02  # the polynomial fit beats the exponential one clearly when its R^2 is this much higher
 MIN_FIT_POINTS = 4  # exponential vs polynomial R^2 needs >= 2 residual degrees of freedom per line
-SAME_ORDER_RATIO = 10.0  # "a similar range of values": max/min over n of the gradient level below 10x
 # Barren-plateau decay rates per qubit of claim 8's global cost (McClean et al., Cerezo et al.): the
 # gradient variance falls like 2^-n, its norm like 2^-n/2. Claim 9's "these gradients remain high"
-# is read against them: the fitted log-slope in n must exclude a decay at BP_RATE_SHARE of that rate.
+# is read against them.
 BP_RATE_VARIANCE = math.log(2.0)
 BP_RATE_NORM = math.log(2.0) / 2
-BP_RATE_SHARE = 1.0
-NO_DECAY_SHARE = 0.25  # claim 8 against "decays exponentially": a rate below a quarter of the BP rate beyond the noise
 CI_LEVEL = 0.95  # confidence level of fitted slopes shown in the tables
 SKOLIK_12Q_ACCURACY = 0.70  # claim 10, the paper's number: Skolik validation accuracy below 70% at 12 qubits
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Every threshold a rule reads, with its reason (docs/study.md#s9-judging). Frozen and passed by
+    :func:`judging`: a sensitivity scan judges modified copies (``dataclasses.replace``) and never rewrites
+    a module global. Field names are those of RANGES, the claims' ``uses`` and the docs."""
+
+    # The one noise rule. Every comparison (two arms, a trend, a fitted slope, a value against a stated
+    # number) counts only when its estimate lies more than NOISE_Z standard errors from the value it is
+    # compared with: a two-sided normal test at the 5% level, the level the power figures use too. Within
+    # NOISE_Z standard errors the comparison is "not enough data" (:func:`beyond`). The standard error of
+    # a mean over agents is its ddof-1 sample SE; of a fitted slope, the least-squares SE; of a Spearman
+    # rho over k points, Fieller's sqrt(1.06 / (k - 3)) on atanh(rho); of a statistic without a formula
+    # (a peak over curves), the spread of its bootstrap resamples of the agents.
+    NOISE_Z: float = 1.96
+    # "learned", the line of claim 7's "capable of learning (sub-)optimal policies": halfway from random
+    # play to the solve threshold, the point nearer solving than random play; an agent's final return is
+    # compared with it under the noise rule. Used only where a sentence states a level, never for a contrast.
+    LEARNED_GAP: float = 0.5
+    # The equivalence margin of the absence sentences on returns ("no better than random guessing", "equal to
+    # or even better than"): a share of the gap from random play to the solve threshold (CartPole-v0 about 17
+    # returns, Acrobot-v1 about 40). Holds only when the interval lies inside it (:func:`within`, :func:`not_below`).
+    EQUIV_SHARE: float = 0.1
+    SOLVED_SHARE: float = 0.5  # "solves the environment": at least half of the agents meet the solve rule
+    MAJORITY: float = 0.5  # "most settings" and per-environment curve votes: strictly more than half
+    PEAK_DROP: float = 0.8  # a curve "rises then falls" when its start and end lie below 80% of its peak
+    PEAK_WINDOW: float = 2.0  # "around the 10000 training-step mark": within a factor 2 of the stated step
+    R2_MIN: float = 0.9  # a fit with a lower R^2 does not describe the decay (claim 8)
+    R2_MARGIN: float = 0.02  # the polynomial fit beats the exponential one clearly when its R^2 is this much higher
+    SAME_ORDER_RATIO: float = 10.0  # "a similar range of values": max/min over n of the gradient level below 10x
+    # Claim 9's equivalence margin: the fitted log-slope in n lies within +-BP_RATE_SHARE x the barren-plateau rate.
+    BP_RATE_SHARE: float = 1.0
+    NO_DECAY_SHARE: float = 0.25  # claim 8 against "decays exponentially": below a quarter of the BP rate
+    # Claim 10's equivalence margins: accuracy per qubit (a slope of -0.01 loses 0.1 over n = 2 to 12), and
+    # Spearman rho of "no clear trend" (|rho| below 0.5: less than a moderate rank correlation).
+    ACCURACY_SLOPE_MARGIN: float = 0.01
+    NO_TREND_RHO: float = 0.5
+    BOOTSTRAP_RESAMPLES: int = 1000  # resamples per verdict: a robustness of 97% is then known to about +-0.5%
+
+
+DEFAULTS = Thresholds()
+_JUDGING: ContextVar[Thresholds | None] = ContextVar("thresholds", default=None)
+
+
+def th() -> Thresholds:
+    """The thresholds the rules read now: DEFAULTS, or those of the innermost :func:`judging`."""
+    return _JUDGING.get() or DEFAULTS
+
+
+@contextmanager
+def judging(thresholds: Thresholds):
+    """Judge under ``thresholds`` in this thread or task only (a ContextVar, so scans may run at once)."""
+    token = _JUDGING.set(thresholds)
+    try:
+        yield thresholds
+    finally:
+        _JUDGING.reset(token)
+
 
 # Plausible range of every threshold a verdict reads, with its reason (docs/study.md#s9-judging). The
 # report recomputes each row across its thresholds' ranges (:func:`with_sensitivity`); a row whose
@@ -78,6 +113,7 @@ SKOLIK_12Q_ACCURACY = 0.70  # claim 10, the paper's number: Skolik validation ac
 RANGES: dict[str, tuple[float, float, str]] = {
     "NOISE_Z": (1.645, 2.576, "two-sided 10% to 1% normal test"),
     "LEARNED_GAP": (0.25, 0.75, "a quarter to three quarters of the way from random play to solved"),
+    "EQUIV_SHARE": (0.05, 0.2, "a twentieth to a fifth of the way from random play to solved"),
     "SOLVED_SHARE": (0.25, 0.75, "a quarter to three quarters of the agents"),
     "MAJORITY": (0.5, 2 / 3, "'most': more than half to two thirds"),
     "PEAK_DROP": (0.6, 0.9, "a fall to 60% to 90% of the peak"),
@@ -87,6 +123,8 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "SAME_ORDER_RATIO": (5.0, 20.0, "'a similar range of values': 0.5x to 2x one order of magnitude"),
     "BP_RATE_SHARE": (0.25, 1.0, "a quarter of to the whole barren-plateau rate"),
     "NO_DECAY_SHARE": (0.1, 0.5, "a decay too slow to speak of: a tenth to half the barren-plateau rate"),
+    "ACCURACY_SLOPE_MARGIN": (0.005, 0.02, "a loss of 0.05 to 0.2 accuracy over n = 2 to 12"),
+    "NO_TREND_RHO": (0.3, 0.7, "a weak to a strong rank correlation"),
 }
 
 
@@ -288,7 +326,7 @@ class Resampler:
     """
 
     def __init__(self, key: str, resamples: int | None = None, seed: int = BOOTSTRAP_SEED):
-        resamples = BOOTSTRAP_RESAMPLES if resamples is None else resamples  # read now: a scan sets it to 0
+        resamples = th().BOOTSTRAP_RESAMPLES if resamples is None else resamples  # a scan judges with 0
         self.key, self.resamples, self.seed = key, resamples, seed
         self._cache: dict[tuple[str, int], np.ndarray] = {}
 
@@ -393,9 +431,24 @@ def beyond(estimate, se, against: float = 0.0) -> np.ndarray:
     """The noise rule per resample: +1 where ``estimate`` lies more than NOISE_Z standard errors above
     ``against``, -1 where as far below, 0 within the noise (and where either is NaN)."""
     d = np.asarray(estimate, dtype=float) - against
-    margin = NOISE_Z * np.asarray(se, dtype=float)
+    margin = th().NOISE_Z * np.asarray(se, dtype=float)
     with np.errstate(invalid="ignore"):
         return np.where(d > margin, 1, np.where(d < -margin, -1, 0))
+
+
+def within(estimate, se, margin) -> np.ndarray:
+    """The equivalence rule (two one-sided tests at NOISE_Z) per resample: +1 where estimate +- NOISE_Z se lies
+    inside (-margin, margin), -1 where |estimate| exceeds the margin beyond the noise, 0 otherwise."""
+    d, m = np.abs(np.asarray(estimate, dtype=float)), np.asarray(margin, dtype=float)
+    half = th().NOISE_Z * np.asarray(se, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(d + half < m, 1, np.where(d - half > m, -1, 0))
+
+
+def not_below(estimate, se, margin) -> np.ndarray:
+    """Non-inferiority ("equal to or better than") per resample: +1 where estimate - NOISE_Z se lies above
+    -margin, -1 where estimate + NOISE_Z se lies below it (worse by more than the margin), 0 otherwise."""
+    return beyond(estimate, se, -np.asarray(margin, dtype=float))
 
 
 def boot_se(x: np.ndarray) -> float:
@@ -431,9 +484,10 @@ def power(effect: float, se: float, n: int, unit: str = "agents per arm", agents
     more agents cannot decide it; ``note`` says what would."""
     effect, se = float(effect), float(se)
     z = effect / se if se > 0 and math.isfinite(se) else (math.inf if effect else float("nan"))
-    out = {"effect": effect, "se": se, "z": z, "n": int(n), "unit": unit, "decided": bool(abs(z) > NOISE_Z)}
+    noise_z = th().NOISE_Z
+    out = {"effect": effect, "se": se, "z": z, "n": int(n), "unit": unit, "decided": bool(abs(z) > noise_z)}
     if agents_help and math.isfinite(z) and z != 0:
-        out["n_for_power"] = int(math.ceil(n * ((NOISE_Z + _z_power()) / abs(z)) ** 2))
+        out["n_for_power"] = int(math.ceil(n * ((noise_z + _z_power()) / abs(z)) ** 2))
     elif agents_help and math.isfinite(z):
         out["n_for_power"] = None  # no effect at all: no number of agents shows one
     if not agents_help:
@@ -450,11 +504,11 @@ def rank_power(rho: float, points: int, what: str = "values") -> dict:
     z = math.atanh(abs(rho)) if math.isfinite(rho) and abs(rho) < 1 else (math.inf if math.isfinite(rho) else rho)
     se = rho_se(points)
     out = {"effect": float(rho), "se": se, "z": math.copysign(z / se, rho) if z == z else z, "n": int(points),
-           "unit": what, "more_agents_help": False, "decided": bool(z > NOISE_Z * se),
+           "unit": what, "more_agents_help": False, "decided": bool(z > th().NOISE_Z * se),
            "note": f"a rank over {points} {what.split(' of ')[-1] if ' of ' in what else 'values'}: more values, "
                    "not more agents, shrink its noise"}
     if math.isfinite(z) and z > 0:
-        out["n_for_power"] = int(math.ceil(3 + 1.06 * ((NOISE_Z + _z_power()) / z) ** 2))
+        out["n_for_power"] = int(math.ceil(3 + 1.06 * ((th().NOISE_Z + _z_power()) / z) ** 2))
     return out
 
 
@@ -482,28 +536,18 @@ def power_text(p: dict) -> str:
 
 # --------------------------------------------------------------------------- threshold sensitivity
 
-_MEMO: dict | None = None  # inside with_sensitivity: expensive, threshold-free statistics computed once
+_MEMO: ContextVar[dict | None] = ContextVar("memo", default=None)  # inside with_sensitivity: threshold-free
+# statistics computed once per scan; a ContextVar, so two scans in two threads keep their own
 
 
 def memoized(key, compute: Callable):
     """compute(), cached under ``key`` while a sensitivity scan runs (never otherwise)."""
-    if _MEMO is None:
+    memo = _MEMO.get()
+    if memo is None:
         return compute()
-    if key not in _MEMO:
-        _MEMO[key] = compute()
-    return _MEMO[key]
-
-
-@contextmanager
-def overriding(name: str, value: float):
-    """Temporarily set threshold ``name`` of this module to ``value``."""
-    module = sys.modules[__name__]
-    old = getattr(module, name)
-    setattr(module, name, value)
-    try:
-        yield
-    finally:
-        setattr(module, name, old)
+    if key not in memo:
+        memo[key] = compute()
+    return memo[key]
 
 
 SCAN_POINTS = 9  # grid points per documented range; flips are then located by bisection
@@ -532,8 +576,7 @@ def with_sensitivity(check: Callable[[], list[Verdict]]) -> list[Verdict]:
     """check()'s verdicts, each with its sensitivity: per threshold it reads (Verdict.uses), the interval
     of the documented range (RANGES) over which its outcome stands, the values where it flips, and
     whether it flips inside the range (sensitive). Every other value is recomputed by check() itself."""
-    global _MEMO
-    outer, _MEMO = _MEMO, ({} if _MEMO is None else _MEMO)
+    token = _MEMO.set({} if _MEMO.get() is None else _MEMO.get())
     try:
         verdicts = check()
         keys = row_keys(verdicts)
@@ -544,18 +587,19 @@ def with_sensitivity(check: Callable[[], list[Verdict]]) -> list[Verdict]:
             for k, info in _scan(check, name, rows, base).items():
                 found[k][name] = info
     finally:
-        _MEMO = outer
+        _MEMO.reset(token)
     return [dataclasses.replace(v, sensitivity=found[k] or None) for k, v in zip(keys, verdicts)]
 
 
 def _scan(check: Callable, name: str, rows: list[tuple], base: dict) -> dict[tuple, dict]:
     lo, hi, why = RANGES[name]
-    default = getattr(sys.modules[__name__], name)
+    base_thresholds = th()
+    default = getattr(base_thresholds, name)
     cache: dict[float, dict] = {}
 
     def at(value: float) -> dict:
-        if value not in cache:
-            with overriding(name, value), overriding("BOOTSTRAP_RESAMPLES", 0):  # the observed outcome only
+        if value not in cache:  # the observed outcome only: no resamples
+            with judging(dataclasses.replace(base_thresholds, **{name: value, "BOOTSTRAP_RESAMPLES": 0})):
                 vs = check()
             cache[value] = dict(zip(row_keys(vs), (v.outcome for v in vs)))
         return cache[value]

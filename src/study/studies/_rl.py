@@ -146,7 +146,7 @@ def learned(r, rs: Resampler, random_returns: dict | None = None) -> np.ndarray:
     """The one "learned" line (verdict.LEARNED_GAP) under the noise rule, per resample: +1 the final return
     lies above the line beyond the agents' noise, -1 below it, 0 within the noise."""
     final, se = agent_mean_and_se(r, rs, per_agent_final(r))
-    return V.beyond(final, se, goal(env_of(r), V.LEARNED_GAP, random_returns))
+    return V.beyond(final, se, goal(env_of(r), V.th().LEARNED_GAP, random_returns))
 
 
 def clearly_not_learned(r, random_returns: dict | None = None) -> bool:
@@ -283,7 +283,7 @@ def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[st
     if every:
         holds, fails = agree.all(0), contra.any(0)
     else:
-        holds, fails = agree.mean(0) > V.MAJORITY, contra.mean(0) >= 1 - V.MAJORITY
+        holds, fails = agree.mean(0) > V.th().MAJORITY, contra.mean(0) >= 1 - V.th().MAJORITY
     d0, s0 = diffs[:, 0], ses[:, 0]
     labels = [f"{config_label(a)} vs {config_label(b)}" for (a, b), _ in informative]
     powers = [V.power(d, se, len(per_agent_mean(a))) for d, se, ((a, _), _) in zip(d0, s0, informative)]
@@ -324,8 +324,8 @@ def _follows(s: dict, curve: str, trend: str) -> np.ndarray:
     start, peak, end = s[f"{curve}.start"], s[f"{curve}.peak"], s[f"{curve}.end"]
     if trend == "rise_peak_fall":
         inside = (s[f"{curve}.peak_step"] > 0) & (s[f"{curve}.peak_step"] < s["steps"] - 1)
-        return (start < V.PEAK_DROP * peak) & (end < V.PEAK_DROP * peak) & inside
-    return (end >= V.PEAK_DROP * peak) & (end > start)
+        return (start < V.th().PEAK_DROP * peak) & (end < V.th().PEAK_DROP * peak) & inside
+    return (end >= V.th().PEAK_DROP * peak) & (end > start)
 
 
 EXTENSION_NOTE = ("this package's extension: claim 4's Fig. 4 shapes applied to other runs; of these the paper "
@@ -358,7 +358,7 @@ def gradient_trend(claim: str, results, summaries: dict, extension: str | None =
         if judged:
             votes = np.stack([_follows(summaries[id(r)], c, exp.trend) for r in judged for c in ("norm", "var")])
             share = votes.mean(0)
-            ok = share > V.MAJORITY
+            ok = share > V.th().MAJORITY
             details = {"curves": [f"{config_label(r)} {c}" for r in judged for c in ("norm", "var")],
                        "follows": votes[:, 0], **_summary_details(judged, summaries)}
             out.append(part.decide(env, V.codes(ok, ~ok), f"{int(votes[:, 0].sum())}/{len(votes)} curves follow it",
@@ -391,10 +391,10 @@ def peak_location(claim: str, env: str, step: int, runs, summaries: dict, extens
         here = f"longest here {longest:,}" if longest else f"every run here has fewer than {V.MIN_TRAIN_STEPS}"
         return part.unknown(env, f"needs {need:,}+ training steps before the first stop (paper settings); {here}",
                             needed_steps=need)
-    lo, hi = step / V.PEAK_WINDOW, step * V.PEAK_WINDOW
+    lo, hi = step / V.th().PEAK_WINDOW, step * V.th().PEAK_WINDOW
     at = np.stack([summaries[id(r)][f"{c}.peak_step"] for r in long for c in ("norm", "var")])
     inside = ((at >= lo) & (at <= hi)).mean(0)
-    ok = inside > V.MAJORITY
+    ok = inside > V.th().MAJORITY
     headline = f"{int(((at[:, 0] >= lo) & (at[:, 0] <= hi)).sum())}/{len(at)} curves peak in {lo:,.0f}..{hi:,.0f}: " \
                + ", ".join(f"{int(s):,}" for s in at[:, 0])
     return part.decide(env, V.codes(ok, ~ok), headline,

@@ -110,9 +110,9 @@ def global_exponential(qubits: list[int], var: np.ndarray, agents: int) -> Verdi
                               f"{V.MIN_FIT_POINTS}", qubits=qubits)
     e, p = _fits(qubits, var)
     side = V.beyond(e.slope, e.stderr)
-    holds = (e.r2 >= V.R2_MIN) & (side < 0) & (e.r2 > p.r2)
-    slow = V.beyond(e.slope, e.stderr, -V.NO_DECAY_SHARE * V.BP_RATE_VARIANCE) > 0
-    fails = slow | (p.r2 - e.r2 > V.R2_MARGIN)
+    holds = (e.r2 >= V.th().R2_MIN) & (side < 0) & (e.r2 > p.r2)
+    slow = V.beyond(e.slope, e.stderr, -V.th().NO_DECAY_SHARE * V.BP_RATE_VARIANCE) > 0
+    fails = slow | (p.r2 - e.r2 > V.th().R2_MARGIN)
     headline = (f"rate {-e.slope[0]:.3f} +- {e.stderr[0]:.3f} per qubit; R^2 exponential {e.r2[0]:.3f} vs "
                 f"polynomial {p.r2[0]:.3f}")
     details = {"qubits": qubits, "variance": var[0], "exp_slope": e.slope[0], "exp_stderr": e.stderr[0],

@@ -85,7 +85,7 @@ def needs_entanglement(runs, env: str, random_returns: dict | None = None) -> li
     on = np.stack([_rl.learned(a, rs, random_returns) for a, _ in compared])  # (P, B)
     off = np.stack([_rl.learned(b, rs, random_returns) for _, b in compared])
     holds, fails = ((on > 0) & (off < 0)).all(0), (off > 0).any(0)
-    line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+    line = _rl.goal(env, V.th().LEARNED_GAP, random_returns)
     final = lambda r: _rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r))  # noqa: E731
     stats = [(final(a), final(b)) for a, b in compared]
     headline = "; ".join(f"n={model(a).n_qubits}: CZ {x[0]:.1f} ({_state(on[i, 0])}) vs no CZ {y[0]:.1f} "
@@ -108,7 +108,7 @@ def full_without_entanglement(runs, env: str, random_returns: dict | None = None
     if not _rl.enough_returns(full_off):
         return FULL.unknown(env, f"no full-encoding run without CZ with {V.MIN_EPISODES}+ episodes")
     rs = Resampler(f"7:full:{env}")
-    line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+    line = _rl.goal(env, V.th().LEARNED_GAP, random_returns)
     some = (np.stack([_rl.learned(r, rs, random_returns) for r in uqc]) > 0).any(0)
     side = np.stack([_rl.learned(r, rs, random_returns) for r in full_off])
     stats = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in full_off]
@@ -131,10 +131,10 @@ def single_qubit_solves(runs) -> Verdict:
     frac = _rl.solved_fractions(single[0], Resampler(f"7:single:{env}"))
     n = len(single[0].metrics["solved_episode"])
     se = np.sqrt(frac * (1 - frac) / n)
-    side = V.beyond(frac, se, V.SOLVED_SHARE)
+    side = V.beyond(frac, se, V.th().SOLVED_SHARE)
     return SINGLE.decide(env, V.codes(side > 0, side < 0), f"{frac[0]:.0%} of {n} agents solved (line "
-                         f"{V.SOLVED_SHARE:.0%})", {"solved": frac[0], "stderr": se[0], "agents": n},
-                         power=V.power(frac[0] - V.SOLVED_SHARE, se[0], n, "agents"))
+                         f"{V.th().SOLVED_SHARE:.0%})", {"solved": frac[0], "stderr": se[0], "agents": n},
+                         power=V.power(frac[0] - V.th().SOLVED_SHARE, se[0], n, "agents"))
 
 
 def needs_more_qubits(runs, random_returns: dict | None = None) -> Verdict:
@@ -151,8 +151,8 @@ def needs_more_qubits(runs, random_returns: dict | None = None) -> Verdict:
     each = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in multi]
     side = np.stack([V.beyond(m - one, np.hypot(se, one_se)) for m, se in each])  # (R, B)
     alone = _rl.learned(single[0], rs, random_returns)
-    holds = (alone < 0) & ((side > 0).mean(0) > V.MAJORITY)
-    fails = (alone > 0) | ((side < 0).mean(0) >= 1 - V.MAJORITY)
+    holds = (alone < 0) & ((side > 0).mean(0) > V.th().MAJORITY)
+    fails = (alone > 0) | ((side < 0).mean(0) >= 1 - V.th().MAJORITY)
     headline = (f"1 qubit {one[0]:.1f} +- {one_se[0]:.1f} ({_state(alone[0])}); {int((side[:, 0] > 0).sum())}/"
                 f"{len(multi)} multi-qubit CZ runs higher beyond the noise: "
                 + ", ".join(f"{m[0]:.1f}" for m, _ in each))

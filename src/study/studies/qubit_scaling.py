@@ -78,12 +78,12 @@ def judge_levels(qubits, levels: dict[str, np.ndarray]) -> tuple[np.ndarray, np.
     holds, fails, numbers = True, False, {"qubits": list(qubits)}
     for name, y in levels.items():
         fit = _fit(qubits, y)
-        bound = -V.BP_RATE_SHARE * RATES[name]
+        bound = -V.th().BP_RATE_SHARE * RATES[name]
         side = V.beyond(fit.slope, fit.stderr, bound)
         ratio = y.max(-1) / np.maximum(y.min(-1), 1e-300)
-        holds = holds & (side > 0) & (ratio < V.SAME_ORDER_RATIO)
-        fails = fails | (side < 0) | (ratio >= V.SAME_ORDER_RATIO)
-        half = V.NOISE_Z * fit.stderr[0]
+        holds = holds & (side > 0) & (ratio < V.th().SAME_ORDER_RATIO)
+        fails = fails | (side < 0) | (ratio >= V.th().SAME_ORDER_RATIO)
+        half = V.th().NOISE_Z * fit.stderr[0]
         numbers[name] = {"level": y[0], "slope": fit.slope[0], "stderr": fit.stderr[0],
                          "interval": [fit.slope[0] - half, fit.slope[0] + half], "bound": bound,
                          "max_over_min": ratio[0], "r2": fit.r2[0]}

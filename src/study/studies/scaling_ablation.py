@@ -72,7 +72,7 @@ def no_output_scaling(results, random_returns: dict | None = None) -> list[Verdi
             out.append(NO_OUTPUT.unknown(env, f"no runs without output scaling with {V.MIN_EPISODES}+ episodes"))
             continue
         rs = Resampler(f"1:{env}")
-        line = _rl.goal(env, V.LEARNED_GAP, random_returns)
+        line = _rl.goal(env, V.th().LEARNED_GAP, random_returns)
         stats = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in runs]
         side = np.stack([V.beyond(f, se, line) for f, se in stats])  # (R, B)
         finals = np.stack([f for f, _ in stats])
