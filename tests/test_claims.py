@@ -91,7 +91,7 @@ def test_silent_drop_is_its_own_row():
     runs = ablation(in_base=20, out_base=21)  # the baseline pair never learns
     rows = scaling_ablation.input_scaling(runs, RANDOM)
     assert outcomes(rows) == [HOLDS, UNKNOWN]
-    assert "skolik_baseline" in rows[1].headline and "stayed below the learned line" in rows[1].headline
+    assert "skolik_baseline" in rows[1].headline and "shown no better than random play" in rows[1].headline
     # An environment where no pair learned gives only the "not enough data" row.
     acro = ablation(-495, -494, -493, -492, env=ACRO)
     assert outcomes(scaling_ablation.input_scaling(runs + acro, RANDOM), env=ACRO) == [UNKNOWN]
@@ -155,13 +155,13 @@ def target_runs(aucs, loss_peaks, env=CART):
     out = []
     for c, auc, peak in zip([1, 500, 1000, 2500], aucs, loss_peaks):
         loss = np.ones((4, 500))
-        loss[:, 200:250] = peak
-        out.append(run(flat(auc, noise=1, seed=c), env=env, loss=loss, target_every=c))
+        loss[:, 200:250] = peak  # an interior peak, inside the gradients' window (the loss is read on it)
+        out.append(run(flat(auc, noise=1, seed=c), env=env, norms=np.ones((4, 500)), loss=loss, target_every=c))
     return out
 
 
 def test_target_period():
-    """Speed, C = 1, loss, gradients; the gradient series here are too short (10 steps) to read."""
+    """Speed, C = 1, loss, gradients; the gradient curves here are flat: no interior peak to read."""
     assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM)) \
         == [HOLDS] * 3 + [UNKNOWN]
     assert outcomes(target_period.claims(target_runs([50, 100, 140, 150], [2, 3, 5, 9]), RANDOM)) \
@@ -178,6 +178,16 @@ def test_constant_series_is_not_enough_data():
     for r in runs:
         r.metrics["loss"] = np.ones((4, 500))
     assert outcomes(target_period.claims(runs, RANDOM))[2] == UNKNOWN
+
+
+def test_a_peak_at_the_window_edge_is_no_peak():
+    """A loss still rising when the window ends has its maximum in the last EDGE_SHARE: no peak is read there,
+    and with fewer than three interior peaks the loss row is not enough data, naming the C."""
+    runs = target_runs([150, 140, 100, 50], [9, 5, 3, 2])
+    for r in runs[:2]:
+        r.metrics["loss"] = np.linspace(1, 20, 500)[None].repeat(4, 0)  # rising to the last step
+    row = target_period.claims(runs, RANDOM)[2]
+    assert row.outcome == UNKNOWN and "C=1, C=500" in row.headline and row.details["no_peak"] == [1, 500]
 
 
 # --------------------------------------------------------------------------- claim 7

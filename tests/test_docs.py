@@ -1,6 +1,7 @@
 """Every docs/ reference in code, notebooks, params and the README resolves to a file and anchor in the repository."""
 from __future__ import annotations
 
+import html
 import json
 import re
 from pathlib import Path
@@ -61,14 +62,23 @@ def test_every_relative_link_of_the_readme_the_docs_and_the_reference_resolves()
     assert not broken, broken
 
 
-def test_the_readme_tally_counts_the_reference_verdicts():
-    """The first screen's verdict tally is the count over the committed reference's claims.json files."""
-    records = [r for path in sorted((ROOT / "reports" / "paper" / "figures").glob("*/claims.json"))
-               for r in json.loads(path.read_text()) if not r.get("choice")]  # robustness rows: their own sentence
-    count = {v: sum(r["verdict"] == v for r in records) for v in ("holds", "does not hold", "not enough data")}
-    tally = re.search(r"<!-- tally -->(.*?)<!-- /tally -->", (ROOT / "README.md").read_text(), flags=re.S)
-    assert tally, "the README's first screen has no tally"
-    assert " ".join(tally.group(1).split()) == (
-        f"{count['holds']} of {len(records)} verdicts hold, {count['does not hold']} do not hold, "
-        f"{count['not enough data']} have not enough data")
-    assert (ROOT / "README.md").read_text().index("<!-- tally -->") < 1500, "the tally is on the first screen"
+def test_one_tally_everywhere():
+    """README (first screen and counts), summary.md, index.html and the terminal print the one tally of the
+    committed reference (claims_table.tally: the paper's rows, the extension apart, robustness never added)."""
+    from study.claims_table import tally
+    from study.reproduce import tally as terminal
+
+    paper = ROOT / "reports" / "paper"
+    rows = [r for path in sorted((paper / "figures").glob("*/claims.json")) for r in json.loads(path.read_text())]
+    sentence = tally(rows).sentence()
+    assert tally(rows).rows == sum(not r.get("choice") and not r.get("extension") for r in rows)
+    readme = (ROOT / "README.md").read_text()
+    first = re.search(r"<!-- tally -->(.*?)<!-- /tally -->", readme, flags=re.S)
+    assert first and " ".join(first.group(1).split()) == sentence
+    assert readme.index("<!-- tally -->") < 1500, "the tally is on the first screen"
+    places = {"README counts": " ".join(readme.split()), "summary.md": (paper / "summary.md").read_text(),
+              "index.html": html.unescape((paper / "index.html").read_text()), "terminal": terminal(paper)}
+    for where, text in places.items():
+        found = re.findall(r"\d+ of \d+ verdicts on the paper's sentences[^.(]*", text)
+        assert found and {f.strip().rstrip(";") for f in found} == {sentence.split(";")[0]}, where
+        assert sentence in " ".join(text.split()), where

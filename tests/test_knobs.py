@@ -325,7 +325,8 @@ def test_the_terminal_prints_the_verdict_tally(tmp_path):
         folder.mkdir(parents=True)
         (folder / "claims.json").write_text(json.dumps([{"verdict": v} for v in verdicts]))
         (folder / STATUS).write_text(json.dumps({"notebook": name, "ok": True}))
-    assert tally(tmp_path) == "verdicts: 2 hold, 1 do not hold, 1 not enough data (4 over 2 notebooks)"
+    assert tally(tmp_path) == ("verdicts: 2 of 4 verdicts on the paper's sentences hold, 1 do not hold, 1 have not "
+                               "enough data (over 2 notebooks)")
 
 
 def test_a_finished_task_leaves_one_line_and_no_bar_for_the_closing_line_to_land_on(capsys):

@@ -51,7 +51,7 @@ def test_claim1_poor_without_output_scaling():
     assert main(scaling_ablation.no_output_scaling(paper, RANDOM)) == [HOLDS]
     mirrored = fig3(CART, {(True, False): 180, (False, False): 170}, {(True, False): 175, (False, False): 160})
     assert main(scaling_ablation.no_output_scaling(mirrored, RANDOM)) == [FAILS]
-    line = 22 + V.th().LEARNED_GAP * (195 - 22)  # flat noise around the learned line cannot tell
+    line = 22 + V.th().EQUIV_SHARE * (195 - 22)  # flat noise around random play + the margin cannot tell
     rows = [run(noisy(line, seed=s), output_scaling=False, input_scaling=bool(s)) for s in range(2)]
     assert main(scaling_ablation.no_output_scaling(rows, RANDOM)) == [UNKNOWN]
 
@@ -177,8 +177,10 @@ def test_claim8_global_exponential_local_on_the_border():
         runs = [bp_run("local", local, **kw), bp_run("global", global_, seed=1, **kw)]
         return [v.outcome for v in barren_plateau.claims(runs)]
 
-    # Global like 2^-n; local between a power law and an exponential: both fits describe it.
-    assert claim8(lambda n: 0.5 * n**-2.0, lambda n: np.exp(-0.75 * n)) == [HOLDS] * 3
+    # Global like 2^-n; local between a power law and an exponential: both fits describe it equally well.
+    assert claim8(lambda n: n**-1.0 * np.exp(-0.15 * n), lambda n: np.exp(-0.75 * n)) == [HOLDS] * 3
+    # A pure power law decays more slowly, yet is not on the border: the polynomial fit is clearly better.
+    assert claim8(lambda n: 0.5 * n**-2.0, lambda n: np.exp(-0.75 * n)) == [HOLDS, HOLDS, FAILS]
     # Mirrored: a power-law global cost, and the local one exponential and falling faster.
     assert claim8(lambda n: np.exp(-0.9 * n), lambda n: 0.5 * n**-3.0) == [FAILS, FAILS, FAILS]
     # Flat noise: nothing to fit.
@@ -257,7 +259,8 @@ def test_claim10_supervised():
     # accuracy above, Skolik below 70% at 12, Skolik gradients fall, UQC no trend, cost below, UQC no drop
     assert rows10(fig10()) == [HOLDS] * 6
     mirrored = dict(sk_val=FIG10["uq_val"][::-1], uq_val=FIG10["sk_val"], sk_norm=2 ** (N / 4) * 0.1,
-                    sk_var=0.01 * 2.0 ** (N / 2), uq_norm=0.5 * 2 ** (-N / 2), uq_var=0.1 * 2.0 ** -N)
+                    sk_var=0.01 * 2.0 ** (N / 2), uq_norm=0.5 * 2 ** -N, uq_var=0.1 * 4.0 ** -N)  # UQC: twice the
+    # barren-plateau rate, a clear trend beyond claim 10's equivalence margin
     assert rows10(fig10(**mirrored)) == [FAILS] * 6
     flat_ = dict(sk_val=[0.7] * 6, uq_val=[0.7] * 6)
     runs = [sv_run("skolik_reuploading", "two", flat_["sk_val"], [0.2] * 6, [0.01] * 6, noise=0.2),

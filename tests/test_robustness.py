@@ -80,9 +80,10 @@ def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
 def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     ref, other = V.records([_verdict(V.HOLDS)], "paper")[0], robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
                                                                          "seed_1", "target_period", KEY).record("paper")
-    counts: dict = {}
-    text = "\n".join(claims_table.markdown_rows([ref, other], counts))
-    assert counts["holds"] == 1 and counts.get("not enough data", 0) == 0 and counts["choice"] == 1
+    text = "\n".join(claims_table.markdown_rows([ref, other]))
+    counted = claims_table.tally([ref, other])
+    assert counted.paper["holds"] == 1 and counted.paper["not enough data"] == 0 and counted.rows == 1
+    assert claims_table.robustness_tally([ref, other]).startswith("1 robustness judgements")
     assert claims_table.CHOICE_HEADING in text
     summary = claims_table.robustness_summary([other])
     assert summary.startswith("1 reference rows were judged again under another seed or choice (1 judgements): 0 "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 OUTCOMES = ("holds", "does not hold", "not enough data")
@@ -25,6 +26,54 @@ INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
 COVER_HEADING = "Every reference row under another seed or choice"
 CHOICE_HEADING = "Under another choice than the reference's (docs/study.md#s11), beside the reference's verdict"
+
+
+@dataclass(frozen=True)
+class Tally:
+    """The one count of a report's verdicts (docs/study.md#s9-tally): the rows that test the paper's sentences,
+    and apart from them this package's extension rows. A row judged under another choice (robustness) is never
+    counted here: :func:`robustness_tally` counts those."""
+
+    paper: dict  # outcome -> rows testing the paper's sentences
+    extension: dict  # outcome -> rows of this package's extension
+    sensitive: int  # paper rows whose verdict flips inside a threshold's documented range
+
+    @property
+    def rows(self) -> int:
+        return sum(self.paper.values())
+
+    def sentence(self) -> str:
+        """"30 of 45 verdicts on the paper's sentences hold, 5 do not hold, 10 have not enough data; 3 more rows are
+        this package's extension (2 hold, 1 not enough data)": the words every page prints."""
+        p = self.paper
+        text = (f"{p['holds']} of {self.rows} verdicts on the paper's sentences hold, {p['does not hold']} do not "
+                f"hold, {p['not enough data']} have not enough data")
+        n_ext = sum(self.extension.values())
+        if n_ext:
+            parts = ", ".join(f"{v} {_verb(k, v)}" for k, v in self.extension.items() if v)
+            text += f"; {n_ext} more rows are this package's extension ({parts})"
+        return text
+
+
+def _verb(outcome: str, n: int) -> str:
+    return {"holds": "holds" if n == 1 else "hold", "does not hold": "does not hold" if n == 1 else "do not hold",
+            "not enough data": "not enough data"}[outcome]
+
+
+def tally(rows: list[dict]) -> Tally:
+    """The :class:`Tally` of claims.json rows (of one notebook or many); rows under another choice are left out."""
+    paper, extension, _ = split(rows)
+    count = lambda rs: {k: sum(r["verdict"] == k for r in rs) for k in OUTCOMES}  # noqa: E731
+    return Tally(count(paper), count(extension), sum(bool(r.get("sensitive")) for r in paper))
+
+
+def robustness_tally(rows: list[dict]) -> str:
+    """The robustness judgements (rows under another choice) in words, a count of their own."""
+    other = [r for r in rows if r.get("choice")]
+    counts = {k: sum(r["verdict"] == k for r in other) for k in OUTCOMES}
+    return (f"{len(other)} robustness judgements (a reference row under another seed or choice; not verdicts of "
+            f"the reference): {counts['holds']} hold, {counts['does not hold']} do not hold, "
+            f"{counts['not enough data']} not enough data")
 
 
 def _cell(text) -> str:
@@ -45,9 +94,9 @@ def split(rows: list[dict]) -> tuple[list[dict], list[dict], list[dict]]:
             [r for r in rows if r.get("choice")])
 
 
-def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str] | None = None) -> list[str]:
+def markdown_rows(rows: list[dict], links: list[str] | None = None) -> list[str]:
     """A Markdown claims table (claim, the paper's words, numbers, verdict[, notebook link per row]) with the
-    extension rows under their own heading; ``counts`` collects the outcomes of the paper's rows."""
+    extension rows under their own heading."""
     if links is not None:
         rows = [{**r, "_link": link} for r, link in zip(rows, links)]
     paper, extension, other = split(rows)
@@ -58,29 +107,18 @@ def markdown_rows(rows: list[dict], counts: dict | None = None, links: list[str]
         return [f"| {_cell(r['claim'])} | {_cell(r.get('paper', ''))} | {_cell(r['numbers'])} | "
                 f"{_cell(_verdict_cell(r))} |" + (f" {r['_link']} |" if links else "") for r in rs]
 
-    for r in paper:
-        if counts is not None:
-            counts[r["verdict"]] = counts.get(r["verdict"], 0) + 1
     out = (head + body(paper) + [""]) if paper else []
     if extension:
         out += [f"*{EXTENSION_HEADING}:*", ""] + head + body(extension) + [""]
     if other:
         out += [f"*{CHOICE_HEADING}:*", ""] + head + body(other) + [""]
-    if counts is not None:
-        counts["extension"] = counts.get("extension", 0) + len(extension)
-        counts["choice"] = counts.get("choice", 0) + len(other)
-        counts["sensitive"] = counts.get("sensitive", 0) + sum(bool(r.get("sensitive")) for r in paper)
     return out
 
 
-def counts_sentence(counts: dict) -> str:
-    """"Of the N rows that test the paper's sentences: a hold, b do not hold, c have not enough data; s are
-    sensitive ...", from markdown_rows' counts."""
-    n = sum(counts.get(k, 0) for k in OUTCOMES)
-    return (f"Of the {n} rows that test the paper's sentences, {counts.get('holds', 0)} hold, "
-            f"{counts.get('does not hold', 0)} do not hold and {counts.get('not enough data', 0)} have not enough "
-            f"data; {counts.get('sensitive', 0)} of them are **sensitive** (their verdict flips inside a threshold's "
-            f"documented range). {counts.get('extension', 0)} more rows are this package's extension.")
+def counts_sentence(t: Tally) -> str:
+    """The tally with its sensitive rows: "30 of 45 verdicts ...; 4 of the 45 are **sensitive** (...)"."""
+    return (f"{t.sentence()}. {t.sensitive} of the {t.rows} are **sensitive** (their verdict flips inside a "
+            "threshold's documented range).")
 
 
 def load_rows(reports: Path, notebooks: list[str]) -> list[tuple[str, list[dict]]]:
@@ -95,17 +133,14 @@ def load_rows(reports: Path, notebooks: list[str]) -> list[tuple[str, list[dict]
 
 def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/paper") -> dict[str, str]:
     """The README's generated table and counts sentence, from the claims.json files under ``reports``."""
-    counts: dict = {}
     loaded = load_rows(reports, notebooks)
     rows = [(name, r) for name, rs in loaded for r in rs if not r.get("choice")]  # the reference's own verdicts
     links = [f"[{name}]({prefix}/{name}.ipynb)" for name, _ in rows]
-    table = markdown_rows([r for _, r in rows], counts, links)
-    every = {k: sum(r["verdict"] == k for _, r in rows) for k in OUTCOMES}
-    tally = (f"{every['holds']} of {len(rows)} verdicts hold, {every['does not hold']} do not hold, "
-             f"{every['not enough data']} have not enough data")
+    table = markdown_rows([r for _, r in rows], links)
+    counted = tally([r for _, r in rows])
     others = [r for _, rs in loaded for r in rs if r.get("choice")]
-    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counts), "tally": tally,
-            "robustness": robustness_summary(others, rows)}
+    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counted),
+            "tally": counted.sentence(), "robustness": robustness_summary(others, rows)}
 
 
 def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
@@ -123,10 +158,12 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
     agree = [k for k, s in status.items() if "agrees" in s and s <= {"agrees", "undecided"}]
     undecided = [k for k, s in status.items() if s == {"undecided"}]
     moved = [k for k, s in status.items() if s & set(CHANGED)]
-    kinds = ", ".join(f"{sum(kind in s for s in status.values())} where {what}" for kind, what in CHANGED.items())
+    strongest = [next(kind for kind in reversed(CHANGED) if kind in status[k]) for k in moved]  # each row once
+    kinds = ", ".join(f"{strongest.count(kind)} where {what}" for kind, what in CHANGED.items())
     text = (f"{len(by_row)} reference rows were judged again under another seed or choice ({len(rows)} "
             f"judgements): {len(agree)} agree under every rerun that decides them, {len(undecided)} stay not enough "
-            f"data under all, and {len(moved)} move under some rerun ({kinds})")
+            f"data under all, and {len(moved)} move under some rerun ({kinds}; a row that moves in more than one "
+            "way is counted by its strongest move)")
     if reference is not None:
         keyed = [(name, *r.get("row", ())) for name, r in reference]
         left = sorted({k[0] for k in keyed if k not in by_row})

@@ -19,6 +19,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from .calibrate import conditions, fmt_seconds
+from .claims_table import robustness_tally
+from .claims_table import tally as claims_tally
 from .compare import compare, load_reference, print_claims, side_by_side, study_of, wanted
 from .config import ConfigError
 from .errors import one_line
@@ -438,6 +440,9 @@ def cmd_claims(args: argparse.Namespace) -> int:
     else:
         versus = f" against {reference.describe()}" if reference else ""
         print(f"{study.NAME}, profile {sweep.profile}: {len(verdicts)} verdicts from {args.results}{versus}")
+        rows = claim_records(verdicts, sweep.profile)
+        print(f"verdicts: {claims_tally(rows).sentence()}"
+              + (f"; {robustness_tally(rows)}" if any(r.get("choice") for r in rows) else ""))
         print(side_by_side(verdicts, sweep.profile, reference) if reference else verdict_table(verdicts, sweep.profile))
     return EXIT_OK
 

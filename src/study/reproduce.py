@@ -25,7 +25,8 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
+from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_tally
+from .claims_table import tally as count_verdicts
 from .config import ConfigError
 from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
@@ -263,14 +264,15 @@ def reproduce(
     return path
 
 
+def every_row(out: Path) -> list[dict]:
+    """The claims.json rows of every notebook reported in ``out``, robustness judgements included."""
+    return [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []]
+
+
 def tally(out: Path) -> str:
-    """``verdicts: 25 hold, 12 do not hold, 3 not enough data (40 over 6 notebooks)``: the claims.json files of
-    every notebook reported in ``out``."""
-    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []
-               if not r.get("choice")]  # a row under another choice is not one of the reference's verdicts
-    count = {v: sum(r.get("verdict") == v for r in records) for v in ("holds", "does not hold", "not enough data")}
-    return (f"verdicts: {count['holds']} hold, {count['does not hold']} do not hold, {count['not enough data']} "
-            f"not enough data ({len(records)} over {len(reported_notebooks(out))} notebooks)")
+    """``verdicts: <the one tally> (over 6 notebooks)``: claims_table.tally of every notebook reported in ``out``,
+    the words README, summary.md and index.html print."""
+    return f"verdicts: {count_verdicts(every_row(out)).sentence()} (over {len(reported_notebooks(out))} notebooks)"
 
 
 def reported_notebooks(out: Path) -> list[str]:
@@ -304,7 +306,7 @@ def _listed(labels: list[str]) -> str:
     return "; ".join(f"{pair}: {n} run{'s' * (n > 1)}" for pair, n in pairs.items())
 
 
-def _section(out: Path, status: dict, counts: dict) -> list[str]:
+def _section(out: Path, status: dict) -> list[str]:
     name = status["notebook"]
     folder = out / "figures" / name
     body = [f"## {name}", ""]
@@ -328,7 +330,7 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
-    body += markdown_rows(rows, counts)
+    body += markdown_rows(rows)
     cover = getattr(STUDIES.get(name), "cover", None)  # a study that judges the others' rows again (robustness)
     if cover is not None:
         body += [f"### {COVER_HEADING}", ""] + cover(load_rows(out, reported_notebooks(out))) + [""]
@@ -343,16 +345,16 @@ def summary_markdown(profile: str, out: Path) -> str:
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
              f"The notebooks' run times on the machine that wrote this are in `{RUN_TIMES}` (not tracked); "
              "[index.html](index.html) links every report and figure.", ""]
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0, "choice": 0}
     body: list[str] = []
     for s in stats:
-        body += _section(out, s, counts)
+        body += _section(out, s)
     bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
-    lines.append("Verdicts on the paper's sentences: " + ", ".join(f"{counts[k]} {k}" for k in OUTCOMES)
-                 + f" ({counts['sensitive']} sensitive); {counts['extension']} rows of this package's extension"
-                 + (f"; {counts['choice']} rows under another choice (robustness)" if counts["choice"] else "")
-                 + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
+    rows = every_row(out)
+    counted = count_verdicts(rows)
+    robust = f" {robustness_tally(rows)}." if any(r.get("choice") for r in rows) else ""
+    lines.append(f"Verdicts: {counted.sentence()} ({counted.sensitive} sensitive).{robust} Notebooks: "
+                 f"{len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")
     note = settings_note(profile)
@@ -383,13 +385,10 @@ def _figure_html(out: Path, png: Path) -> str:
 def index_html(profile: str, out: Path) -> str:
     """index.html of a report folder: the verdict tally, summary.md, and per notebook its HTML report,
     executed notebook, claims and figures; only files that exist are linked (no date: same bytes)."""
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
     sections = []
     for s in statuses(out):
         name = s["notebook"]
         folder = out / "figures" / name
-        for row in _read_json(folder / "claims.json") or []:
-            counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
         links = [f'<a href="{f}">{label}</a>' for f, label in ((f"{name}.html", "report (HTML)"),
                  (f"{name}.ipynb", "notebook"), (f"{name}.failed.ipynb", "partial notebook (failed)"),
                  (f"figures/{name}/claims.json", "claims.json"), (f"figures/{name}/run_info.json", "run_info.json"))
@@ -399,13 +398,15 @@ def index_html(profile: str, out: Path) -> str:
                  f"{html.escape(str(s.get('error')))}</p>")
         figures = "".join(_figure_html(out, png) for png in sorted(folder.glob("*.png")))
         sections.append(f'<h2 id="{name}">{name}</h2>{state}<p>{" · ".join(links)}</p>{figures}')
-    tally = ", ".join(f"{v} {html.escape(k)}" for k, v in counts.items())
+    rows = every_row(out)
+    counted = html.escape(count_verdicts(rows).sentence())
+    robust = f" {html.escape(robustness_tally(rows))}." if any(r.get("choice") for r in rows) else ""
     contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
     summary = '<a href="summary.md">summary.md</a>' if (out / "summary.md").exists() else "summary.md (not written)"
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
-            f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
+            f"<p>Verdicts: {counted}.{robust} Every claim with its numbers: {summary}.</p><p>{contents}</p>"
             + "".join(sections) + "</body></html>\n")
 
 

@@ -78,13 +78,11 @@ class Thresholds:
     R2_MIN: float = 0.9  # a fit with a lower R^2 does not describe the decay (claim 8)
     R2_MARGIN: float = 0.02  # the polynomial fit beats the exponential one clearly when its R^2 is this much higher
     SAME_ORDER_RATIO: float = 10.0  # "a similar range of values": max/min over n of the gradient level below 10x
-    # Claim 9's equivalence margin: the fitted log-slope in n lies within +-BP_RATE_SHARE x the barren-plateau rate.
+    # Claims 9 and 10's equivalence margin: the fitted log-slope in n within +-BP_RATE_SHARE x the barren-plateau rate.
     BP_RATE_SHARE: float = 1.0
     NO_DECAY_SHARE: float = 0.25  # claim 8 against "decays exponentially": below a quarter of the BP rate
-    # Claim 10's equivalence margins: accuracy per qubit (a slope of -0.01 loses 0.1 over n = 2 to 12), and
-    # Spearman rho of "no clear trend" (|rho| below 0.5: less than a moderate rank correlation).
+    # Claim 10's equivalence margin on accuracy per qubit (a slope of -0.01 loses 0.1 over n = 2 to 12).
     ACCURACY_SLOPE_MARGIN: float = 0.01
-    NO_TREND_RHO: float = 0.5
     BOOTSTRAP_RESAMPLES: int = 1000  # resamples per verdict: a robustness of 97% is then known to about +-0.5%
 
 
@@ -124,7 +122,6 @@ RANGES: dict[str, tuple[float, float, str]] = {
     "BP_RATE_SHARE": (0.25, 1.0, "a quarter of to the whole barren-plateau rate"),
     "NO_DECAY_SHARE": (0.1, 0.5, "a decay too slow to speak of: a tenth to half the barren-plateau rate"),
     "ACCURACY_SLOPE_MARGIN": (0.005, 0.02, "a loss of 0.05 to 0.2 accuracy over n = 2 to 12"),
-    "NO_TREND_RHO": (0.3, 0.7, "a weak to a strong rank correlation"),
 }
 
 

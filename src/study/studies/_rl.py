@@ -15,7 +15,7 @@ import numpy as np
 from .. import circuits
 from .. import verdict as V
 from ..envs import env_spec, make_env
-from ..metrics import agent_series, gradient_stats, loss_curve, rolling_mean
+from ..metrics import agent_series, gradient_stats, loss_curve, rolling_mean, steps_before_first_stop
 from ..verdict import Resampler, Verdict
 
 
@@ -75,35 +75,66 @@ def enough_returns(runs) -> bool:
 
 # --------------------------------------------------------------------------- random play and "learned"
 
-_RANDOM: dict = {}
+_RANDOM: dict = {}  # (env, episodes, seed) -> (mean, SE): a pure function of its key, so never stale
 
 
-def random_policy_return(env_id: str, n_episodes: int = 50, seed: int = 0) -> float:
-    """Mean return of a uniformly random policy on the real environment (cached)."""
+def random_policy_stats(env_id: str, n_episodes: int = 50, seed: int = 0) -> tuple[float, float]:
+    """Mean return of a uniformly random policy on the real environment and its standard error, over
+    ``n_episodes`` episodes from the package's own seed (cached: the rollouts take a second)."""
     key = (env_id, n_episodes, seed)
     if key not in _RANDOM:
-        env, rng, total = make_env(env_id), np.random.default_rng(seed), 0.0
+        env, rng, returns = make_env(env_id), np.random.default_rng(seed), []
         env.reset(seed=seed)
         for _ in range(n_episodes):
-            done = False
+            done, total = False, 0.0
             while not done:
                 _, reward, term, trunc, _ = env.step(int(rng.integers(env_spec(env_id).actions)))
                 total += reward
                 done = term or trunc
+            returns.append(total)
             env.reset()
-        _RANDOM[key] = total / n_episodes
+        _RANDOM[key] = (float(np.mean(returns)), float(np.std(returns, ddof=1) / np.sqrt(n_episodes)))
     return _RANDOM[key]
 
 
-def random_return(env_id: str, random_returns: dict | None) -> float:
+def random_policy_return(env_id: str, n_episodes: int = 50, seed: int = 0) -> float:
+    """Mean return of a uniformly random policy (:func:`random_policy_stats`)."""
+    return random_policy_stats(env_id, n_episodes, seed)[0]
+
+
+def random_stats(env_id: str, random_returns: dict | None) -> tuple[float, float]:
+    """(mean, SE) of random play: measured, or given by ``random_returns`` (then known exactly: SE 0)."""
     base = (random_returns or {}).get(env_id)
-    return random_policy_return(env_id) if base is None else float(base)
+    return random_policy_stats(env_id) if base is None else (float(base), 0.0)
+
+
+def random_return(env_id: str, random_returns: dict | None) -> float:
+    return random_stats(env_id, random_returns)[0]
 
 
 def goal(env_id: str, share: float, random_returns: dict | None) -> float:
     """The return that closes ``share`` of the gap between random play and the solve threshold."""
     base = random_return(env_id, random_returns)
     return base + share * (env_spec(env_id).solve_threshold - base)
+
+
+def margin(env_id: str, random_returns: dict | None) -> float:
+    """The equivalence margin on returns: EQUIV_SHARE of the gap from random play to solved."""
+    return goal(env_id, V.th().EQUIV_SHARE, random_returns) - random_return(env_id, random_returns)
+
+
+def at_random(r, rs: Resampler, random_returns: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """"No better than random guessing" per resample (claim 1's rule): +1 where the final return lies below
+    random play + margin beyond the noise of both, -1 where above it beyond the noise, 0 otherwise; with the
+    final return and its SE."""
+    final, se = agent_mean_and_se(r, rs, per_agent_final(r))
+    base, base_se = random_stats(env_of(r), random_returns)
+    return V.not_below(base - final, np.hypot(se, base_se), margin(env_of(r), random_returns)), final, se
+
+
+def shown_random(r, random_returns: dict | None = None) -> bool:
+    """The observed run is shown no better than random play (:func:`at_random`)."""
+    return bool(at_random(r, Resampler("observed", resamples=0), random_returns)[0][0] > 0)
 
 
 # --------------------------------------------------------------------------- per-agent statistics, resampled
@@ -149,27 +180,37 @@ def learned(r, rs: Resampler, random_returns: dict | None = None) -> np.ndarray:
     return V.beyond(final, se, goal(env_of(r), V.th().LEARNED_GAP, random_returns))
 
 
-def clearly_not_learned(r, random_returns: dict | None = None) -> bool:
-    """The observed final return lies below the learned line beyond the noise."""
-    return bool(learned(r, Resampler("observed", resamples=0), random_returns)[0] < 0)
-
-
 # --------------------------------------------------------------------------- gradient and loss curves
 
 
 def _curve_summary(c: np.ndarray, steps: np.ndarray, windows: dict | None = None) -> dict[str, np.ndarray]:
-    """start, peak, peak_step, end and median of every row of curves c (B, T) whose columns are at ``steps``,
+    """start, peak, peak_step, end and median of every row of curves c (B, T) whose columns are at ``steps``;
+    ``interior``: the maximum lies outside the first and last EDGE_SHARE of the curve (a peak, not a curve still
+    rising when cut or falling from its start); ``late_slope``: the least-squares slope over the second half;
     and the mean over each window name -> (first step, end step) as "mean@name" (NaN where the curve
     does not reach the window's end)."""
-    head = max(1, c.shape[1] // V.START_SHARE)
-    out = {"start": c[:, :head].mean(1), "peak": c.max(1), "peak_step": steps[c.argmax(1)],
-           "end": c[:, -1], "median": np.median(c, axis=1)}
+    T = c.shape[1]
+    head, edge = max(1, T // V.START_SHARE), max(1, round(V.EDGE_SHARE * T))
+    at = c.argmax(1)
+    out = {"start": c[:, :head].mean(1), "peak": c.max(1), "peak_step": steps[at],
+           "interior": (at >= edge) & (at < T - edge), "end": c[:, -1], "median": np.median(c, axis=1),
+           "late_slope": _late_slope(c, steps)}
     for name, (a, b) in (windows or {}).items():
         cols = (steps >= a) & (steps < b)
         step = steps[1] - steps[0] if len(steps) > 1 else 1  # 1 per step, or one block of steps
         reach = cols.any() and steps[-1] + step >= b
         out[f"mean@{name}"] = c[:, cols].mean(1) if reach else np.full(len(c), np.nan)
     return out
+
+
+def _late_slope(c: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """Least-squares slope per step of every row of c (B, T) over its second half: (B,)."""
+    xs = np.asarray(steps[c.shape[1] // 2:], dtype=float)
+    if len(xs) < 2:
+        return np.full(len(c), np.nan)
+    xc = xs - xs.mean()
+    tail = c[:, c.shape[1] // 2:]
+    return (tail - tail.mean(1, keepdims=True)) @ xc / (xc @ xc)
 
 
 def _resampled_blocks(r, key: str, rs: Resampler, steps: int, window: int):
@@ -212,15 +253,17 @@ def gradient_summary(r, rs: Resampler, window: int = 100, windows: dict | None =
     return out
 
 
-def loss_peaks(r, rs: Resampler, window: int = 100) -> np.ndarray:
-    """Highest rolling mean over agents of the loss, per resample (row 0 from metrics.loss_curve): (B,)."""
+def loss_peaks(r, rs: Resampler, window: int = 100) -> tuple[np.ndarray, bool]:
+    """Highest rolling mean over agents of the loss per resample (row 0 from metrics.loss_curve), read on the
+    gradients' window (the steps before the first stop, metrics.gradient_stats), and whether the observed
+    maximum is an interior peak (not in the window's first or last EDGE_SHARE): (B,), bool."""
     return V.memoized(("loss_peaks", id(r), rs.key, window), lambda: _loss_peaks(r, rs, window))
 
 
-def _loss_peaks(r, rs: Resampler, window: int) -> np.ndarray:
-    observed = loss_curve(r.metrics, window)
+def _loss_peaks(r, rs: Resampler, window: int) -> tuple[np.ndarray, bool]:
+    observed = loss_curve(r.metrics, window)[:steps_before_first_stop(r.metrics)]
     if not len(observed):
-        return np.full(rs.resamples + 1, np.nan)
+        return np.full(rs.resamples + 1, np.nan), False
     x, w, win, ends = _resampled_blocks(r, "loss", rs, len(observed), window)
     with np.errstate(invalid="ignore"), warnings.catch_warnings():  # agents that stopped are NaN
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -228,7 +271,8 @@ def _loss_peaks(r, rs: Resampler, window: int) -> np.ndarray:
         peaks = [np.array([np.nanmax(observed)])]
         for i in range(0, len(w), CHUNK):
             peaks.append(np.nanmax(rolling_mean(V.wmean(w[i:i + CHUNK], x), win) + offset, axis=1))
-    return np.concatenate(peaks)
+    interior = bool(_curve_summary(observed[None], np.arange(len(observed)))["interior"][0])
+    return np.concatenate(peaks), interior
 
 
 # --------------------------------------------------------------------------- comparisons
@@ -260,15 +304,14 @@ def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[st
     agrees when a is ahead beyond the noise (AHEAD) or not ahead beyond it (NOT_AHEAD), contradicts when
     the reverse holds beyond the noise, and is level otherwise. ``every``: holds when every pair agrees,
     against when one contradicts; else ("most") holds when more than MAJORITY of them agree, against
-    when at least 1 - MAJORITY contradict. Pairs where both runs stay below the learned line beyond the
-    noise compare nothing and are their own row."""
+    when at least 1 - MAJORITY contradict. Pairs where both runs are shown no better than random play
+    (claim 1's equivalence rule, :func:`at_random`) compare two failures to learn and are their own row."""
     if not compared or not enough_returns([r for p in compared for r in p]):
         return [part.unknown(env, f"no comparable pairs with {V.MIN_EPISODES}+ episodes")]
-    keep = [not (clearly_not_learned(a, random_returns) and clearly_not_learned(b, random_returns))
-            for a, b in compared]
+    keep = [not (shown_random(a, random_returns) and shown_random(b, random_returns)) for a, b in compared]
     informative = [(p, e) for p, e, k in zip(compared, expect, keep) if k]
     dropped = [f"{config_label(a)} vs {config_label(b)}" for (a, b), k in zip(compared, keep) if not k]
-    rows = left_out(part, env, dropped, "both runs stayed below the learned line")
+    rows = left_out(part, env, dropped, "both runs are shown no better than random play (claim 1's rule)")
     if not informative:
         return rows
     rs = Resampler(f"{part.claim}:{part.short}:{env}")
@@ -321,11 +364,14 @@ def gradient_summaries(results, key: str, windows: dict | None = None) -> dict[i
 
 
 def _follows(s: dict, curve: str, trend: str) -> np.ndarray:
+    """Per resample, whether one curve follows ``trend``: "rise_peak_fall" an interior peak (EDGE_SHARE) that
+    start and end lie below PEAK_DROP of; "keep_rising" ("consistently increase") a slope over the second half
+    above zero beyond the noise (the spread of its resamples) and an end above the start."""
     start, peak, end = s[f"{curve}.start"], s[f"{curve}.peak"], s[f"{curve}.end"]
     if trend == "rise_peak_fall":
-        inside = (s[f"{curve}.peak_step"] > 0) & (s[f"{curve}.peak_step"] < s["steps"] - 1)
-        return (start < V.th().PEAK_DROP * peak) & (end < V.th().PEAK_DROP * peak) & inside
-    return (end >= V.th().PEAK_DROP * peak) & (end > start)
+        return (start < V.th().PEAK_DROP * peak) & (end < V.th().PEAK_DROP * peak) & s[f"{curve}.interior"]
+    slope = s[f"{curve}.late_slope"]
+    return (V.beyond(slope, V.boot_se(slope)) > 0) & (end > start)
 
 
 EXTENSION_NOTE = ("this package's extension: claim 4's Fig. 4 shapes applied to other runs; of these the paper "
@@ -393,9 +439,11 @@ def peak_location(claim: str, env: str, step: int, runs, summaries: dict, extens
                             needed_steps=need)
     lo, hi = step / V.th().PEAK_WINDOW, step * V.th().PEAK_WINDOW
     at = np.stack([summaries[id(r)][f"{c}.peak_step"] for r in long for c in ("norm", "var")])
-    inside = ((at >= lo) & (at <= hi)).mean(0)
-    ok = inside > V.th().MAJORITY
-    headline = f"{int(((at[:, 0] >= lo) & (at[:, 0] <= hi)).sum())}/{len(at)} curves peak in {lo:,.0f}..{hi:,.0f}: " \
-               + ", ".join(f"{int(s):,}" for s in at[:, 0])
+    peak = np.stack([summaries[id(r)][f"{c}.interior"] for r in long for c in ("norm", "var")])  # a maximum at an
+    hits = (at >= lo) & (at <= hi) & peak  # edge is no peak: it counts as not around the step
+    ok = hits.mean(0) > V.th().MAJORITY
+    headline = f"{int(hits[:, 0].sum())}/{len(at)} curves peak in {lo:,.0f}..{hi:,.0f}: " + ", ".join(
+        f"{int(s):,}" + ("" if p else " (edge: no peak)") for s, p in zip(at[:, 0], peak[:, 0]))
     return part.decide(env, V.codes(ok, ~ok), headline,
-                       {"runs": [config_label(r) for r in long], "peak_steps": at[:, 0], "window": [lo, hi]})
+                       {"runs": [config_label(r) for r in long], "peak_steps": at[:, 0], "interior": peak[:, 0],
+                        "window": [lo, hi]})

@@ -59,7 +59,8 @@ LOCAL_QUOTE = ("for a local cost function (the one used throughout this work for
                "in a regime on the border of polynomial to exponential (as indicated by the R2 error on the fit)")
 SLOWER = V.Part(CLAIM, "Local-cost gradient variance decays more slowly than the global one", LOCAL_QUOTE, WHERE,
                 ("NOISE_Z",))
-BORDER = V.Part(CLAIM, "Local cost on the border of polynomial and exponential decay", LOCAL_QUOTE, WHERE, ("NOISE_Z",))
+BORDER = V.Part(CLAIM, "Local cost on the border of polynomial and exponential decay", LOCAL_QUOTE, WHERE,
+                ("NOISE_Z", "R2_MARGIN"))
 FIT_NOTE = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
 
 
@@ -139,21 +140,26 @@ def local_slower(qubits: list[int], var: dict[str, np.ndarray], agents: int) -> 
 
 
 def local_border(qubits: list[int], var: dict[str, np.ndarray]) -> Verdict:
-    """"On the border [...] as indicated by the R2 error on the fit": the exponential fit's lead in R^2 over
-    the polynomial one is smaller for the local cost than for the global one, beyond the noise (the spread
-    of its bootstrap resamples); against: larger beyond it. Not a comparison of arms: no power figure."""
+    """"On the border of polynomial and exponential decay, as indicated by the R2 error on the fit", read as the
+    sentence says: for the local cost, neither fit describes the decay better. Holds when the exponential fit's
+    R^2 lead over the polynomial one lies within +-R2_MARGIN beyond the noise (the spread of its bootstrap
+    resamples; an equivalence test); against: one fit leads by more than R2_MARGIN beyond the noise. The global
+    cost's lead is shown beside it. Not a comparison of arms: no power figure."""
     if len(qubits) < V.MIN_FIT_POINTS:
         return BORDER.unknown(ENV, f"{len(qubits)} n with a positive variance (need {V.MIN_FIT_POINTS})")
     (ge, gp), (le, lp) = _fits(qubits, var["global"]), _fits(qubits, var["local"])
-    lead = (ge.r2 - gp.r2) - (le.r2 - lp.r2)  # > 0: the local decay sits nearer the polynomial regime
+    lead = le.r2 - lp.r2  # > 0: the exponential fit describes the local decay better
     key = ("border_se", tuple(qubits), round(float(lead[0]), 6))  # a sensitivity scan has no resamples: keep the SE
     se = V.memoized(key, lambda: V.boot_se(lead))
-    side = V.beyond(lead, se)
-    headline = (f"R^2 exponential / polynomial: local {le.r2[0]:.3f} / {lp.r2[0]:.3f}, global {ge.r2[0]:.3f} / "
-                f"{gp.r2[0]:.3f}; exponential lead smaller for local by {lead[0]:+.3f} +- {se:.3f}")
+    side = V.within(lead, se, V.th().R2_MARGIN)
+    better = "exponential" if lead[0] > 0 else "polynomial"
+    headline = (f"local R^2 exponential {le.r2[0]:.3f} vs polynomial {lp.r2[0]:.3f}: {better} ahead by "
+                f"{abs(lead[0]):.3f} +- {se:.3f} (border: within +-{V.th().R2_MARGIN:.2f}); global {ge.r2[0]:.3f} / "
+                f"{gp.r2[0]:.3f}")
     return BORDER.decide(ENV, V.codes(side > 0, side < 0), headline,
                          {"qubits": qubits, "local_exp_r2": le.r2[0], "local_poly_r2": lp.r2[0],
-                          "global_exp_r2": ge.r2[0], "global_poly_r2": gp.r2[0], "lead_gap": lead[0], "stderr": se})
+                          "global_exp_r2": ge.r2[0], "global_poly_r2": gp.r2[0], "local_lead": lead[0], "stderr": se,
+                          "margin": V.th().R2_MARGIN})
 
 
 # --------------------------------------------------------------------------- the notebook's text

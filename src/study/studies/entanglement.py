@@ -45,7 +45,7 @@ WHERE = "Sec. 4.6, Fig. 7"
 NEEDS = V.Part("7", "Partial encoding needs entanglement", "models that use partial encoding require entanglement "
                "[...] When no entanglement is used, all the features of the state must be encoded into all qubits, "
                "otherwise the agent's lack the necessary information to achieve (near) optimal policies",
-               WHERE + "; Table 1", ("LEARNED_GAP", "NOISE_Z"))
+               WHERE + "; Table 1", ("NOISE_Z", "LEARNED_GAP"))
 FULL = V.Part("7", "Full encoding learns without entanglement", "while models with full encoding are capable of "
               "learning (sub-)optimal policies", WHERE, ("LEARNED_GAP", "NOISE_Z"))
 SINGLE = V.Part("7", "A single-qubit UQC solves the environment", "even a single-qubit UQC is capable of solving "
@@ -75,27 +75,32 @@ def _state(code: int) -> str:
 
 
 def needs_entanglement(runs, env: str, random_returns: dict | None = None) -> list[Verdict]:
-    """At every n the partial-encoding run with CZ learned and the one without did not (the learned line
-    under the noise rule). Against: one without CZ learned. Otherwise not enough data."""
+    """The sentence compares two models and states one level: at every n the partial-encoding run with CZ has a
+    higher final return than the one without beyond the noise of the difference (the contrast), and the one
+    without CZ does not reach a (near) optimal policy: it stays below the learned line beyond the noise (the
+    level the sentence states of it; the CZ run's level is not stated). Against: at some n the run without CZ
+    learned, or is ahead beyond the noise. Otherwise not enough data."""
     partial = [r for r in runs if model(r).family == "uqc_partial"]
     compared = _rl.pairs(partial, "entanglement", lambda r: model(r).n_qubits)
     if not _rl.enough_returns([r for p in compared for r in p]):
         return [NEEDS.unknown(env, f"needs partial-encoding runs with and without CZ, {V.MIN_EPISODES}+ episodes")]
     rs = Resampler(f"7:needs:{env}")
-    on = np.stack([_rl.learned(a, rs, random_returns) for a, _ in compared])  # (P, B)
-    off = np.stack([_rl.learned(b, rs, random_returns) for _, b in compared])
-    holds, fails = ((on > 0) & (off < 0)).all(0), (off > 0).any(0)
-    line = _rl.goal(env, V.th().LEARNED_GAP, random_returns)
     final = lambda r: _rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r))  # noqa: E731
     stats = [(final(a), final(b)) for a, b in compared]
-    headline = "; ".join(f"n={model(a).n_qubits}: CZ {x[0]:.1f} ({_state(on[i, 0])}) vs no CZ {y[0]:.1f} "
-                         f"({_state(off[i, 0])})" for i, ((a, _), ((x, _), (y, _))) in enumerate(zip(compared, stats)))
-    headline += f"; learned line {line:.1f}"
-    powers = [V.power(m[0] - line, se[0], len(_rl.per_agent_final(r)))
-              for (a, b), ((ma, sa), (mb, sb)) in zip(compared, stats) for r, m, se in ((a, ma, sa), (b, mb, sb))]
+    diffs = np.stack([x - y for (x, _), (y, _) in stats])  # (P, B)
+    ses = np.stack([np.hypot(sx, sy) for (_, sx), (_, sy) in stats])
+    side = V.beyond(diffs, ses)
+    off = np.stack([_rl.learned(b, rs, random_returns) for _, b in compared])  # (P, B)
+    holds, fails = ((side > 0) & (off < 0)).all(0), ((side < 0) | (off > 0)).any(0)
+    z0 = diffs[:, 0] / ses[:, 0]
+    headline = "; ".join(f"n={model(a).n_qubits}: CZ {x[0]:.1f} vs no CZ {y[0]:.1f} ({_state(o)}), difference "
+                         f"{d:+.1f} (z {z:+.2f})"
+                         for (a, _), ((x, _), (y, _)), d, z, o in zip(compared, stats, diffs[:, 0], z0, off[:, 0]))
+    headline += f"; learned line {_rl.goal(env, V.th().LEARNED_GAP, random_returns):.1f}"
+    powers = [V.power(d, se, len(_rl.per_agent_final(a))) for (a, _), d, se in zip(compared, diffs[:, 0], ses[:, 0])]
     details = {"qubits": [model(a).n_qubits for a, _ in compared], "final_cz": [x[0] for (x, _), _ in stats],
-               "final_no_cz": [y[0] for _, (y, _) in stats], "stderr_cz": [s[0] for (_, s), _ in stats],
-               "stderr_no_cz": [s[0] for _, (_, s) in stats], "learned_line": line}
+               "final_no_cz": [y[0] for _, (y, _) in stats], "difference": diffs[:, 0], "stderr": ses[:, 0],
+               "no_cz_learned": off[:, 0], "learned_line": _rl.goal(env, V.th().LEARNED_GAP, random_returns)}
     return [NEEDS.decide(env, V.codes(holds, fails), headline, details, power=V.weakest(powers))]
 
 

@@ -29,6 +29,7 @@ LATE = V.Part("9", "Acrobot: the variance falls with n after 10k training steps"
               "this seems to be most noticeable after 10000 training steps", WHERE, ("NOISE_Z",))
 SAYS = "The gradients exhibit a similar behavior to what was previously seen (Table 1)"
 FALLS_LATE = "Acrobot-v1"  # where the paper sees the late decrease
+FIT_NOTE = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
 
 
 def panels(results, out, names=None):
@@ -71,15 +72,16 @@ def _fit(qubits, y: np.ndarray):
 
 
 def judge_levels(qubits, levels: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, dict]:
-    """A similar range in n, per resample: for norm and variance levels (B, n) the max/min stays below
-    SAME_ORDER_RATIO and the fitted log-slope in n lies above -BP_RATE_SHARE x the barren-plateau rate
-    beyond the noise ("these gradients remain high", Table 1). Against: the ratio reaches the bound or
-    the slope lies below it beyond the noise. Returns (holds, fails, numbers of the observed row)."""
+    """A similar range in n, by equivalence, per resample: for norm and variance levels (B, n) the max/min stays
+    below SAME_ORDER_RATIO and the fitted log-slope in n lies within +-BP_RATE_SHARE x the barren-plateau rate
+    beyond the noise (two one-sided tests, verdict.within; "these gradients remain high", Table 1). Against: the
+    ratio reaches the bound or the slope lies outside the margin beyond the noise. Returns (holds, fails,
+    numbers of the observed row)."""
     holds, fails, numbers = True, False, {"qubits": list(qubits)}
     for name, y in levels.items():
         fit = _fit(qubits, y)
         bound = -V.th().BP_RATE_SHARE * RATES[name]
-        side = V.beyond(fit.slope, fit.stderr, bound)
+        side = V.within(fit.slope, fit.stderr, -bound)
         ratio = y.max(-1) / np.maximum(y.min(-1), 1e-300)
         holds = holds & (side > 0) & (ratio < V.th().SAME_ORDER_RATIO)
         fails = fails | (side < 0) | (ratio >= V.th().SAME_ORDER_RATIO)
@@ -111,15 +113,17 @@ def same_order(runs, env: str, summaries: dict, window: tuple[int, int]) -> list
     headline = (f"first {window[1]:,} steps; log-slope per qubit: norm {n['slope']:+.3f} +- {n['stderr']:.3f}, "
                 f"variance {v['slope']:+.3f} +- {v['stderr']:.3f} (barren-plateau bounds {n['bound']:+.3f}, "
                 f"{v['bound']:+.3f}); max/min {n['max_over_min']:.1f}, {v['max_over_min']:.1f}")
-    note = "a fit across n: more agents shrink its SE only as far as the scatter about the line is agent noise"
-    power = V.weakest([V.power(numbers[c]["slope"] - numbers[c]["bound"], numbers[c]["stderr"], _agents(judged),
+    note = FIT_NOTE
+    power = V.weakest([V.power(-numbers[c]["bound"] - abs(numbers[c]["slope"]), numbers[c]["stderr"], _agents(judged),
                                note=note) for c in RATES])
     return [SAME.decide(env, V.codes(holds, fails), headline, numbers, power=power)] + rows
 
 
 def late_decrease(runs, env: str, summaries: dict, wins: dict) -> Verdict:
     """The log variance over the late window (LATE_STEP to the common end) falls with n beyond the noise,
-    and more steeply than over the early window; against: it rises beyond the noise."""
+    and more steeply than over the early window beyond the noise of the two slopes' difference ("most
+    noticeable after 10000 training steps"); against: it rises beyond the noise, or falls less steeply than
+    the early one beyond it."""
     judged = sorted((r for r in runs if summaries[id(r)] is not None), key=lambda r: model(r).n_qubits)
     if len(judged) < MIN_QUBIT_COUNTS or wins["late"][1] <= LATE_STEP:
         return LATE.unknown(env, f"needs {MIN_QUBIT_COUNTS}+ qubit counts whose runs all pass {LATE_STEP:,} steps "
@@ -128,15 +132,18 @@ def late_decrease(runs, env: str, summaries: dict, wins: dict) -> Verdict:
     late, early = (_fit(qubits, np.stack([summaries[id(r)][f"var.mean@{w}"] for r in judged], axis=-1))
                    for w in ("late", "early"))
     side = V.beyond(late.slope, late.stderr)
-    holds, fails = (side < 0) & (late.slope < early.slope), side > 0
+    steeper = V.beyond(late.slope - early.slope, np.hypot(late.stderr, early.stderr))
+    holds, fails = (side < 0) & (steeper < 0), (side > 0) | (steeper > 0)
     headline = (f"log-slope of the variance per qubit: steps {LATE_STEP:,}..{wins['late'][1]:,} "
                 f"{late.slope[0]:+.3f} +- {late.stderr[0]:.3f}; before {LATE_STEP:,} {early.slope[0]:+.3f} +- "
                 f"{early.stderr[0]:.3f}")
+    gap_se = float(np.hypot(late.stderr[0], early.stderr[0]))
+    headline += f"; late - early {late.slope[0] - early.slope[0]:+.3f} +- {gap_se:.3f}"
     details = {"qubits": qubits, "late_window": list(wins["late"]), "late_slope": late.slope[0],
                "late_stderr": late.stderr[0], "early_slope": early.slope[0], "early_stderr": early.stderr[0]}
     return LATE.decide(env, V.codes(holds, fails), headline, details,
-                       power=V.power(late.slope[0], late.stderr[0], _agents(judged),
-                                     note="a fit across n: more agents help only as far as its scatter is agent noise"))
+                       power=V.weakest([V.power(x, se, _agents(judged), note=FIT_NOTE) for x, se in
+                                        ((late.slope[0], late.stderr[0]), (late.slope[0] - early.slope[0], gap_se))]))
 
 
 # --------------------------------------------------------------------------- the notebook's text

@@ -153,7 +153,7 @@ def claims(results) -> list[Verdict]:
         # a rerun of some runs (``only``, or a variant not run in full yet) leaves to the reference the rows
         # that need the others: the reference's same runs cannot judge them either
         some = "only" in about or bool(runs["missing"])
-        out += [_against(v, reference.get(key), choice, about["study"], key)
+        out += [_against(v, reference.get(key), choice, about["study"], key, subset=some)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
                 if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
     return out
@@ -165,8 +165,13 @@ def _unjudged(v: Verdict | None) -> bool:
     return v is None or (v.outcome == V.UNKNOWN and v.robustness is None)
 
 
-def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = ()) -> Verdict:
-    """The alternative's verdict on one row, with the reference's beside it and whether they agree."""
+SUBSET = "on these runs only"  # a reference verdict judged on a variant's subset of the study's runs says so
+
+
+def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = (),
+             subset: bool = False) -> Verdict:
+    """The alternative's verdict on one row, with the reference's beside it and whether they agree; ``subset``:
+    the reference's verdict is on the variant's runs only, not the reference row's, and is labelled so."""
     ref_outcome = ref.outcome if ref is not None else V.UNKNOWN
     if alt.outcome == ref_outcome:
         agreement = "undecided" if alt.outcome == V.UNKNOWN else "agrees"
@@ -174,8 +179,10 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key:
         agreement = "decides" if ref_outcome == V.UNKNOWN else "leaves open"
     else:
         agreement = "differs"
-    headline = f"{name}: {agreement} (reference: {ref_outcome}); {alt.headline}"
-    details = {"reference": ref_outcome, "reference_label": ref.label if ref is not None else V.UNKNOWN,
+    where = f", {SUBSET}" if subset else ""
+    headline = f"{name}: {agreement} (reference{where}: {ref_outcome}); {alt.headline}"
+    ref_label = (ref.label if ref is not None else V.UNKNOWN) + (f" ({SUBSET})" if subset else "")
+    details = {"reference": ref_outcome, "reference_label": ref_label, "subset": subset,
                "agreement": agreement, "about": _about(name.split(",")[0])["about"],
                "study": study, "row": list(key), "alternative": alt.details,
                "reference_details": ref.details if ref is not None else {}}

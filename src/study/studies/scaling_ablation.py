@@ -49,13 +49,13 @@ def _claims(results, random_returns: dict | None) -> list[Verdict]:
 PERFORMANCE = "Sec. 4.3, Fig. 3"
 NO_OUTPUT = V.Part("1", "No output scaling -> returns no better than a random policy",
                    "Agents that do not use trainable output scaling perform very poorly, no better than random "
-                   "guessing", PERFORMANCE, ("LEARNED_GAP", "NOISE_Z"))
+                   "guessing", PERFORMANCE, ("EQUIV_SHARE", "NOISE_Z"))
 INPUT = V.Part("2", "Input scaling -> higher returns than without, other settings equal",
-               "models that use it consistently outperform models that do not", PERFORMANCE, ("NOISE_Z", "LEARNED_GAP"))
+               "models that use it consistently outperform models that do not", PERFORMANCE, ("NOISE_Z", "EQUIV_SHARE"))
 REUPLOAD = V.Part("3", "Data re-uploading -> higher returns in most settings, except without input scaling on Acrobot",
                   "most models that use data re-uploading outperform those that do not in both environments [...] "
                   "However, this is not the case for the models without trainable input scaling in the Acrobot-v1 "
-                  "environment", PERFORMANCE, ("NOISE_Z", "MAJORITY", "LEARNED_GAP"))
+                  "environment", PERFORMANCE, ("NOISE_Z", "MAJORITY", "EQUIV_SHARE"))
 EXCEPTION = ("Acrobot-v1", False)  # (environment, input scaling) where the paper says re-uploading does not lead
 VARIANCE = V.Part("5", "Re-uploading models have the largest gradient variance",
                   "the data re-uploading models exhibit the highest gradient's variance among all models",
@@ -63,8 +63,9 @@ VARIANCE = V.Part("5", "Re-uploading models have the largest gradient variance",
 
 
 def no_output_scaling(results, random_returns: dict | None = None) -> list[Verdict]:
-    """Claim 1: every run without output scaling stays below the learned line (verdict.LEARNED_GAP) beyond
-    the agents' noise; against: one lies above it beyond the noise; otherwise not enough data."""
+    """Claim 1, "no better than random guessing", by equivalence: every run without output scaling has a final
+    return below a uniformly random policy's (measured by the package) plus the margin (verdict EQUIV_SHARE)
+    beyond the noise; against: one lies above it beyond the noise; otherwise not enough data."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env and not model(r).output_scaling]
@@ -72,16 +73,18 @@ def no_output_scaling(results, random_returns: dict | None = None) -> list[Verdi
             out.append(NO_OUTPUT.unknown(env, f"no runs without output scaling with {V.MIN_EPISODES}+ episodes"))
             continue
         rs = Resampler(f"1:{env}")
-        line = _rl.goal(env, V.th().LEARNED_GAP, random_returns)
-        stats = [_rl.agent_mean_and_se(r, rs, _rl.per_agent_final(r)) for r in runs]
-        side = np.stack([V.beyond(f, se, line) for f, se in stats])  # (R, B)
-        finals = np.stack([f for f, _ in stats])
-        ses = np.array([se[0] for _, se in stats])
-        headline = f"final {', '.join(f'{f:.1f}' for f in finals[:, 0])}; learned line {line:.1f}"
-        details = {"runs": [config_label(r) for r in runs], "final": finals[:, 0], "stderr": ses, "line": line,
-                   "random": _rl.random_return(env, random_returns)}
-        powers = [V.power(f - line, se, len(_rl.per_agent_final(r))) for r, f, se in zip(runs, finals[:, 0], ses)]
-        out.append(NO_OUTPUT.decide(env, V.codes((side < 0).all(0), (side > 0).any(0)), headline, details,
+        base, base_se = _rl.random_stats(env, random_returns)
+        m = _rl.margin(env, random_returns)
+        judged = [_rl.at_random(r, rs, random_returns) for r in runs]
+        side = np.stack([j[0] for j in judged])  # (R, B)
+        finals = np.stack([j[1] for j in judged])
+        ses = np.array([np.hypot(j[2][0], base_se) for j in judged])
+        headline = (f"final {', '.join(f'{f:.1f}' for f in finals[:, 0])}; random policy {base:.1f} +- {base_se:.1f}, "
+                    f"equivalence margin +{m:.1f}")
+        details = {"runs": [config_label(r) for r in runs], "final": finals[:, 0], "stderr": ses, "random": base,
+                   "random_se": base_se, "margin": m}
+        powers = [V.power(base + m - f, se, len(_rl.per_agent_final(r))) for r, f, se in zip(runs, finals[:, 0], ses)]
+        out.append(NO_OUTPUT.decide(env, V.codes((side > 0).all(0), (side < 0).any(0)), headline, details,
                                     power=V.weakest(powers)))
     return out
 
@@ -113,8 +116,9 @@ def reuploading(results, random_returns: dict | None = None) -> list[Verdict]:
 
 
 def reuploading_variance(results, summaries: dict) -> list[Verdict]:
-    """Claim 5: per environment, the highest peak gradient variance of a re-uploading run exceeds the
-    highest of a baseline run beyond the noise (the spread of its bootstrap resamples of the agents)."""
+    """Claim 5: per environment, every re-uploading run's peak gradient variance exceeds every baseline run's
+    beyond the noise (the log ratio against the spread of its bootstrap resamples of the agents); against: a
+    baseline run lies above a re-uploading run beyond the noise; otherwise not enough data."""
     out = []
     for env in envs(results):
         runs = [r for r in results if env_of(r) == env and summaries[id(r)] is not None]
@@ -124,18 +128,23 @@ def reuploading_variance(results, summaries: dict) -> list[Verdict]:
             out.append(VARIANCE.unknown(env, f"needs both families with {V.MIN_TRAIN_STEPS}+ training steps"
                                         + shorter, left_out=short))
             continue
-        peaks = np.stack([summaries[id(r)]["var.peak"] for r in runs])  # (R, B)
-        fam = np.array([model(r).family == "skolik_reuploading" for r in runs])
-        gap = np.log(peaks[fam].max(0)) - np.log(peaks[~fam].max(0))  # log ratio: peaks span orders of magnitude
-        se = V.boot_se(gap)
-        side = V.beyond(gap, se)
-        top = peaks[:, 0].argmax()
-        headline = (f"largest peak variance {peaks[top, 0]:.3g} from {config_label(runs[top])}; re-uploading / "
-                    f"baseline best {np.exp(gap[0]):.2f}x (z {gap[0] / se:+.2f})")
-        details = {"runs": [config_label(r) for r in runs], "peak_variance": peaks[:, 0], "log_ratio": gap[0],
-                   "log_ratio_se": se}
-        out.append(VARIANCE.decide(env, V.codes(side > 0, side < 0), headline, details,
-                                   power=V.power(gap[0], se, _agents(runs[0]))))
+        peaks = {id(r): summaries[id(r)]["var.peak"] for r in runs}  # (B,) each
+        reup = [r for r in runs if model(r).family == "skolik_reuploading"]
+        base = [r for r in runs if model(r).family != "skolik_reuploading"]
+        pairs = [(a, b) for a in reup for b in base]
+        gaps = np.stack([np.log(peaks[id(a)]) - np.log(peaks[id(b)]) for a, b in pairs])  # log ratios: (P, B)
+        ses = np.array([V.boot_se(g) for g in gaps])
+        side = V.beyond(gaps, ses[:, None])
+        cells = [f"{config_label(a)} / {config_label(b)} {np.exp(g[0]):.2f}x (z {g[0] / se:+.2f})"
+                 for (a, b), g, se in zip(pairs, gaps, ses)]
+        headline = f"{int((side[:, 0] > 0).sum())}/{len(pairs)} re-uploading / baseline pairs above beyond the " \
+                   "noise: " + "; ".join(cells)
+        details = {"runs": [config_label(r) for r in runs], "peak_variance": [float(peaks[id(r)][0]) for r in runs],
+                   "pairs": [[config_label(a), config_label(b)] for a, b in pairs], "log_ratio": gaps[:, 0],
+                   "log_ratio_se": ses}
+        power = V.weakest([V.power(g[0], se, _agents(runs[0])) for g, se in zip(gaps, ses)])
+        out.append(VARIANCE.decide(env, V.codes((side > 0).all(0), (side < 0).any(0)), headline, details,
+                                   power=power))
         out += _rl.left_out(VARIANCE, env, short, _rl.TOO_SHORT)
     return out
 

@@ -31,10 +31,10 @@ PARTS = (
     V.Part(CLAIM, "UQC gradient norm and variance show no clear trend in n", "for the UQC models, there is not a clear "
            "trend in the behavior of the norm of the gradient. Moreover, while the variances across the models with "
            "different numbers of qubits behave similarly, there is not a clear decrease in the variance unlike what "
-           "is seen for the Skolik models", WHERE_GRAD, ("NOISE_Z",)),
+           "is seen for the Skolik models", WHERE_GRAD, ("NOISE_Z", "BP_RATE_SHARE")),
     V.Part(CLAIM, "UQC cost below Skolik at every n", OUTPERFORMS, WHERE_PERF, ("NOISE_Z",)),
     V.Part(CLAIM, "UQC accuracy does not fall as n grows", "Moreover, this performance does not decrease as the "
-           "number of qubits increases", WHERE_PERF, ("NOISE_Z",)),
+           "number of qubits increases", WHERE_PERF, ("NOISE_Z", "ACCURACY_SLOPE_MARGIN")),
 )
 READ_EPOCHS = (1, 10, 25, 50)  # the paper gives no epoch count: trends are read at these epochs and over the curve
 
@@ -169,9 +169,10 @@ def _read(s, key: str) -> dict[str, np.ndarray]:
 def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
     """Spearman rho of n with the mean gradient norm and the plotted per-step variance, under the noise
     rule (verdict.rank_trend). "decrease" (Skolik, "upon initialization"): read at epoch 1, the other
-    epochs shown; "none" (UQC, throughout training): no clear norm trend and no clear variance decrease
-    at every read epoch and over the whole curve holds, a clear one at every one is against, mixed
-    (the verdict depends on an epoch the paper does not give) is not enough data."""
+    epochs shown; "none" (UQC, throughout training), by equivalence: the log-slope in n of the norm within
+    +-BP_RATE_SHARE x its barren-plateau rate and the variance's not below -BP_RATE_SHARE x its rate, at every
+    read epoch and over the whole curve, holds; outside the margin beyond the noise at every one is against;
+    mixed (the verdict depends on an epoch the paper does not give) is not enough data."""
     if s is None or len(qubits) < V.SPEARMAN_MIN_POINTS:
         return part.unknown(label, f"needs the family at {V.SPEARMAN_MIN_POINTS}+ values of n")
     norms, vars_ = _read(s, "norm"), _read(s, "var")
@@ -179,11 +180,22 @@ def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
     if want == "decrease":
         (rn, sn), (rv, sv) = rho["epoch 1"]
         ok, bad = (sn < 0) & (sv < 0), (sn > 0) | (sv > 0)
-    else:
-        clear = np.stack([(sn != 0) | (sv < 0) for (_, sn), (_, sv) in rho.values()])  # (W, B)
-        ok, bad = ~clear.any(0), clear.all(0)
+    else:  # "no clear trend", by equivalence, as claim 9 reads "a similar range": the log-slope in n of the norm
+        # within +-BP_RATE_SHARE x its barren-plateau rate, and the variance's not below -that x its rate
+        flat, clear, slopes = [], [], []
+        for w in norms:
+            fn, fv = (V.linear_fits(qubits, np.log(np.maximum(x[w], 1e-300))) for x in (norms, vars_))
+            mn, mv = V.th().BP_RATE_SHARE * V.BP_RATE_NORM, V.th().BP_RATE_SHARE * V.BP_RATE_VARIANCE
+            en, ev = V.within(fn.slope, fn.stderr, mn), V.not_below(fv.slope, fv.stderr, mv)
+            flat.append((en > 0) & (ev > 0))
+            clear.append((en < 0) | (ev < 0))
+            slopes.append(f"{w} {fn.slope[0]:+.3f} +- {fn.stderr[0]:.3f} / {fv.slope[0]:+.3f} +- {fv.stderr[0]:.3f}")
+        ok, bad = np.all(flat, axis=0), np.all(clear, axis=0)
     headline = "Spearman with n, norm / variance: " + "; ".join(
         f"{w} {rn[0]:+.2f} / {rv[0]:+.2f}" for w, ((rn, _), (rv, _)) in rho.items())
+    if want == "none":
+        headline = (f"log-slope per qubit, norm / variance (margins +-{mn:.3f} / -{mv:.3f}): " + "; ".join(slopes)
+                    + "; " + headline)
     details = {"qubits": qubits, **{f"rho_norm {w}": rn[0] for w, ((rn, _), _) in rho.items()},
                **{f"rho_var {w}": rv[0] for w, (_, (rv, _)) in rho.items()},
                "norm epoch 1": norms["epoch 1"][0], "var epoch 1": vars_["epoch 1"][0]}
@@ -201,15 +213,22 @@ def _trend(qubits, s, part: V.Part, want: str, label: str) -> Verdict:
 
 
 def _no_drop(qubits, uq, label: str) -> Verdict:
-    """UQC's final validation accuracy does not fall with n beyond the noise (Spearman, verdict.rank_trend)."""
+    """UQC's final validation accuracy does not fall as n grows, by non-inferiority: the fitted accuracy slope
+    per qubit lies above -ACCURACY_SLOPE_MARGIN beyond the noise (the fit's SE and its bootstrap spread over
+    models together); against: below it beyond the noise."""
     part = PARTS[5]
     if uq is None or len(qubits) < V.SPEARMAN_MIN_POINTS:
         return part.unknown(label, f"needs UQC at {V.SPEARMAN_MIN_POINTS}+ values of n")
-    rho, side = V.rank_trend(qubits, uq["val"])
-    headline = f"UQC final validation accuracy, Spearman with n {rho[0]:+.2f}: " + ", ".join(
-        f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0]))
-    return part.decide(label, V.codes(side >= 0, side < 0), headline, {"qubits": qubits, "rho": rho[0],
-                       "val_acc": uq["val"][0]}, power=V.rank_power(rho[0], len(qubits), "values of n"))
+    fit = V.linear_fits(qubits, uq["val"])
+    se = np.hypot(np.nan_to_num(fit.stderr[0]), np.nan_to_num(V.boot_se(fit.slope)))
+    m = V.th().ACCURACY_SLOPE_MARGIN
+    side = V.not_below(fit.slope, se, m)
+    headline = (f"UQC final validation accuracy, slope per qubit {fit.slope[0]:+.4f} +- {se:.4f} (margin -{m:.3f}): "
+                + ", ".join(f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0])))
+    return part.decide(label, V.codes(side > 0, side < 0), headline,
+                       {"qubits": qubits, "slope": fit.slope[0], "stderr": se, "margin": m, "val_acc": uq["val"][0]},
+                       power=V.power(fit.slope[0] + m, se, uq["models"], "models",
+                                     note="a fit across n: more models shrink only the agent part of its SE"))
 
 
 # --------------------------------------------------------------------------- the notebook's text

@@ -24,7 +24,7 @@ PARTS = {
     "small": V.Part("6", "C = 1 as good as or better than moderate C", "really low values of C (even a value of "
                     "C=1, which corresponds to a model that does not use a target network), achieve a level of "
                     "performance equal to or even better than moderate values of C", WHERE,
-                    ("NOISE_Z", "LEARNED_GAP")),
+                    ("NOISE_Z", "EQUIV_SHARE")),
     "loss": V.Part("6", "Loss more stable (lower peaks) as C grows", "as C increases, the loss function becomes more "
                    "stable and the maximum values it achieves start decreasing", WHERE, ("NOISE_Z",)),
     "gradients": V.Part("6", "Gradient norm and variance peaks fall with C, like the loss", "both the gradients' norm "
@@ -58,34 +58,52 @@ def _judge(test: str, env: str, runs, random_returns: dict | None) -> Verdict:
     part = PARTS[test]
     if len(runs) < MIN_PERIODS or not _rl.enough_returns(runs):
         return part.unknown(env, f"needs {MIN_PERIODS}+ values of C with {V.MIN_EPISODES}+ episodes")
-    if test in ("speed", "small") and all(_rl.clearly_not_learned(r, random_returns) for r in runs):
-        return part.unknown(env, "every C stayed below the learned line (too short to compare speeds)")
+    if test in ("speed", "small") and all(_rl.shown_random(r, random_returns) for r in runs):
+        return part.unknown(env, "every C is shown no better than random play (too short to compare speeds)")
     rs = Resampler(f"6:{test}:{env}")
     cs = [r.config.dqn.target_every for r in runs]
     if test == "speed":
         auc = np.stack([_rl.mean_returns(r, rs) for r in runs], axis=-1)  # (B, C)
         return _trend(part, env, cs, auc, "mean return")
     if test == "loss":
-        peaks = np.stack([_rl.loss_peaks(r, rs) for r in runs], axis=-1)
-        return _trend(part, env, cs, peaks, "loss peak")
+        judged = [_rl.loss_peaks(r, rs) for r in runs]
+        keep = [i for i, (_, interior) in enumerate(judged) if interior]
+        if len(keep) < MIN_PERIODS:
+            return _edge_unknown(part, env, cs, keep, "loss")
+        peaks = np.stack([judged[i][0] for i in keep], axis=-1)
+        return _trend(part, env, [cs[i] for i in keep], peaks, "loss peak", _edges(cs, keep))
     if test == "gradients":
         return _gradient_peaks(part, env, cs, runs)
     (first, se1), (second, se2) = (_rl.agent_mean_and_se(r, rs, _rl.per_agent_mean(r)) for r in runs[:2])
-    se = np.hypot(se1, se2)
-    side = V.beyond(first - second, se)  # "equal to or even better": not behind beyond the noise
+    se, m = np.hypot(se1, se2), _rl.margin(env, random_returns)
+    side = V.not_below(first - second, se, m)  # "equal to or even better": non-inferiority within the margin
     headline = (f"C={cs[0]}: {first[0]:.1f} vs C={cs[1]}: {second[0]:.1f}, difference {first[0] - second[0]:+.1f} "
-                f"+- {se[0]:.1f}")
-    return part.decide(env, V.codes(side >= 0, side < 0), headline,
-                       {"C": cs[:2], "mean_return": [first[0], second[0]], "stderr": se[0]},
-                       power=V.power(first[0] - second[0], se[0], len(_rl.per_agent_mean(runs[0]))))
+                f"+- {se[0]:.1f} (equivalence margin -{m:.1f})")
+    return part.decide(env, V.codes(side > 0, side < 0), headline,
+                       {"C": cs[:2], "mean_return": [first[0], second[0]], "stderr": se[0], "margin": m},
+                       power=V.power(first[0] - second[0] + m, se[0], len(_rl.per_agent_mean(runs[0]))))
 
 
-def _trend(part: V.Part, env: str, cs: list[int], values: np.ndarray, what: str) -> Verdict:
+def _edges(cs: list[int], keep: list[int]) -> list[int]:
+    """The C whose curve has no interior peak (its maximum in the first or last EDGE_SHARE of the window)."""
+    return [c for i, c in enumerate(cs) if i not in keep]
+
+
+def _edge_unknown(part: V.Part, env: str, cs: list[int], keep: list[int], what: str) -> Verdict:
+    edges = ", ".join(f"C={c}" for c in _edges(cs, keep))
+    return part.unknown(env, f"{len(keep)} of {len(cs)} {what} curves have an interior peak (needs {MIN_PERIODS}); "
+                        f"no peak, the maximum at the window's edge (still rising when cut or falling from the "
+                        f"start): {edges}", no_peak=_edges(cs, keep))
+
+
+def _trend(part: V.Part, env: str, cs: list[int], values: np.ndarray, what: str, edges: list[int] = ()) -> Verdict:
     """Holds when Spearman(C, values) falls beyond the noise (verdict.rank_trend), against when it
-    rises beyond it; a constant series or a rank within the noise is not enough data."""
+    rises beyond it; a constant series or a rank within the noise is not enough data. ``edges``: the C left
+    out for having no interior peak, named in the headline."""
     rho, side = V.rank_trend(cs, values)
     headline = f"Spearman(C, {what}) = {rho[0]:+.2f}; " + ", ".join(f"C={c}: {v:.3g}" for c, v in zip(cs, values[0]))
-    details = {"C": cs, what.replace(" ", "_"): values[0], "rho": rho[0]}
+    headline += f"; no interior peak, left out: {', '.join(f'C={c}' for c in edges)}" if edges else ""
+    details = {"C": cs, what.replace(" ", "_"): values[0], "rho": rho[0], "no_peak": list(edges)}
     return part.decide(env, V.codes(side < 0, side > 0), headline, details,
                        power=V.rank_power(rho[0], len(cs), "values of C"))
 
@@ -95,11 +113,17 @@ def _gradient_peaks(part: V.Part, env: str, cs: list[int], runs) -> Verdict:
     summaries = _rl.gradient_summaries(runs, f"6:gradients:{env}")
     if any(summaries[id(r)] is None for r in runs):
         return part.unknown(env, _rl.TOO_SHORT)
+    keep = [i for i, r in enumerate(runs) if all(summaries[id(r)][f"{c}.interior"][0] for c in ("norm", "var"))]
+    if len(keep) < MIN_PERIODS:
+        return _edge_unknown(part, env, cs, keep, "gradient")
+    edges, runs, cs = _edges(cs, keep), [runs[i] for i in keep], [cs[i] for i in keep]
     out = {c: np.stack([summaries[id(r)][f"{c}.peak"] for r in runs], axis=-1) for c in ("norm", "var")}
     (rn, sn), (rv, sv) = (V.rank_trend(cs, out[c]) for c in ("norm", "var"))
     headline = (f"Spearman(C, peak): norm {rn[0]:+.2f}, variance {rv[0]:+.2f}; norm peaks "
                 + ", ".join(f"C={c}: {v:.3g}" for c, v in zip(cs, out["norm"][0])))
-    details = {"C": cs, "norm_peak": out["norm"][0], "var_peak": out["var"][0], "rho_norm": rn[0], "rho_var": rv[0]}
+    headline += f"; no interior peak, left out: {', '.join(f'C={c}' for c in edges)}" if edges else ""
+    details = {"C": cs, "norm_peak": out["norm"][0], "var_peak": out["var"][0], "rho_norm": rn[0], "rho_var": rv[0],
+               "no_peak": edges}
     power = V.weakest([V.rank_power(rn[0], len(cs), "values of C"), V.rank_power(rv[0], len(cs), "values of C")])
     return part.decide(env, V.codes((sn < 0) & (sv < 0), (sn > 0) | (sv > 0)), headline, details, power=power)
 
