@@ -263,3 +263,17 @@ def test_a_variant_not_run_in_full_gives_only_the_rows_its_runs_can_judge(monkey
     assert robustness._pairs(partial)["seed_1"]["missing"] and not robustness._pairs(runs)["seed_1"]["missing"]
     assert sorted({v.claim for v in robustness.claims(partial)}) == ["6"]
     assert sorted({v.claim for v in robustness.claims(runs)}) == ["1", "6"]
+
+
+def test_the_stopping_rule_counts_every_pooled_look_and_no_more_than_two():
+    """A second seed and more agents are looks alike: the third pooled judgement of a row is shown, marked, and
+    stays out of the robustness counts (docs/study.md#s11)."""
+    names = ["seed_1, pooled", "agents_23, pooled", "agents_74, pooled", "truncation"]
+    rows = [robustness._against(_verdict(V.UNKNOWN), _verdict(V.UNKNOWN), n, "target_period", KEY) for n in names]
+    judged = robustness.stopping_rule(rows)
+    assert [r.details.get("look") for r in judged] == [1, 2, 3, None]
+    assert [r.details.get("counted") for r in judged] == [True, True, False, None]
+    assert judged[2].headline.startswith("look 3 of 2 allowed, not counted")
+    summary = claims_table.robustness_summary([r.record("paper") for r in judged])
+    assert summary.startswith("1 reference rows were judged again under another seed or choice (3 judgements)")
+    assert "1 pooled looks past the stopping rule's 2 per row" in summary

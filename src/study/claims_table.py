@@ -18,9 +18,8 @@ CHANGED = {  # how a rerun's verdict can move from the reference's (details.agre
     "leaves open": "a rerun leaves open what the reference decided",
     "differs": "a rerun gives the opposite verdict",
 }
-MARKERS = {"table": ("<!-- claims:begin -->", "<!-- claims:end -->"),
+MARKERS = {"matrix": ("<!-- matrix:begin -->", "<!-- matrix:end -->"),  # one line per claim part, a column per env
            "counts": ("<!-- claims-counts:begin -->", "<!-- claims-counts:end -->"),
-           "robustness": ("<!-- robustness:begin -->", "<!-- robustness:end -->"),
            "tally": ("<!-- tally -->", "<!-- /tally -->")}  # the first screen's tally, inline, over every row
 INLINE = ("tally",)
 EXTENSION_HEADING = "This package's extension, not the paper's claim"
@@ -135,12 +134,38 @@ def readme_blocks(reports: Path, notebooks: list[str], prefix: str = "reports/pa
     """The README's generated table and counts sentence, from the claims.json files under ``reports``."""
     loaded = load_rows(reports, notebooks)
     rows = [(name, r) for name, rs in loaded for r in rs if not r.get("choice")]  # the reference's own verdicts
-    links = [f"[{name}]({prefix}/{name}.ipynb)" for name, _ in rows]
-    table = markdown_rows([r for _, r in rows], links)
     counted = tally([r for _, r in rows])
-    others = [r for _, rs in loaded for r in rs if r.get("choice")]
-    return {"table": "\n".join(table).rstrip("\n"), "counts": counts_sentence(counted),
-            "tally": counted.sentence(), "robustness": robustness_summary(others, rows)}
+    return {"matrix": matrix(rows, prefix), "counts": counts_sentence(counted), "tally": counted.sentence()}
+
+
+SHORT = {"holds": "holds", "does not hold": "**does not hold**", "not enough data": "open"}  # matrix cells
+
+
+def matrix(rows: list[tuple[str, dict]], prefix: str = "reports/paper") -> str:
+    """The README's verdict matrix: one line per part of the paper's claims (the extension rows are counted by
+    the tally and shown in summary.md), one column per environment or data setting, each cell the verdict with
+    its robustness, linked to its notebook's table in summary.md; a part's "left out" row is a note in its cell.
+    "open" is "not enough data"."""
+    rows = [(name, r) for name, r in rows if not r.get("extension")]
+    envs = list(dict.fromkeys(r["env"] for _, r in rows))
+    parts: dict[tuple, dict[str, list]] = {}
+    for name, r in rows:
+        parts.setdefault((r["id"], r["part"]), {}).setdefault(r["env"], []).append((name, r))
+    lines = ["| claim | " + " | ".join(envs) + " |", "|---|" + "---|" * len(envs)]
+    for (claim, part), cells in parts.items():
+        line = [f"{claim}. {_cell(part)}"]
+        for env in envs:
+            found = cells.get(env, [])
+            main = [(n, r) for n, r in found if "left_out" not in r.get("details", {})] or found
+            if not main:
+                line.append("")
+                continue
+            name, r = main[0]
+            label = r.get("verdict_label", r["verdict"]).replace(r["verdict"], SHORT[r["verdict"]], 1)
+            more = len(found) - len(main)
+            line.append(f"[{label}]({prefix}/summary.md#{name})" + (f" ({more} pairs left out)" if more else ""))
+        lines.append("| " + " | ".join(line) + " |")
+    return "\n".join(lines)
 
 
 def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | None = None) -> str:
@@ -150,6 +175,8 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
     row) of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
+    beyond = [r for r in rows if r["details"].get("counted") is False]  # past the stopping rule's looks
+    rows = [r for r in rows if r["details"].get("counted") is not False]
     by_row: dict[tuple, list[dict]] = {}
     for r in rows:
         by_row.setdefault((r["details"].get("study", ""), *r["details"].get("row", ())), []).append(r)
@@ -170,6 +197,9 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
         n_left = sum(k not in by_row for k in keyed)
         rows_are = "1 row is" if n_left == 1 else f"{n_left} rows are"
         text += f". {rows_are} not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
+    if beyond:
+        text += (f". {len(beyond)} pooled looks past the stopping rule's {beyond[0]['details']['looks_allowed']} per "
+                 f"row are shown in the robustness notebook and not counted ({_listed_rows(beyond)})")
     text += "."
     if moved:  # each such row once: its reference verdict, and every rerun that moves it with its verdict
         lines = ["", "", "| row | reference | the reruns that move it |", "|---|---|---|"]
@@ -180,6 +210,10 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
             lines.append(f"| {alts[0]['claim']} | {alts[0]['details'].get('reference_label', '?')} | {moves} |")
         text += "\n".join(lines)
     return text
+
+
+def _listed_rows(rows: list[dict]) -> str:
+    return "; ".join(f"{r['claim']} under {r['choice']}" for r in rows)
 
 
 def render_readme(text: str, blocks: dict[str, str]) -> str:

@@ -25,7 +25,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_tally
+from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
 from .claims_table import tally as count_verdicts
 from .config import ConfigError
 from .digest import Digests, MissingDigests, open_results
@@ -357,6 +357,11 @@ def summary_markdown(profile: str, out: Path) -> str:
                  f"{len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")
+    if robust:  # every reference row some rerun moves, with the reruns that move it (the README links here)
+        loaded = load_rows(out, reported_notebooks(out))
+        reference = [(n, r) for n, rs in loaded for r in rs if not r.get("choice")]
+        lines += ["**Under another seed or choice** (the robustness notebook, docs/study.md#s11): "
+                  + robustness_summary([r for r in rows if r.get("choice")], reference), ""]
     note = settings_note(profile)
     lines += [f"**{note}**", ""] if note else []
     if bad:

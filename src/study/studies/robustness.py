@@ -25,6 +25,7 @@ PARAMS = "params/robustness.yaml"
 BASES = {m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling, barren_plateau,
                              supervised)}
 POOLED = "pooled"  # the choice suffix of rows judged on the reference's and the rerun's agents together
+MAX_LOOKS = 2  # pooled looks (a second seed, more agents) a row may get: looking until a test passes inflates it
 
 
 def _pairs(results) -> dict[str, dict[str, list]]:
@@ -156,6 +157,25 @@ def claims(results) -> list[Verdict]:
         out += [_against(v, reference.get(key), choice, about["study"], key, subset=some)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
                 if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
+    return stopping_rule(out)
+
+
+def stopping_rule(rows: list[Verdict]) -> list[Verdict]:
+    """The one stopping rule (docs/study.md#s11): every pooled judgement of a reference row (a second seed, more
+    agents) is a look, counted in the variants file's order; a row gets MAX_LOOKS. A look past them is shown,
+    marked "not counted", and stays out of the robustness counts; details carry look and counted."""
+    seen: dict[tuple, int] = {}
+    out = []
+    for v in rows:
+        if not v.choice.endswith(f", {POOLED}"):
+            out.append(v)
+            continue
+        key = (v.details.get("study"), tuple(v.details.get("row", ())))
+        look = seen[key] = seen.get(key, 0) + 1
+        counted = look <= MAX_LOOKS
+        note = "" if counted else f"look {look} of {MAX_LOOKS} allowed, not counted: "
+        out.append(replace(v, headline=note + v.headline,
+                           details={**v.details, "look": look, "looks_allowed": MAX_LOOKS, "counted": counted}))
     return out
 
 
