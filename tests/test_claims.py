@@ -91,7 +91,7 @@ def test_silent_drop_is_its_own_row():
     runs = ablation(in_base=20, out_base=21)  # the baseline pair never learns
     rows = scaling_ablation.input_scaling(runs, RANDOM)
     assert outcomes(rows) == [HOLDS, UNKNOWN]
-    assert "skolik_baseline" in rows[1].headline and "shown no better than random play" in rows[1].headline
+    assert "skolik_baseline" in rows[1].headline and "neither run is shown better than random play" in rows[1].headline
     # An environment where no pair learned gives only the "not enough data" row.
     acro = ablation(-495, -494, -493, -492, env=ACRO)
     assert outcomes(scaling_ablation.input_scaling(runs + acro, RANDOM), env=ACRO) == [UNKNOWN]

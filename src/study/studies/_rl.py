@@ -132,9 +132,10 @@ def at_random(r, rs: Resampler, random_returns: dict | None = None) -> tuple[np.
     return V.not_below(base - final, np.hypot(se, base_se), margin(env_of(r), random_returns)), final, se
 
 
-def shown_random(r, random_returns: dict | None = None) -> bool:
-    """The observed run is shown no better than random play (:func:`at_random`)."""
-    return bool(at_random(r, Resampler("observed", resamples=0), random_returns)[0][0] > 0)
+def beats_random(r, random_returns: dict | None = None) -> bool:
+    """The observed run is shown better than random play: its final return lies above random play + the margin
+    beyond the noise (:func:`at_random`, claim 1's rule)."""
+    return bool(at_random(r, Resampler("observed", resamples=0), random_returns)[0][0] < 0)
 
 
 # --------------------------------------------------------------------------- per-agent statistics, resampled
@@ -304,14 +305,14 @@ def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[st
     agrees when a is ahead beyond the noise (AHEAD) or not ahead beyond it (NOT_AHEAD), contradicts when
     the reverse holds beyond the noise, and is level otherwise. ``every``: holds when every pair agrees,
     against when one contradicts; else ("most") holds when more than MAJORITY of them agree, against
-    when at least 1 - MAJORITY contradict. Pairs where both runs are shown no better than random play
-    (claim 1's equivalence rule, :func:`at_random`) compare two failures to learn and are their own row."""
+    when at least 1 - MAJORITY contradict. A pair neither of whose runs is shown better than random play
+    (claim 1's rule, :func:`at_random`) compares two failures to learn: its own "not enough data" row."""
     if not compared or not enough_returns([r for p in compared for r in p]):
         return [part.unknown(env, f"no comparable pairs with {V.MIN_EPISODES}+ episodes")]
-    keep = [not (shown_random(a, random_returns) and shown_random(b, random_returns)) for a, b in compared]
+    keep = [beats_random(a, random_returns) or beats_random(b, random_returns) for a, b in compared]
     informative = [(p, e) for p, e, k in zip(compared, expect, keep) if k]
     dropped = [f"{config_label(a)} vs {config_label(b)}" for (a, b), k in zip(compared, keep) if not k]
-    rows = left_out(part, env, dropped, "both runs are shown no better than random play (claim 1's rule)")
+    rows = left_out(part, env, dropped, "neither run is shown better than random play (claim 1's rule)")
     if not informative:
         return rows
     rs = Resampler(f"{part.claim}:{part.short}:{env}")

@@ -58,8 +58,8 @@ def _judge(test: str, env: str, runs, random_returns: dict | None) -> Verdict:
     part = PARTS[test]
     if len(runs) < MIN_PERIODS or not _rl.enough_returns(runs):
         return part.unknown(env, f"needs {MIN_PERIODS}+ values of C with {V.MIN_EPISODES}+ episodes")
-    if test in ("speed", "small") and all(_rl.shown_random(r, random_returns) for r in runs):
-        return part.unknown(env, "every C is shown no better than random play (too short to compare speeds)")
+    if test in ("speed", "small") and not any(_rl.beats_random(r, random_returns) for r in runs):
+        return part.unknown(env, "no C is shown better than random play (too short to compare speeds)")
     rs = Resampler(f"6:{test}:{env}")
     cs = [r.config.dqn.target_every for r in runs]
     if test == "speed":
