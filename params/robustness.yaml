@@ -83,14 +83,17 @@ variants:
     study: supervised
     about: "10 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 10}
+    reread: "the first 10 epochs of the 50-epoch training"
   epochs_25:
     study: supervised
     about: "25 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 25}
+    reread: "the first 25 epochs of the 50-epoch training"
   epochs_100:
     study: supervised
     about: "100 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 100}
+    reread: "the 50-epoch training, continued to 100"
   # Tables 4 and 5 give the UQC studies Table 3's target periods; the reference runs C = 1 (CartPole-v0) and
   # 250 (Acrobot-v1, as scaling_ablation). One variant per other C, n = 2 to 8 (qubit_scaling) and 2, 4
   # (entanglement): docs/study.md#s11 has their compute.

@@ -277,3 +277,15 @@ def test_the_stopping_rule_counts_every_pooled_look_and_no_more_than_two():
     summary = claims_table.robustness_summary([r.record("paper") for r in judged])
     assert summary.startswith("1 reference rows were judged again under another seed or choice (3 judgements)")
     assert "1 pooled looks past the stopping rule's 2 per row" in summary
+
+
+def test_a_variant_that_reads_the_same_runs_again_is_not_counted():
+    """epochs_10 reads the first 10 epochs of the reference's own 50-epoch training (the digests agree bit for
+    bit): its rows say so and the robustness counts leave them out."""
+    row = robustness._reread(robustness._against(_verdict(V.HOLDS), _verdict(V.UNKNOWN), "epochs_10", "supervised",
+                                                 KEY))
+    assert row.details["counted"] is False and row.headline.startswith("the same runs read again (the first 10")
+    summary = claims_table.robustness_summary([row.record("paper")])
+    assert "1 judgements read the reference's own runs again (epochs_10) and are not counted" in summary
+    assert robustness._reread(robustness._against(_verdict(V.HOLDS), None, "seed_1", "x", KEY)).details.get(
+        "counted") is None

@@ -175,7 +175,8 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
     row) of the reference), how many are not rerun."""
     if not rows:
         return "No row has been judged under another choice yet."
-    beyond = [r for r in rows if r["details"].get("counted") is False]  # past the stopping rule's looks
+    reread = [r for r in rows if r["details"].get("reread")]  # the same runs read again: no new evidence
+    beyond = [r for r in rows if r["details"].get("counted") is False and not r["details"].get("reread")]
     rows = [r for r in rows if r["details"].get("counted") is not False]
     by_row: dict[tuple, list[dict]] = {}
     for r in rows:
@@ -197,6 +198,9 @@ def robustness_summary(rows: list[dict], reference: list[tuple[str, dict]] | Non
         n_left = sum(k not in by_row for k in keyed)
         rows_are = "1 row is" if n_left == 1 else f"{n_left} rows are"
         text += f". {rows_are} not rerun ({', '.join(left)}; summary.md says why)" if n_left else ""
+    if reread:
+        text += (f". {len(reread)} judgements read the reference's own runs again ("
+                 f"{', '.join(sorted({r['choice'] for r in reread}))}) and are not counted")
     if beyond:
         text += (f". {len(beyond)} pooled looks past the stopping rule's {beyond[0]['details']['looks_allowed']} per "
                  f"row are shown in the robustness notebook and not counted ({_listed_rows(beyond)})")

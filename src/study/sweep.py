@@ -44,7 +44,7 @@ from .runs import config_class
 from .runs import kind as run_kind
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles", "variants")
-VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims")  # docs/study.md#s11
+VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims", "reread")  # docs/study.md#s11
 VARIANT_PROFILE_KEYS = ("description", "variants")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
 GROUP_KEYS = ("description", "set", "vary")
@@ -503,7 +503,7 @@ def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, An
                    for sel, extra in _mapping(v.get("where"), f"{where}: where").items()}
         if not change and not any(per_run.values()):
             raise SweepError(f"{where}: set: the variant changes nothing")
-        for key, kind in (("pool", bool), ("claims", list)):
+        for key, kind in (("pool", bool), ("claims", list), ("reread", str)):
             if key in v and not isinstance(v[key], kind):
                 raise SweepError(f"{where}: {key}: expected a {kind.__name__}, got {v[key]!r}")
         only_v = list(v.get("only") or ())

@@ -157,7 +157,17 @@ def claims(results) -> list[Verdict]:
         out += [_against(v, reference.get(key), choice, about["study"], key, subset=some)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
                 if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
-    return stopping_rule(out)
+    return stopping_rule([_reread(v) for v in out])
+
+
+def _reread(v: Verdict) -> Verdict:
+    """A variant that reads the reference's own training at another point (``reread``: the epoch variants) is no
+    independent evidence: its rows say so and stay out of the robustness counts (details.counted False)."""
+    reread = _about(v.choice.split(",")[0]).get("reread")
+    if not reread:
+        return v
+    return replace(v, headline=f"the same runs read again ({reread}), not counted: {v.headline}",
+                   details={**v.details, "counted": False, "reread": reread})
 
 
 def stopping_rule(rows: list[Verdict]) -> list[Verdict]:
