@@ -288,7 +288,7 @@ def test_a_checkpoint_save_that_fails_warns_once_and_training_goes_on(tmp_path, 
 
     from study.trainers import barren_plateau
 
-    monkeypatch.setattr(checkpoint.pickle, "dump", no_space)
+    monkeypatch.setattr(torch, "save", no_space)
     bp = from_dict(barren_plateau.BarrenPlateauConfig, {"qubits": [2, 4], "agents": 2, "chunk": 1})
     with checkpoint.running(tmp_path, "barren_plateau", bp, interval_s=0.0):
         got = barren_plateau.execute(bp)

@@ -12,23 +12,24 @@ atomically (:mod:`study.fileio`), and is removed once the run has finished. Next
 ``config.json`` records the run's kind and config, so that ``study store check`` can verify a checkpoint
 against its run without the sweep.
 
-A checkpoint is an optimisation: one that cannot be read, or does not fit its run (other agents,
-other shapes), is moved to ``<root>/.quarantine/`` with one warning naming the file, and the run starts
-again from its beginning, its last good state; a save that fails (a full disk) warns once and training
-goes on.
+A checkpoint holds data only (tensors, numbers, strings and their containers) and names its run (kind and
+key); it is read with ``torch.load(weights_only=True)``, never unpickled, and never through a symbolic link
+(docs/store.md#what-the-store-guarantees). A checkpoint is an optimisation: one that cannot be read, names
+another run, or does not fit its run (other agents, other shapes), is moved to ``<root>/.quarantine/`` with
+one warning naming the file, and the run starts again from its beginning, its last good state; a save that
+fails (a full disk) warns once and training goes on.
 """
 from __future__ import annotations
 
 import contextlib
 import contextvars
 import os
-import pickle
 import random
 import secrets
 import shutil
 import sys
 import time
-import zipfile
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
@@ -55,6 +56,15 @@ _CURRENT: contextvars.ContextVar[Checkpoint | None] = contextvars.ContextVar("st
 def path_for(root: str | os.PathLike, kind: str, config: Any) -> Path:
     """Where the checkpoint of run (kind, config) lives in the store at ``root``."""
     return Path(root) / PARTIAL_DIR / f"{kind}-{config_hash(kind, config)}" / CHECKPOINT_FILE
+
+
+def folder_run(folder: Path) -> dict | None:
+    """The run {kind, key} a folder ``<root>/.partial/<kind>-<key>/`` is named after (None elsewhere): the identity
+    every file in it must carry."""
+    if folder.parent.name != PARTIAL_DIR:
+        return None
+    kind, _, key = folder.name.rpartition("-")
+    return {"kind": kind, "key": key}
 
 
 def warn(message: str) -> None:
@@ -84,12 +94,67 @@ def quarantine(path: str | os.PathLike, why: str, quiet: bool = False) -> Path |
     return dest
 
 
-def read_file(path: Path) -> Any:
-    """The object in a checkpoint file: torch's zip format (stacks) or a plain pickle (item loops)."""
-    if zipfile.is_zipfile(path):
-        return torch.load(path, map_location="cpu", weights_only=False)
-    with open(path, "rb") as f:
-        return pickle.load(f)
+_ARRAY, _SET = "__ndarray__", "__set__"  # how to_plain marks a numpy array (as a tensor) and a set (as a list)
+
+
+def to_plain(obj: Any) -> Any:
+    """``obj`` as what torch.load(weights_only=True) reads back: numpy arrays as marked tensors, numpy numbers as
+    Python ones, sets as marked lists (:func:`from_plain` undoes it)."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return {_ARRAY: torch.from_numpy(obj.copy())}
+    if isinstance(obj, (set, frozenset)):
+        return {_SET: [to_plain(v) for v in sorted(obj)]}
+    if isinstance(obj, dict):
+        return {k: to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(to_plain(v) for v in obj)
+    return obj
+
+
+def from_plain(obj: Any) -> Any:
+    """The objects :func:`to_plain` was given."""
+    if isinstance(obj, dict) and set(obj) == {_ARRAY}:
+        return obj[_ARRAY].numpy()
+    if isinstance(obj, dict) and set(obj) == {_SET}:
+        return {from_plain(v) for v in obj[_SET]}
+    if isinstance(obj, dict):
+        return {k: from_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(from_plain(v) for v in obj)
+    return obj
+
+
+def run_name(run: Any) -> str:
+    """``kind-key`` of a run record {kind, key}, or what the record is."""
+    return f"{run['kind']}-{run['key']}" if isinstance(run, dict) and {"kind", "key"} <= set(run) else repr(run)[:80]
+
+
+def symlink_in(path: Path) -> Path | None:
+    """The checkpoint's folder or file where it is a symbolic link (never followed), else None."""
+    return next((p for p in (path.parent, path) if p.is_symlink()), None)
+
+
+def read_file(path: Path, run: dict | None = None) -> Any:
+    """The state saved in a checkpoint file, read as data only (torch.load with weights_only=True, never through a
+    symbolic link; docs/store.md#what-the-store-guarantees); ValueError unless it names ``run`` ({kind, key})."""
+    link = symlink_in(path)
+    if link is not None:
+        raise ValueError(f"{link.name} is a symbolic link (never followed)")
+    with os.fdopen(os.open(path, os.O_RDONLY | os.O_NOFOLLOW), "rb") as f, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # torch's notes on a garbled file: the caller names it in one line
+        blob = torch.load(f, map_location="cpu", weights_only=True)
+    if not isinstance(blob, dict) or set(blob) != {"run", "state"}:
+        raise ValueError("not a checkpoint of this package's format")
+    if run is not None and blob["run"] != run:
+        raise ValueError(f"checkpoint of run {run_name(blob['run'])}, not of {run_name(run)}")
+    return from_plain(blob["state"])
+
+
+def write_file(path: Path, run: dict | None, state: Any) -> None:
+    """Save ``state`` as a checkpoint of ``run`` that :func:`read_file` reads back."""
+    torch.save({"run": run, "state": to_plain(state)}, path)
 
 
 STACK_KEYS = ("format", "agents", "seconds", "online", "target", "opt_steps", "opt_state", "replay", "rngs", "envs",
@@ -117,7 +182,7 @@ def check_stack_blob(blob: Any, agents: list, episodes: int, like: dict | None =
     for k, v in blob["replay"].items():
         if getattr(v, "shape", (A,))[0] != A:
             raise ValueError(f"replay buffer {k} has {v.shape[0]} rows, the run has {A} agents")
-    returns = getattr(blob["state"], "returns", None)
+    returns = blob["state"].get("returns") if isinstance(blob["state"], dict) else None
     if len(blob["rngs"]) != A or len(blob["envs"]) != A or getattr(returns, "shape", None) != (A, episodes):
         raise ValueError(f"environments, streams or returns do not fit {A} agents of {episodes} episodes")
 
@@ -144,47 +209,62 @@ def _streams() -> dict:
 
 def _set_streams(blob: dict) -> None:
     torch.set_rng_state(blob["torch_rng"])
-    np.random.set_state(blob["numpy_rng"])
-    random.setstate(blob["python_rng"])
+    np.random.set_state(tuple(blob["numpy_rng"]))
+    python = blob["python_rng"]
+    random.setstate((python[0], tuple(python[1]), python[2]))
 
 
 class Checkpoint:
     """Saves a stack (:class:`study.trainers.dqn.Stack`: its ``checkpoint_state`` and ``restore``) every
     ``interval_s`` seconds to ``path`` (atomically) and resumes from it.
 
-    ``record`` (the run's kind and config) is written next to the first save as config.json."""
+    ``record`` (the run's kind and config) is written next to the first save as config.json, and every save
+    names the run (kind and key), so that a checkpoint of another run is never resumed."""
 
     def __init__(self, path: str | os.PathLike, interval_s: float | None = None, record: dict | None = None):
         self.path, self.record = Path(path), record
+        self.run = folder_run(self.path.parent)
         self.interval_s = interval_seconds() if interval_s is None else float(interval_s)
         self.last, self.saves, self.save_seconds = time.monotonic(), 0, 0.0
         self.failed = False  # a save failed (warned once); later ones are still tried
         self.resumed = False  # this run went on from a checkpoint that fitted it
 
+    def _read(self, check: Callable[[Any], None]) -> Any | None:
+        """The saved state where there is one that names this run and passes ``check``; one that does not (or a
+        symbolic link) is moved aside, and the run starts again (a checkpoint is an optimisation)."""
+        self.last = time.monotonic()
+        link = symlink_in(self.path)
+        if link is None and not self.path.is_file():
+            return None
+        try:
+            state = read_file(self.path, self.run)
+            check(state)
+        except Exception as e:
+            quarantine(link or self.path, f"cannot be resumed ({one_line(e)})")
+            return None
+        self.resumed = True
+        return state
+
     def resume(self, stack) -> bool:
         """Load the checkpoint into ``stack`` if there is one that fits it; True if it did."""
-        self.last = time.monotonic()
-        if not self.path.is_file():
-            return False
-        try:
-            blob = read_file(self.path)
-            check_stack_blob(blob, stack.settings.agents, stack.hp.episodes, like=stack.online)
-        except Exception as e:  # unreadable or another run's: the run starts again (a checkpoint is an optimisation)
-            quarantine(self.path, f"cannot be resumed ({one_line(e)})")
+        blob = self._read(lambda b: check_stack_blob(b, stack.settings.agents, stack.hp.episodes, like=stack.online))
+        if blob is None:
             return False
         stack.restore(blob)
         _set_streams(blob)
-        self.resumed = True
         return True
 
-    def _write(self, write: Callable[[Path], None]) -> None:
-        """One atomic save; a failure (a full disk) warns once and the run goes on without it."""
+    def _write(self, state: Any) -> None:
+        """One atomic save; a failure (a full disk, a symbolic link) warns once and the run goes on without it."""
         t0 = time.perf_counter()
         try:
+            link = symlink_in(self.path)
+            if link is not None:
+                raise OSError(f"{link} is a symbolic link (never followed)")
             if self.record is not None and not (self.path.parent / CONFIG_FILE).is_file():
                 write_json(self.path.parent / CONFIG_FILE, self.record, sort_keys=True)
             with atomic_path(self.path) as tmp:
-                write(tmp)
+                write_file(tmp, self.run, state)
         except Exception as e:
             if not self.failed:
                 warn(f"{self.path}: checkpoint not saved ({one_line(e)}); the run goes on without it")
@@ -200,39 +280,29 @@ class Checkpoint:
             self.save(stack)
 
     def save(self, stack) -> None:
-        self._write(lambda tmp: torch.save({**stack.checkpoint_state(), **_streams()}, tmp))
+        self._write({**stack.checkpoint_state(), **_streams()})
 
     def load_state(self, check: Callable[[Any], None] | None = None) -> Any | None:
-        """The object of the last :meth:`tick_state` of this run (kinds that loop over items), or None;
-        ``check(state)`` raises ValueError where it does not fit the run (it is then moved aside)."""
-        self.last = time.monotonic()
-        if not self.path.is_file():
-            return None
-        try:
-            with open(self.path, "rb") as f:
-                state = pickle.load(f)
-            if check is not None:
-                check(state)
-        except Exception as e:  # unreadable or another run's: the run starts again
-            quarantine(self.path, f"cannot be resumed ({one_line(e)})")
-            return None
-        self.resumed = True
-        return state
+        """The (metrics, items done) of the last :meth:`tick_state` of this run (kinds that loop over items), or
+        None; ``check(state)`` raises ValueError where it does not fit the run (it is then moved aside)."""
+        return self._read(check or (lambda state: None))
 
     def tick_state(self, state: Any) -> None:
-        """Save a picklable ``state`` (metrics of the items done so far) if the interval has passed."""
-        if time.monotonic() - self.last < self.interval_s:
-            return
-
-        def dump(tmp: Path) -> None:
-            with open(tmp, "wb") as f:
-                pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
-
-        self._write(dump)
+        """Save ``state`` (metrics of the items done so far: arrays, numbers, sets) if the interval has passed."""
+        if time.monotonic() - self.last >= self.interval_s:
+            self._write(state)
 
     def remove(self) -> None:
-        """Drop the checkpoint (its run is complete)."""
-        shutil.rmtree(self.path.parent, ignore_errors=True)
+        """Drop the checkpoint (its run is complete); a symbolic link is removed, never followed, and a folder that
+        cannot be removed is named."""
+        folder = self.path.parent
+        try:
+            if folder.is_symlink():
+                folder.unlink()
+            elif folder.exists():
+                shutil.rmtree(folder)
+        except OSError as e:
+            warn(f"{folder}: cannot be removed ({one_line(e)}); `python -m study store check --repair` moves it aside")
 
 
 def current() -> Checkpoint | None:

@@ -85,6 +85,39 @@ def make_env(env_id: str) -> gym.Env:
         return gym.make(env_id, disable_env_checker=True)  # the checker only inspects the first steps
 
 
+_PLAIN = (bool, int, float, str, np.ndarray, type(None))  # what env_state keeps of each layer's attributes
+
+
+def _layers(env: gym.Env) -> list:
+    """The environment's wrappers, outermost first, then the environment itself."""
+    out = [env]
+    while "env" in vars(out[-1]):
+        out.append(vars(out[-1])["env"])
+    return out
+
+
+def env_state(env: gym.Env) -> list[dict]:
+    """What a checkpoint keeps of an environment, as plain data: each layer's numbers and arrays (the physics state,
+    the step count of the time limit) and its random stream (docs/store.md#checkpoints-within-a-run)."""
+    out = []
+    for layer in _layers(env):
+        rng = vars(layer).get("_np_random")
+        out.append({"values": {k: v for k, v in vars(layer).items() if isinstance(v, _PLAIN)},
+                    "rng": rng.bit_generator.state if isinstance(rng, np.random.Generator) else None})
+    return out
+
+
+def set_env_state(env: gym.Env, state: list[dict]) -> None:
+    """Put an :func:`env_state` back into a fresh environment of the same id (reset once, so that it has a stream)."""
+    layers = _layers(env)
+    if len(layers) != len(state):
+        raise ValueError(f"environment state of {len(state)} layers, the environment has {len(layers)}")
+    for layer, saved in zip(layers, state, strict=True):
+        vars(layer).update(saved["values"])
+        if saved["rng"] is not None:
+            vars(layer)["_np_random"].bit_generator.state = saved["rng"]
+
+
 def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:
     """Observations (..., raw) -> model features (..., 4): the environment's features, then the family's
     transform (docs/study.md#s3)."""

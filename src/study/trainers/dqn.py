@@ -10,7 +10,7 @@ updates from one batched backward. Agent k's random streams depend only on
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import torch
@@ -18,7 +18,7 @@ import torch
 from .. import calibrate
 from .. import checkpoint as checkpoints
 from ..config import field, require, require_device, seed_sequence
-from ..envs import env_spec, make_env, preprocess
+from ..envs import env_spec, env_state, make_env, preprocess, set_env_state
 from ..errors import DivergedError
 from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
 from ..metrics import pool_agents
@@ -147,6 +147,13 @@ class _Series:
         self.data = np.full((agents, 1024), np.nan)
         self.count = np.zeros(agents, dtype=np.int64)
 
+    @classmethod
+    def of(cls, data: np.ndarray, count: np.ndarray) -> _Series:
+        """The series a checkpoint saved."""
+        series = cls(len(count))
+        series.data, series.count = data, count
+        return series
+
     def append(self, idx: np.ndarray, values: np.ndarray) -> None:
         need = int(self.count[idx].max()) + 1 if len(idx) else 0
         if need > self.data.shape[1]:
@@ -235,6 +242,16 @@ class Lockstep:
                 going_on.append(k)
         return going_on
 
+    def as_dict(self) -> dict:
+        """Every field as plain data (arrays and numbers), what a checkpoint saves."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        return {**out, "series": {n: {"data": s.data, "count": s.count} for n, s in self.series.items()}}
+
+    @classmethod
+    def of(cls, plain: dict) -> Lockstep:
+        """The state :meth:`as_dict` saved."""
+        return cls(**{**plain, "series": {n: _Series.of(**s) for n, s in plain["series"].items()}})
+
     @classmethod
     def new(cls, obs: np.ndarray, episodes: int, epsilon: float) -> Lockstep:
         A, M = obs.shape[0], episodes
@@ -248,7 +265,7 @@ class Lockstep:
 
 # --------------------------------------------------------------------------- trainer
 
-STATE_FORMAT = 1  # of Stack.checkpoint_state; bump when its layout changes (older checkpoints are refused)
+STATE_FORMAT = 2  # of Stack.checkpoint_state; bump when its layout changes (older checkpoints are refused)
 
 
 class Stack:
@@ -381,7 +398,8 @@ class Stack:
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
                 "replay": rb.state_dict(),
-                "rngs": [g.bit_generator.state for g in self.rngs], "envs": self.envs, "state": self.state}
+                "rngs": [g.bit_generator.state for g in self.rngs], "envs": [env_state(e) for e in self.envs],
+                "state": self.state.as_dict()}
 
     def restore(self, blob: dict) -> None:
         """Put a :meth:`checkpoint_state` of the same run back into this freshly built stack."""
@@ -395,9 +413,9 @@ class Stack:
         self.replay.load_state_dict(blob["replay"])
         for g, s in zip(self.rngs, blob["rngs"], strict=True):
             g.bit_generator.state = s
-        for e in self.envs:
-            e.close()
-        self.envs, self.state = blob["envs"], blob["state"]
+        for e, saved in zip(self.envs, blob["envs"], strict=True):
+            set_env_state(e, saved)
+        self.state = Lockstep.of(blob["state"])
         self.state.seconds, self.started = blob["seconds"], time.perf_counter()
 
 
