@@ -38,7 +38,7 @@ import torch
 
 from .config import env_seconds, to_dict
 from .errors import one_line
-from .fileio import atomic_path, write_json
+from .fileio import atomic_path, no_symlink, write_json
 from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
@@ -81,6 +81,7 @@ def quarantine(path: str | os.PathLike, why: str, quiet: bool = False) -> Path |
     name = "-".join(path.relative_to(partial).parts) if partial is not None else path.name
     dest = root / ".quarantine" / f"partial-{name}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
     try:
+        no_symlink(dest.parent)
         dest.parent.mkdir(parents=True, exist_ok=True)
         os.rename(path, dest)
     except FileNotFoundError:  # another process moved it meanwhile
@@ -258,9 +259,7 @@ class Checkpoint:
         """One atomic save; a failure (a full disk, a symbolic link) warns once and the run goes on without it."""
         t0 = time.perf_counter()
         try:
-            link = symlink_in(self.path)
-            if link is not None:
-                raise OSError(f"{link} is a symbolic link (never followed)")
+            no_symlink(self.path.parent, self.path)
             if self.record is not None and not (self.path.parent / CONFIG_FILE).is_file():
                 write_json(self.path.parent / CONFIG_FILE, self.record, sort_keys=True)
             with atomic_path(self.path) as tmp:

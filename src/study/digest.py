@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import sys
 import zipfile
 import zlib
 from pathlib import Path
@@ -32,7 +33,7 @@ from .identity import config_hash, resolve_config
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
 from .paths import project_root, shown_path
 from .results import Result
-from .store import Store
+from .store import METRICS_FILE, Store, record_derived
 
 DIGEST_VERSION = 1  # bump when the layout changes; readers refuse other versions
 STEP_STRIDE = RESOLUTION  # the resolution of metrics' per-step statistics: digest and full data agree
@@ -95,10 +96,38 @@ def load(path: str | os.PathLike) -> dict[str, np.ndarray]:
     return arrays
 
 
+def _same(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
+    """Whether two digests hold the same arrays, NaN equal to NaN."""
+    return set(a) == set(b) and all(np.array_equal(a[k], b[k], equal_nan=np.asarray(a[k]).dtype.kind in "fc")
+                                    for k in a)
+
+
+def entry_problems(path: Path, meta: Mapping) -> list[tuple[Path, str]]:
+    """[(digest.npz, why)] where the digest of entry ``path``, stored before meta.json recorded it, is not the
+    digest of the entry's metrics.npz (another run's); one that is gets recorded (docs/store.md). A recorded
+    digest is checked by its sha256 on every read (study.store)."""
+    file = Path(path) / DIGEST_FILE
+    if DIGEST_FILE in meta.get("derived", {}) or file.is_symlink() or not file.is_file():
+        return []
+    try:
+        with np.load(Path(path) / METRICS_FILE, allow_pickle=False) as z:
+            made = make({k: z[k] for k in z.files})
+        arrays = load(file)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, DigestError):
+        return []  # unreadable, or of another format version: named by the store's own checks, or made again
+    if not _same(arrays, made):
+        return [(file, f"is not the digest of this entry's {METRICS_FILE} (another run's?)")]
+    record_derived(Path(path), DIGEST_FILE)
+    return []
+
+
 def of_result(result) -> dict[str, np.ndarray]:
     """The digest of a stored run: its digest.npz, or made again from metrics.npz when it has none (stored
-    before digests) or one of another format version."""
+    before digests), one of another format version, or one that is not its own (removed with one warning)."""
     path = Path(result.path) / DIGEST_FILE
+    for file, why in entry_problems(result.path, result.meta):
+        print(f"warning: {file}: {why}; removed, made again from {METRICS_FILE}", file=sys.stderr, flush=True)
+        file.unlink(missing_ok=True)
     try:
         return load(path)
     except (FileNotFoundError, DigestError):
@@ -119,6 +148,7 @@ def store_run(store: Store, kind: str, config: Any, metrics: Mapping[str, Any], 
     result = store.put(kind, config, metrics, meta)
     if not (result.path / DIGEST_FILE).exists():
         write(result.path, metrics)
+        record_derived(result.path, DIGEST_FILE)
     return result
 
 

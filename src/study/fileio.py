@@ -6,10 +6,12 @@ writer that dies leaves only a hidden ``.tmp-<name>-*`` sibling.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import secrets
 import shutil
+import sys
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -31,13 +33,25 @@ def fsync_path(path: Path) -> None:
             os.close(fd)
 
 
+def no_symlink(*paths: Path) -> None:
+    """Raise OSError naming the first of ``paths`` that is a symbolic link: the store never follows one
+    (docs/store.md#what-the-store-guarantees)."""
+    for p in paths:
+        if Path(p).is_symlink():
+            raise OSError(errno.ELOOP, "a symbolic link, never followed", str(p))
+
+
 def remove(path: Path) -> None:
-    """Remove a file or folder if it exists (cleanup never raises)."""
-    if path.is_dir() and not path.is_symlink():
-        shutil.rmtree(path, ignore_errors=True)
-    else:
-        with contextlib.suppress(FileNotFoundError):
-            path.unlink()
+    """Remove a file or folder if it exists (a symbolic link itself, never its target); cleanup never raises, and
+    what cannot be removed is named on stderr."""
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+    except OSError as e:
+        print(f"warning: {path}: cannot be removed ({e.strerror or e})", file=sys.stderr, flush=True)
 
 
 @contextlib.contextmanager

@@ -38,7 +38,7 @@ from .errors import one_line
 from .fileio import remove, write_json
 from .identity import plain_hash, resolve_config
 from .runs import kind as run_kind
-from .store import Store
+from .store import Store, record_derived
 from .sweep import RunSpec
 
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
@@ -106,9 +106,13 @@ def _slices_file(store: Store, spec: RunSpec):
 
 
 def read_slices(path, agents: int | None) -> list[tuple[int, int]]:
-    """The (first, count) agent slices recorded in ``path``; ValueError unless they are contiguous slices
-    from 0 that cover ``agents`` agents exactly (any number where None)."""
-    data = json.loads(path.read_text())
+    """The (first, count) agent slices recorded in ``path``; ValueError unless the record names the run of its
+    folder and they are contiguous slices from 0 that cover ``agents`` agents exactly (any number where None)."""
+    record = read_json(path)
+    run = checkpoint.folder_run(Path(path).parent)
+    if not isinstance(record, dict) or set(record) != {"run", "slices"} or record["run"] != run:
+        raise ValueError(f"not the agent slices of run {checkpoint.run_name(run)}")
+    data = record["slices"]
     ok = isinstance(data, list) and data and all(
         isinstance(x, list) and len(x) == 2 and all(type(v) is int for v in x) for x in data)
     if not ok:
@@ -137,7 +141,7 @@ def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -
         if record:
             write_json(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)},
                        sort_keys=True)
-            write_json(path, slices)
+            write_json(path, {"run": checkpoint.folder_run(path.parent), "slices": slices})
     shard = run_kind(run_kind(spec.kind).shard_kind)
     configs = [shard.slice(spec.config, a, n) for a, n in slices]
     return [RunSpec(run_kind(spec.kind).shard_kind, spec.group, {**spec.tags, "agents": f"{c.first_agent}+{c.agents}"},
@@ -213,9 +217,20 @@ def _pack_record(store: Store, kind: str, pack: Any):
     return store.root / checkpoint.PARTIAL_DIR / PACKS_DIR / f"{store.key(kind, pack)}.json"
 
 
+def read_json(path) -> Any:
+    """The JSON of a record of .partial/, never through a symbolic link; ValueError naming what is wrong."""
+    path = Path(path)
+    if path.is_symlink():
+        raise ValueError("a symbolic link (never followed)")
+    try:
+        return json.loads(path.read_text())
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
 def read_pack_record(path) -> list[str]:
     """The member keys recorded in a pack record; ValueError unless it is a list of run keys."""
-    keys = json.loads(path.read_text())
+    keys = read_json(path)
     if not (isinstance(keys, list) and keys and all(isinstance(k, str) and re.fullmatch("[0-9a-f]{16}", k)
                                                     for k in keys)):
         raise ValueError("not a list of run keys")
@@ -319,10 +334,12 @@ def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
     record is a list of run keys."""
     partial = Path(root) / checkpoint.PARTIAL_DIR
     intact, damaged = 0, []
-    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR):
+    links = sorted(p for p in [*partial.glob("*"), *(partial / PACKS_DIR).glob("*")] if p.is_symlink())
+    damaged += [(p, "a symbolic link (never followed)") for p in links]
+    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR and p not in links):
         n, bad = _check_folder(folder)
         intact, damaged = intact + n, damaged + bad
-    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+    for record in sorted(p for p in (partial / PACKS_DIR).glob("*.json") if p not in links):
         try:
             read_pack_record(record)
             intact += 1
@@ -336,9 +353,9 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
     kind, _, key = folder.name.rpartition("-")
     intact, damaged, config = 0, [], None
     record = folder / checkpoint.CONFIG_FILE
-    if record.is_file():
+    if os.path.lexists(record):
         try:
-            rec = json.loads(record.read_text())
+            rec = read_json(record)
             if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
                 raise ValueError(f"not {{kind: {kind}, config: ...}}")
             if plain_hash(kind, rec["config"]) != key:
@@ -348,9 +365,9 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
         except Exception as e:
             damaged.append((record, one_line(e)))
     ck = folder / checkpoint.CHECKPOINT_FILE
-    if ck.is_file():
+    if os.path.lexists(ck):
         try:
-            state = checkpoint.read_file(ck)
+            state = checkpoint.read_file(ck, checkpoint.folder_run(folder))
             fits = getattr(sys.modules[type(run_kind(kind)).__module__], "check_state", None)  # the kind's module
             if config is not None and fits is not None:
                 fits(config, state)
@@ -358,7 +375,7 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
         except Exception as e:
             damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
     slices = folder / SLICES_FILE
-    if slices.is_file():
+    if os.path.lexists(slices):
         try:
             read_slices(slices, config.agents if config is not None else None)
             intact += 1
@@ -370,12 +387,13 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
 def check_store(store: Store, repair: bool = False) -> Any:
     """What ``study store check`` reports: :meth:`Store.check` of every entry plus everything under
     ``.partial/``; ``repair`` also moves damaged ``.partial/`` files aside and writes damaged digests again."""
-    report = store.check(repair=repair)
+    report = store.check(repair=repair, derived=digest.entry_problems)
     for file in report.rewritten:
         if file.name == digest.DIGEST_FILE:
             with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
                     np.load(file.parent / "metrics.npz", allow_pickle=False) as z:
                 digest.write(file.parent, {name: z[name] for name in z.files})
+                record_derived(file.parent, digest.DIGEST_FILE)
     report.partial, damaged = check_partial(store.root)
     for path, why in damaged:
         report.damaged.append((path, why))

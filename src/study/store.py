@@ -33,13 +33,13 @@ import time
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
 from .config import from_dict, to_dict
 from .errors import one_line
-from .fileio import atomic_path, write_json
+from .fileio import atomic_path, no_symlink, write_json
 from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
 from .results import Arrays, Result
 from .runs import config_class, required_arrays
@@ -148,6 +148,8 @@ def metrics_record(path: Path) -> dict:
 def _read_json(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
+    except RecursionError:
+        raise Damaged(f"{path.name} is nested too deeply") from None
     except UnicodeDecodeError:
         raise Damaged(f"{path.name} is not text") from None
     except json.JSONDecodeError as e:
@@ -175,8 +177,6 @@ def _check_metrics(path: Path, meta: dict) -> dict | None:
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
             raise Damaged(f"{METRICS_FILE} cannot be read ({one_line(e)})") from None
         return metrics_record(npz)
-    if not isinstance(rec, dict) or not {"sha256", "bytes", "arrays"} <= set(rec):
-        raise Damaged(f"{META_FILE}: metrics_file record is malformed")
     if npz.stat().st_size != rec["bytes"]:
         raise Damaged(f"{METRICS_FILE} has {npz.stat().st_size} bytes, {META_FILE} records {rec['bytes']}")
     if _sha256(npz) != rec["sha256"]:
@@ -196,13 +196,45 @@ def _check_arrays(kind: str, names: list[str]) -> None:
         raise Damaged(f"{METRICS_FILE} lacks {', '.join(lacking)}, which every {kind} run holds")
 
 
+def _is_record(rec: Any, arrays: bool = False) -> bool:
+    """Whether ``rec`` is what meta.json records of a file: its sha256, size (and array names)."""
+    ok = isinstance(rec, dict) and isinstance(rec.get("sha256"), str) and type(rec.get("bytes")) is int
+    names = rec.get("arrays") if ok else None
+    return ok and (not arrays or (isinstance(names, list) and all(isinstance(a, str) for a in names)))
+
+
+def _shown(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_meta(meta: Any, kind: str, key: str) -> None:
+    """Raise Damaged unless meta.json is a mapping that names this entry's run (kind and key) and whose file
+    records have their types (docs/store.md#what-the-store-guarantees)."""
+    if not isinstance(meta, dict):
+        raise Damaged(f"{META_FILE} is not a mapping")
+    if meta.get("kind") != kind or meta.get("key") != key:
+        raise Damaged(f"{META_FILE} names the run {_shown(meta.get('kind'))}/{_shown(meta.get('key'))}, "
+                      f"not {kind}/{key} (another run's files?)")
+    if "metrics_file" in meta and not _is_record(meta["metrics_file"], arrays=True):
+        raise Damaged(f"{META_FILE}: metrics_file record is malformed")
+    derived = meta.get("derived", {})
+    if not (isinstance(derived, dict) and all(_is_record(r) for r in derived.values())):
+        raise Damaged(f"{META_FILE}: derived record is malformed")
+
+
 def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[dict, dict]:
     """(config.json, meta.json) of a complete, intact entry; raise Damaged naming what is wrong.
 
     ``full`` verifies the files again even where this process verified them before, and leaves the derived
     copies (digest.npz) to the caller (store check reports them; a read removes an unreadable one)."""
+    if path.is_symlink():
+        raise Damaged("a symbolic link, never followed")
     if not path.is_dir():
         raise Damaged("not a folder")
+    links = [n for n in (CONFIG_FILE, META_FILE, METRICS_FILE) if (path / n).is_symlink()]
+    if links:
+        raise Damaged(f"{', '.join(links)}: a symbolic link, never followed")
     missing = [n for n in (CONFIG_FILE, META_FILE, METRICS_FILE) if not (path / n).is_file()]
     if len(missing) == 3:
         raise Damaged("empty folder")
@@ -214,8 +246,7 @@ def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[d
         raise Damaged(f"{CONFIG_FILE} is not {{kind: {kind}, config: ...}}")
     if plain_hash(kind, stored["config"]) != key:
         raise Damaged(f"{CONFIG_FILE} does not hash to the folder name (edited by hand?)")
-    if not isinstance(meta, dict):
-        raise Damaged(f"{META_FILE} is not a mapping")
+    _check_meta(meta, kind, key)
     if full or stamp not in _VERIFIED:
         record = _check_metrics(path, meta)
         _check_arrays(kind, (record or meta["metrics_file"])["arrays"])
@@ -224,17 +255,26 @@ def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[d
             with contextlib.suppress(OSError):
                 write_json(path / META_FILE, meta, sort_keys=True, default=str)
         if not full:
-            _check_derived(path)
+            _check_derived(path, meta)
         _VERIFIED.add(_stamp(path))
     return stored, meta
 
 
-def derived_problems(path: Path) -> list[tuple[Path, str]]:
+def derived_problems(path: Path, meta: dict) -> list[tuple[Path, str]]:
     """(file, why) of each derived copy of entry ``path`` (every npz beside metrics.npz, such as study.digest's
-    digest.npz) that cannot be read whole: every array decompressed, CRCs checked."""
-    out = []
+    digest.npz) that is not the copy meta.json records (its sha256 and size) or, where unrecorded (stored before
+    the record), cannot be read whole: every array decompressed, CRCs checked."""
+    out, recorded = [], meta.get("derived", {})
     for file in sorted(path.glob("*.npz")):
         if file.name == METRICS_FILE:
+            continue
+        if file.is_symlink():
+            out.append((file, "a symbolic link, never followed"))
+            continue
+        if file.name in recorded:
+            rec = recorded[file.name]
+            if file.stat().st_size != rec["bytes"] or _sha256(file) != rec["sha256"]:
+                out.append((file, f"is not the copy {META_FILE} records (another run's?)"))
             continue
         try:
             with np.load(file, allow_pickle=False) as z:
@@ -245,9 +285,21 @@ def derived_problems(path: Path) -> list[tuple[Path, str]]:
     return out
 
 
-def _check_derived(path: Path) -> None:
-    """Remove an unreadable derived copy: it is made again from metrics.npz, which stays the entry's one source."""
-    for file, why in derived_problems(path):
+def record_derived(path: Path, name: str) -> None:
+    """Record the sha256 and size of the derived copy ``name`` of entry ``path`` in its meta.json, so that every
+    read checks it is this entry's (docs/store.md#what-the-store-guarantees); best effort."""
+    with contextlib.suppress(OSError, Damaged):
+        meta = _read_json(path / META_FILE)
+        if isinstance(meta, dict) and isinstance(meta.get("derived", {}), dict):
+            file = path / name
+            meta["derived"] = {**meta.get("derived", {}), name: {"sha256": _sha256(file), "bytes": file.stat().st_size}}
+            write_json(path / META_FILE, meta, indent=2, sort_keys=True, default=str, allow_nan=False)
+
+
+def _check_derived(path: Path, meta: dict) -> None:
+    """Remove a derived copy that is unreadable or not the recorded one: it is made again from metrics.npz, which
+    stays the entry's one source."""
+    for file, why in derived_problems(path, meta):
         with contextlib.suppress(OSError):
             file.unlink()
         _warn(f"{file}: {why}; removed, it is made again from {METRICS_FILE}")
@@ -343,6 +395,7 @@ class Store:
             return None
         dest = self.root / QUARANTINE / f"{kind}-{key}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
         try:
+            no_symlink(dest.parent)
             dest.parent.mkdir(parents=True, exist_ok=True)
             os.rename(path, dest)
         except FileNotFoundError:
@@ -391,21 +444,23 @@ class Store:
             if r is not None:
                 yield r
 
-    def check(self, repair: bool = False, min_age_s: float = STALE_TEMP_S) -> CheckReport:
-        """Verify every file of every entry (derived copies such as digest.npz included) and remove stale temp
-        dirs; ``repair`` moves damaged entries aside and removes damaged derived copies. study.scheduling's
-        check_store adds everything under .partial/."""
+    def check(self, repair: bool = False, min_age_s: float = STALE_TEMP_S,
+              derived: Callable[[Path, dict], list[tuple[Path, str]]] | None = None) -> CheckReport:
+        """Verify every file of every entry (derived copies such as digest.npz included; ``derived(path, meta)``
+        names more problems of them) and remove stale temp dirs; ``repair`` moves damaged entries aside and removes
+        damaged derived copies. study.scheduling's check_store adds everything under .partial/."""
         report = CheckReport(temp_removed=self.clean_temp(min_age_s))
         for k, p in self._entries(strays=report.ignored):
             try:
-                verify_entry(p, k, p.name, full=True)
+                _, meta = verify_entry(p, k, p.name, full=True)
             except (Damaged, OSError) as e:
                 report.damaged.append((p, str(e) if isinstance(e, Damaged) else one_line(e)))
                 with contextlib.redirect_stderr(io.StringIO()):
                     if repair and self._quarantine(p, k, p.name, str(e)) is not None:
                         report.quarantined.append(p)
                 continue
-            problems = derived_problems(p)
+            problems = derived_problems(p, meta)
+            problems += derived(p, meta) if derived is not None and not problems else []
             report.intact += not problems
             for file, why in problems:
                 report.damaged.append((file, why))
@@ -469,8 +524,13 @@ def _flock(path: Path) -> Iterator[None]:
     if fcntl is None:  # no flock on this platform: concurrent sweeps may compute a run twice
         yield
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        no_symlink(path.parent)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+    except OSError as e:
+        why = "a symbolic link, never followed" if e.errno == errno.ELOOP else one_line(e)
+        raise StoreError(f"{e.filename or path}: {why}; the run's lock cannot be taken") from None
     try:
         try:
             try:
