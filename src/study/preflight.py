@@ -67,6 +67,22 @@ def check_writable(root: str | os.PathLike) -> None:
                              f"choose another with --results") from None
 
 
+STORE_DIRS = (".locks", ".partial", ".partial/packs", ".quarantine")  # the store's own folders, never links
+
+
+def check_folders(root: str | os.PathLike, kinds: Iterable[str]) -> None:
+    """Fail before any compute where a folder the store writes into is a file, or one of its own folders a
+    symbolic link (docs/store.md#what-the-store-guarantees): the results would be computed, then lost."""
+    root = Path(root)
+    for name in [*sorted(set(kinds)), *STORE_DIRS]:
+        path = root / name
+        own = name.startswith(".")
+        if own and path.is_symlink():
+            raise PreflightError(f"{path}: a symbolic link, never followed; remove it (the store makes the folder)")
+        if os.path.lexists(path) and not path.is_dir():
+            raise PreflightError(f"{path}: not a folder, and the store writes runs there; move it away")
+
+
 def check_device(device: str) -> None:
     """A cuda / mps device must exist here (the config check only validates the name)."""
     if device.split(":")[0] == "cpu":
@@ -254,12 +270,14 @@ def check_worker(kind: str, config: Any, label: str = "") -> None:
 def check_runs(specs: Iterable[Any], root: str | os.PathLike, scheduler: Any = None) -> None:
     """Every check above for the runs about to be computed (devices and memory are the workers'
     own business on a Dask cluster)."""
+    specs = list(specs)
     if scheduler is not None:
         check_scheduler(scheduler)
     else:
-        specs = list(specs)
         for device in sorted({str(getattr(s.config, "device", "cpu")) for s in specs if run_kind(s.kind).uses_device}):
             check_device(device)
         for s in specs:
             check_memory(s.kind, s.config, s.label)
-    check_writable(root)  # last: it creates the folder
+    check_writable(root)  # it creates the folder
+    kinds = [k for s in specs for k in (s.kind, run_kind(s.kind).pack_kind, run_kind(s.kind).shard_kind) if k]
+    check_folders(root, kinds)
