@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from . import digest
 from .calibrate import conditions, fmt_seconds
 from .compare import compare, load_reference, print_claims, side_by_side, study_of, wanted
 from .config import ConfigError
@@ -307,6 +308,21 @@ def cmd_verify(args: argparse.Namespace) -> int:
     ok = verify(reference, runs, args.episodes or DEFAULT_EPISODES)
     print("verify: every run matches or is statistically equivalent" if ok else "verify: FAILED (see above)")
     return EXIT_OK if ok else EXIT_FAILED
+
+
+def _sign_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("reference", nargs="?", default="reports/paper/digests", metavar="DIR",
+                   help="the digest folder to sign (default: reports/paper/digests)")
+
+
+@subcommand("sign", "write the manifest of a digest folder (each digest's sha256, config hash and kind, and the "
+            "sha256 of its claims.json files) that report, claims, compare and verify check", _sign_arguments)
+def cmd_sign(args: argparse.Namespace) -> int:
+    reference = folder(args.reference)
+    if not digest.is_digest_folder(reference):
+        raise UsageError(f"{args.reference}: not a digest folder (no index.json)")
+    print(f"signed: {digest.write_manifest(reference)}")
+    return EXIT_OK
 
 
 def _reproduce_arguments(p: argparse.ArgumentParser) -> None:

@@ -24,7 +24,8 @@ import pandas as pd
 
 from . import plots
 from .config import ConfigError
-from .digest import Digests, is_digest_folder, open_results, reference_digests
+from .digest import Digests, check_signed, is_digest_folder, open_results, reference_digests
+from .errors import one_line
 from .executors import run_sweep
 from .paths import resolve_dir, shown_path
 from .store import Store
@@ -83,6 +84,8 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
     if folder is None:
         return None
     digests = is_digest_folder(folder)
+    if digests:
+        check_signed(folder)  # an edited digest or claims.json is named before anything is drawn
     profile = json.loads((folder / "index.json").read_text()).get("profile", "paper") if digests else sweep.profile
     plain = load_sweep(sweep.path, profile) if sweep.path else sweep
     results = _stored(plain, folder)
@@ -91,7 +94,10 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
                           f"(profile {profile}) is there")
     report = folder.parent / "figures" / sweep.name / "claims.json"
     if digests and report.exists():  # the report drawn from these digests
-        records = json.loads(report.read_text())
+        try:
+            records = json.loads(report.read_text())
+        except (OSError, ValueError, RecursionError) as e:
+            raise ConfigError(f"{report}: cannot be read ({one_line(e)})") from None
     else:
         records = claim_records(study_of(sweep).claims(results), profile)
     return Reference(folder, profile, results, records)

@@ -17,6 +17,7 @@ results folder apart, once, for every caller.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import os
 import sys
@@ -37,7 +38,8 @@ from .store import METRICS_FILE, Store, record_derived
 
 DIGEST_VERSION = 1  # bump when the layout changes; readers refuse other versions
 STEP_STRIDE = RESOLUTION  # the resolution of metrics' per-step statistics: digest and full data agree
-DIGEST_FILE, INDEX_FILE = "digest.npz", "index.json"
+DIGEST_FILE, INDEX_FILE, MANIFEST_FILE = "digest.npz", "index.json", "manifest.json"
+MANIFEST_VERSION = 1
 
 
 class DigestError(RuntimeError):
@@ -185,6 +187,9 @@ class Digests:
         if info.get("digest_version") != DIGEST_VERSION:
             raise DigestError(f"{path.with_suffix('.json')}: digest format version {info.get('digest_version')}; "
                               f"this package reads version {DIGEST_VERSION}")
+        if info.get("kind") != spec.kind or _sidecar(self.root, path.stem)[0] != spec.kind:
+            raise DigestError(f"{path.with_suffix('.json')}: a digest of kind {info.get('kind')!r}, the run is "
+                              f"{spec.kind!r}")
         return Result(info["kind"], info["key"], path, spec.config, info.get("meta", {}), lambda: load(path),
                       spec=spec)
 
@@ -215,6 +220,93 @@ class Digests:
             info["missing"] = missing
             print(f"no digest ({len(missing)}): " + "; ".join(missing))
         return out, info
+
+
+# --------------------------------------------------------------------------- the signed reference
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _signed_files(folder: Path) -> list[Path]:
+    """What a manifest covers besides the digests: index.json and every claims.json drawn from the folder."""
+    return [folder / INDEX_FILE, *sorted((folder.parent / "figures").glob("*/claims.json"))]
+
+
+def _sidecar(folder: Path, key: str) -> tuple[str, str]:
+    """(kind, config hash) of digest ``key``'s sidecar; DigestError unless its config hashes to its name."""
+    path = folder / f"{key}.json"
+    try:
+        info = json.loads(path.read_text())
+        kind = info["kind"]
+        config_hash_ = match_key(kind, info["config"])
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as e:
+        raise DigestError(f"{path}: cannot be read as a digest's sidecar ({one_line(e)})") from None
+    if config_hash_ != key:
+        raise DigestError(f"{path}: its config hashes to {config_hash_}, not {key}")
+    return kind, config_hash_
+
+
+def write_manifest(folder: str | os.PathLike) -> Path:
+    """Sign a digest folder: manifest.json with each digest's kind, config hash and the sha256 of its npz and
+    sidecar, and the sha256 of index.json and of each claims.json drawn from it (docs/store.md#the-reference)."""
+    folder = Path(folder)
+    digests = {}
+    for npz in sorted(folder.glob("*.npz")):
+        kind, config_hash_ = _sidecar(folder, npz.stem)
+        digests[npz.stem] = {"kind": kind, "config_hash": config_hash_, "sha256": _sha256(npz),
+                             "json_sha256": _sha256(npz.with_suffix(".json"))}
+    files = {str(f.relative_to(folder.parent)): _sha256(f) for f in _signed_files(folder) if f.is_file()}
+    manifest = {"manifest_version": MANIFEST_VERSION, "digests": digests, "files": files}
+    with atomic_path(folder / MANIFEST_FILE) as tmp:
+        tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    return folder / MANIFEST_FILE
+
+
+def read_manifest(folder: str | os.PathLike) -> dict:
+    """The manifest of a digest folder; DigestError naming it where it is missing or malformed."""
+    path = Path(folder) / MANIFEST_FILE
+    try:
+        manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DigestError(f"{path}: missing, so the reference is not signed (sign it: python -m study sign "
+                          f"{shown_path(folder)})") from None
+    except (OSError, ValueError, RecursionError) as e:
+        raise DigestError(f"{path}: cannot be read ({one_line(e)})") from None
+    ok = isinstance(manifest, dict) and manifest.get("manifest_version") == MANIFEST_VERSION and all(
+        isinstance(manifest.get(k), dict) for k in ("digests", "files"))
+    if not ok:
+        raise DigestError(f"{path}: not a manifest of version {MANIFEST_VERSION}")
+    return manifest
+
+
+def changed_file(folder: str | os.PathLike, claims: bool = True) -> str | None:
+    """The first file of a signed digest folder that is not as its manifest records (a digest, its sidecar,
+    index.json or, with ``claims``, a claims.json), one line naming it; None when all are."""
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    for key, rec in sorted(manifest["digests"].items()):
+        for path, sha in ((folder / f"{key}.npz", rec.get("sha256")), (folder / f"{key}.json", rec.get("json_sha256"))):
+            if not path.is_file() or _sha256(path) != sha:
+                return f"{path}: {'missing' if not path.is_file() else 'changed'} since the reference was signed"
+    for npz in sorted(folder.glob("*.npz")):
+        if npz.stem not in manifest["digests"]:
+            return f"{npz}: not in {MANIFEST_FILE} (the reference was signed without it)"
+    for name, sha in sorted(manifest["files"].items()):
+        path = folder.parent / name
+        if (claims or path.name != "claims.json") and (not path.is_file() or _sha256(path) != sha):
+            return f"{path}: {'missing' if not path.is_file() else 'changed'} since the reference was signed"
+    return None
+
+
+def check_signed(folder: str | os.PathLike, claims: bool = True) -> None:
+    """DigestError naming the first changed file of a signed digest folder (report, claims, compare and verify
+    call it before drawing anything); a folder without a manifest is refused too."""
+    why = changed_file(folder, claims)
+    if why is not None:
+        raise DigestError(f"{why}; nothing is drawn from it (python -m study sign {shown_path(folder)} signs what is "
+                          f"there now, once you trust it)")
 
 
 def reference_digests(profile: str = "paper", default: Path | None = None) -> Path | None:

@@ -126,13 +126,25 @@ def report(profile: str = "paper", reports: str | os.PathLike = "reports", expor
         folder = digest.reference_digests(profile, folder)
     if not digest.is_digest_folder(folder):
         raise ConfigError(f"--profile {profile!r}: no digests in {folder} (export them with --export RESULTS_DIR)")
+    if export_from is None:
+        digest.check_signed(folder)  # an edited digest or claims.json is named before anything is drawn
     index = json.loads((folder / digest.INDEX_FILE).read_text())
     t0 = time.perf_counter()
     path = reproduce(profile, reports=reports, results=folder, notebooks=notebooks or index["notebooks"],
                      progress=progress)
     print(f"[report] redrawn from digests in {time.perf_counter() - t0:.0f} s")
+    _sign(folder, exported=export_from is not None)
     _update_readme(path.parent)
     return path
+
+
+def _sign(folder: Path, exported: bool) -> None:
+    """Sign the digests and the claims drawn from them where they were just exported; otherwise name a claims.json
+    this redraw changed (docs/store.md#the-reference)."""
+    if exported:
+        print(f"[report] signed: {digest.write_manifest(folder)}")
+    elif (why := digest.changed_file(folder)) is not None:
+        print(f"[report] note: {why}; `report --export` or `python -m study sign` signs it")
 
 
 def _update_readme(out: Path) -> None:

@@ -15,7 +15,8 @@ the first epochs of the smallest supervised models) and compare it with the comm
   passes at p >= ALPHA.
 
 A digest whose config does not hash to its name or whose file is not its recorded size is damaged
-or foreign: verify says so and fails.
+or foreign: verify says so and fails; so does a folder any of whose digests is not the one its manifest
+records (every byte, not only the episodes retrained).
 """
 from __future__ import annotations
 
@@ -178,7 +179,13 @@ def check(folder: Path, notebook: str, key: str, episodes: int = DEFAULT_EPISODE
 
 def verify(folder: str | Path, runs: tuple[tuple[str, str], ...] = SAMPLE, episodes: int = DEFAULT_EPISODES,
            echo: Callable[[str], Any] = print) -> bool:
-    """Check every run of ``runs`` against the digests in ``folder``, one line each; True if all pass."""
+    """Check every run of ``runs`` against the digests in ``folder``, one line each; True if all pass. A folder
+    whose digests are not as its manifest records (docs/store.md#the-reference) fails in one line, unretrained."""
+    try:
+        digest.check_signed(folder, claims=False)
+    except digest.DigestError as e:
+        echo(f"verify: {e}")
+        return False
     ok = True
     for notebook, key in runs:
         result = check(Path(folder), notebook, key, episodes)
