@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from study import digest
 from study.notebook import fixed_precision
 from study.report import report
 from study.reproduce import INDEX, RUN_TIMES
@@ -58,6 +59,7 @@ def twice():
             for ext in (".npz", ".json"):
                 shutil.copy(REFERENCE / "digests" / f"{key}{ext}", digests)
     shutil.copy(REFERENCE / "digests" / "index.json", digests)
+    digest.write_manifest(digests)  # the copy signed as the committed reference is
     stale = base / "paper" / "figures" / NOTEBOOK / f"{OLD_NAME}.png"  # a panel of an older version
     stale.parent.mkdir(parents=True)
     stale.write_bytes(b"old")

@@ -42,6 +42,7 @@ def reference(tmp_path_factory):
     results = run_sweep(all_specs, Store(root / "results"), workers=0, progress=False)
     runs = {digest.match_key(s.kind, s.config): export_run(folder, s, r) for s, r in zip(all_specs, results)}
     (folder / digest.INDEX_FILE).write_text(json.dumps({"runs": runs}))
+    digest.write_manifest(folder)
     return folder, [(s.kind, k) for s, k in zip(all_specs, runs)]
 
 
@@ -52,11 +53,14 @@ def test_a_reference_made_here_matches_bit_for_bit(reference):
     assert all(line.endswith(": matches") for line in lines), lines
 
 
-def damaged_copy(reference, tmp_path, damage):
+def damaged_copy(reference, tmp_path, damage, sign=False):
+    """A copy of the reference, damaged, and signed again where ``sign`` (a reference signed as it is)."""
     folder, runs = reference
     copy = tmp_path / "digests"
     shutil.copytree(folder, copy)
     damage(copy, [k for _, k in runs])
+    if sign:
+        digest.write_manifest(copy)
     return copy, runs
 
 
@@ -67,7 +71,7 @@ def test_a_foreign_result_fails_with_its_first_differing_episode(reference, tmp_
         index["runs"][keys[0]]["bytes"] = (folder / f"{keys[0]}.npz").stat().st_size
         (folder / digest.INDEX_FILE).write_text(json.dumps(index))
 
-    folder, runs = damaged_copy(reference, tmp_path, foreign)
+    folder, runs = damaged_copy(reference, tmp_path, foreign, sign=True)
     code = cli.main(["verify", "--reference", str(folder), "--episodes", str(EPISODES)]
                     + [a for _, k in runs[:2] for a in ("--run", k)])
     out = capsys.readouterr().out.splitlines()
@@ -89,9 +93,11 @@ def test_a_damaged_digest_fails(reference, tmp_path, how):
             path.write_text(json.dumps(info))
 
     folder, runs = damaged_copy(reference, tmp_path, damage)
+    assert "damaged or foreign reference" in verify.check(folder, "nb", runs[2][1], EPISODES).line
     lines: list[str] = []
     assert not verify.verify(folder, (runs[2], runs[1]), EPISODES, echo=lines.append)
-    assert "damaged or foreign reference" in lines[0] and lines[1].endswith(": matches")
+    (line,) = lines  # the manifest names the file before anything is retrained
+    assert f"{folder / runs[2][1]}." in line and "changed since the reference was signed" in line
 
 
 def test_another_machine_is_compared_statistically(reference, tmp_path, monkeypatch):
