@@ -304,3 +304,29 @@ def test_a_folder_that_should_be_a_directory_is_caught_before_any_compute(tmp_pa
     (tmp_path / ".quarantine").symlink_to(tmp_path / "elsewhere")
     with pytest.raises(PreflightError, match="a symbolic link"):
         check_folders(tmp_path, [toykind.NAME])
+
+
+# --------------------------------------------------------------------------- leftovers
+
+
+def test_orphaned_partial_files_are_named_and_removed_by_repair(tmp_path, capsys):
+    """A checkpoint folder of a stored run, a pack record whose members are all stored, a pack's folder that no
+    record plans: named by store check, removed by --repair."""
+    store = Store(tmp_path)
+    done = _toy(store, 1)
+    partial = tmp_path / ".partial"
+    finished = partial / f"{toykind.NAME}-{done.key}"
+    finished.mkdir(parents=True)
+    (finished / "config.json").write_text(json.dumps({"kind": toykind.NAME, "config": to_dict(done.config)}))
+    record = partial / "packs" / "0123456789abcdef.json"
+    record.parent.mkdir()
+    record.write_text(json.dumps([done.key]))
+    unplanned = partial / "dqn_pack-fedcba9876543210"
+    unplanned.mkdir()
+    out = _check(tmp_path, capsys)
+    for path in (finished, record, unplanned):
+        assert f"{path}: orphaned" in out, out
+    assert "3 left over" in out
+    _check(tmp_path, capsys, repair=True)
+    assert not any(os.path.lexists(p) for p in (finished, record, unplanned))
+    assert "left over" not in _check(tmp_path, capsys)

@@ -37,6 +37,7 @@ from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
 from .identity import plain_hash, resolve_config
+from .runs import KINDS
 from .runs import kind as run_kind
 from .store import Store, record_derived
 from .sweep import RunSpec
@@ -139,13 +140,21 @@ def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -
     if slices is None:
         slices = agent_slices(spec.config.agents, shards)
         if record:
-            write_json(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)},
-                       sort_keys=True)
-            write_json(path, {"run": checkpoint.folder_run(path.parent), "slices": slices})
+            _record(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)})
+            _record(path, {"run": checkpoint.folder_run(path.parent), "slices": slices})
     shard = run_kind(run_kind(spec.kind).shard_kind)
     configs = [shard.slice(spec.config, a, n) for a, n in slices]
     return [RunSpec(run_kind(spec.kind).shard_kind, spec.group, {**spec.tags, "agents": f"{c.first_agent}+{c.agents}"},
                     c) for c in configs]
+
+
+def _record(path: Path, obj: Any) -> None:
+    """Write a record of .partial/; one that cannot be written (a full disk) warns and the sweep goes on without it
+    (a record, like a checkpoint, is an optimisation: docs/store.md#what-the-store-guarantees)."""
+    try:
+        write_json(path, obj, sort_keys=True)
+    except OSError as e:
+        checkpoint.warn(f"{path}: not recorded ({one_line(e)}); the sweep goes on, a rerun plans it again")
 
 
 def _damaged(path, why: str, record: bool) -> None:
@@ -286,7 +295,7 @@ def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: b
                     members[0].kind)
     out.packs.append((task, members))
     if record:
-        write_json(_pack_record(store, task.kind, task.config), [store.key(s.kind, s.config) for s in members])
+        _record(_pack_record(store, task.kind, task.config), [store.key(s.kind, s.config) for s in members])
     return task, est
 
 
@@ -384,6 +393,32 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
     return intact, damaged
 
 
+def orphans(store: Store) -> list[tuple[Path, str]]:
+    """(path, why) of what under ``.partial/`` no run can use any more: the folder of a run that is stored, a pack
+    record all of whose members are stored, a pack's folder that no pack record plans (docs/store.md)."""
+    partial, out = store.root / checkpoint.PARTIAL_DIR, []
+    stored = {p.name for k in _kinds(store) for p in (store.root / k).iterdir() if p.is_dir()}
+    records = {p.stem for p in (partial / PACKS_DIR).glob("*.json")}
+    pack_kinds = {run_kind(k).pack_kind for k in _kinds(store, registered=True)} - {None}
+    for folder in sorted(p for p in partial.glob("*-*") if p.is_dir() and not p.is_symlink()):
+        kind, _, key = folder.name.rpartition("-")
+        if (store.root / kind / key).is_dir():
+            out.append((folder, "orphaned: its run is stored"))
+        elif kind in pack_kinds and key not in records:
+            out.append((folder, "orphaned: no pack record plans this pack"))
+    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+        with contextlib.suppress(OSError, ValueError):
+            if set(read_pack_record(record)) <= stored:
+                out.append((record, "orphaned: every member of the pack is stored"))
+    return out
+
+
+def _kinds(store: Store, registered: bool = False) -> list[str]:
+    """The kinds with a folder in the store (``registered``: every kind this package knows, too)."""
+    found = [p.name for p in store.root.glob("[!.]*") if p.is_dir()]
+    return sorted(set(found) | (set(KINDS) if registered else set()))
+
+
 def check_store(store: Store, repair: bool = False) -> Any:
     """What ``study store check`` reports: :meth:`Store.check` of every entry plus everything under
     ``.partial/``; ``repair`` also moves damaged ``.partial/`` files aside and writes damaged digests again."""
@@ -395,6 +430,12 @@ def check_store(store: Store, repair: bool = False) -> Any:
                 digest.write(file.parent, {name: z[name] for name in z.files})
                 record_derived(file.parent, digest.DIGEST_FILE)
     report.partial, damaged = check_partial(store.root)
+    damaged_paths = {p for p, _ in damaged}
+    for path, why in orphans(store):
+        if path not in damaged_paths:
+            report.orphaned.append((path, why))
+            if repair:
+                remove(path)
     for path, why in damaged:
         report.damaged.append((path, why))
         if repair and checkpoint.quarantine(path, why, quiet=True) is not None:

@@ -320,6 +320,8 @@ class CheckReport:
     rewritten: list[Path] = dataclasses.field(default_factory=list)  # derived copies removed, made again
     partial: int = 0
     ignored: list[Path] = dataclasses.field(default_factory=list)
+    orphaned: list[tuple[Path, str]] = dataclasses.field(default_factory=list)  # of .partial/, no run uses them
+    repaired: bool = False
     temp_removed: list[Path] = dataclasses.field(default_factory=list)
 
     def left(self) -> int:
@@ -331,11 +333,14 @@ class CheckReport:
                 **{p: f" (removed; made again from {METRICS_FILE})" for p in self.rewritten}}
         out = [f"{p}: {why}{done.get(p, '')}" for p, why in self.damaged]
         out += [f"{p}: not a run (ignored)" for p in self.ignored]
+        fate = " (removed)" if self.repaired else "; --repair removes it"
+        out += [f"{p}: {why}{fate}" for p, why in self.orphaned]
         out += [f"{p}: stale temporary folder removed" for p in self.temp_removed]
         left = self.left()
         out.append(f"{self.intact} intact, {len(self.damaged)} damaged"
                    + (f" ({left} left in place; --repair moves them aside)" if left else "")
                    + f", {self.partial} files of runs in progress intact"
+                   + (f", {len(self.orphaned)} left over from runs no plan uses" if self.orphaned else "")
                    + f", {len(self.temp_removed)} stale temporary folders removed")
         return out
 
@@ -449,7 +454,7 @@ class Store:
         """Verify every file of every entry (derived copies such as digest.npz included; ``derived(path, meta)``
         names more problems of them) and remove stale temp dirs; ``repair`` moves damaged entries aside and removes
         damaged derived copies. study.scheduling's check_store adds everything under .partial/."""
-        report = CheckReport(temp_removed=self.clean_temp(min_age_s))
+        report = CheckReport(temp_removed=self.clean_temp(min_age_s), repaired=repair)
         for k, p in self._entries(strays=report.ignored):
             try:
                 _, meta = verify_entry(p, k, p.name, full=True)
