@@ -330,3 +330,23 @@ def test_orphaned_partial_files_are_named_and_removed_by_repair(tmp_path, capsys
     _check(tmp_path, capsys, repair=True)
     assert not any(os.path.lexists(p) for p in (finished, record, unplanned))
     assert "left over" not in _check(tmp_path, capsys)
+
+
+# --------------------------------------------------------------------------- smaller items
+
+
+@pytest.mark.parametrize("value", ["offf", "0"])
+def test_a_misspelt_study_schedule_is_one_line(monkeypatch, value):
+    from study.config import ConfigError
+
+    monkeypatch.setenv("STUDY_SCHEDULE", value)
+    with pytest.raises(ConfigError, match=f"STUDY_SCHEDULE={value!r}: expected on or off"):
+        scheduling.scheduling_on()
+    for ok, on in (("off", False), ("OFF", False), ("on", True), ("", True)):
+        monkeypatch.setenv("STUDY_SCHEDULE", ok)
+        assert scheduling.scheduling_on() is on
+
+
+def test_an_empty_results_folder_is_refused(capsys):
+    assert main(["store", "check", "--results", ""]) == 2
+    assert "--results '': names no folder" in capsys.readouterr().err

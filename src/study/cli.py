@@ -535,6 +535,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if getattr(args, "results", "") is None:
             args.results = default_store()
+        elif isinstance(getattr(args, "results", None), str) and not args.results.strip():
+            raise UsageError(f"--results {args.results!r}: names no folder (the current folder would become the store)")
     except UsageError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

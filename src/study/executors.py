@@ -607,6 +607,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     results, missing = _lookup(specs, store)
     if missing:
         checkpoint.interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
+        scheduling.scheduling_on()  # STUDY_SCHEDULE: a misspelt value is one line, before any compute
         check_runs([specs[i] for i in missing], store.root, scheduler)  # before any calibration or compute
         with _quiet_distributed(scheduler is not None), _connected(scheduler) as client:
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide

@@ -32,7 +32,7 @@ import numpy as np
 
 from . import checkpoint, digest
 from .calibrate import Estimate
-from .config import to_dict
+from .config import ConfigError, to_dict
 from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
@@ -86,6 +86,15 @@ def _shards_meta(parts: Sequence[Any]) -> dict:
             meta[key] = pick(p.meta[key] for p in parts)
     return {**meta, "shards": [p.key for p in parts],
             "shard_seconds": [float(p.metrics["wall_seconds"]) for p in parts]}
+
+
+def scheduling_on() -> bool:
+    """False where STUDY_SCHEDULE=off (one task per run, as written); another value than on or off is a
+    ConfigError naming it (checked before any compute by run_sweep)."""
+    value = os.environ.get(SWITCH, "on").strip().lower()
+    if value not in ("on", "off", ""):
+        raise ConfigError(f"{SWITCH}={os.environ[SWITCH]!r}: expected on or off (off: one task per run, as written)")
+    return value != "off"
 
 
 def estimate(spec: RunSpec) -> float:
@@ -190,7 +199,7 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     ``record=False`` writes nothing to the store (a forecast)."""
     specs = list(specs)
     kinds = {s.kind: run_kind(s.kind) for s in specs}
-    if os.environ.get(SWITCH, "").lower() == "off" or not any(k.pack_kind or k.shard_kind for k in kinds.values()):
+    if not scheduling_on() or not any(k.pack_kind or k.shard_kind for k in kinds.values()):
         return Plan(specs)
     n_workers = 1 if workers == 0 else max(1, workers or os.cpu_count() or 1)
     est = [estimate(s) for s in specs]
