@@ -350,3 +350,22 @@ def test_a_misspelt_study_schedule_is_one_line(monkeypatch, value):
 def test_an_empty_results_folder_is_refused(capsys):
     assert main(["store", "check", "--results", ""]) == 2
     assert "--results '': names no folder" in capsys.readouterr().err
+
+
+def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, monkeypatch, capsys):
+    """The closing line counts what this sweep computed, not what it waited for and loaded."""
+    from study import executors
+    from study.executors import run_sweep
+
+    specs = [RunSpec(toykind.NAME, "g", {"seed": s}, toykind.ToyConfig(seed=s)) for s in (1, 2)]
+    store = Store(tmp_path)
+    real = executors._compute
+
+    def other_process_first(todo, *args, **kw):  # another sweep stores the first run while this one plans
+        _toy(store, 1)
+        return real(todo, *args, **kw)
+
+    monkeypatch.setattr(executors, "_compute", other_process_first)
+    out = run_sweep(specs, store, workers=0, progress=True)
+    assert (out.cached, out.computed, out.waited) == (0, 1, 1)
+    assert "0 cached, 1 computed, 1 computed by another process meanwhile" in capsys.readouterr().out

@@ -63,6 +63,7 @@ class Task:
     backend: str
     members: tuple[str, ...] = ()  # a pack's member labels: a failing member is reported by its own
     member_kind: str = ""  # a pack's members' kind
+    sweep: str = ""  # the sweep that computes it, recorded in meta.json: what it computed, not waited for
 
 
 class SweepResults(list):
@@ -71,11 +72,13 @@ class SweepResults(list):
     name: str = ""
     cached: int = 0
     computed: int = 0
+    waited: int = 0  # missing when the sweep began, computed meanwhile by another process and loaded
     wall_seconds: float = 0.0
 
     def summary(self) -> str:
+        waited = f", {self.waited} computed by another process meanwhile" if self.waited else ""
         return (f"{self.name + ': ' if self.name else ''}{len(self)} runs, {self.cached} cached, "
-                f"{self.computed} computed, wall {fmt_seconds(self.wall_seconds)}")
+                f"{self.computed} computed{waited}, wall {fmt_seconds(self.wall_seconds)}")
 
 
 def _now() -> str:
@@ -134,7 +137,7 @@ def _execute(task: Task, config: Any, execute: Callable, progress: Callable) -> 
     metrics, resumed = checkpoint.run(task.root, task.kind, config, execute, progress)  # resumes a killed run
     meta = {"started": started, "ended": _now(), "wall_seconds": time.perf_counter() - t0,
             "executor": task.backend, "worker": f"{socket.gethostname()}:{os.getpid()}",
-            "torch_threads": task.torch_threads}
+            "torch_threads": task.torch_threads, "sweep": task.sweep}
     if resumed:  # started and wall_seconds are this process's part; the trainer's clock is in the metrics
         meta["resumed"] = True
     return metrics, meta
@@ -548,7 +551,7 @@ def _lookup(specs: Sequence[RunSpec], store: Store) -> tuple[list[Result | None]
 
 
 def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, scheduler: Any, workers: int | None,
-             progress: bool, torch_threads: int | None, name: str) -> None:
+             progress: bool, torch_threads: int | None, name: str, sweep: str = "") -> None:
     """Check, then compute the missing runs; raise SweepRunError listing every failed run."""
     backend = "dask" if scheduler is not None else "serial" if workers == 0 else "local"
     check_runs([specs[i] for i in missing], store.root, scheduler)
@@ -557,7 +560,7 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
     root = str(store.root.resolve())
     tasks = [Task(i, specs[i].kind, runs_mod.KINDS[specs[i].kind], specs[i].config, root,
                   specs[i].label, torch_threads, backend,
-                  getattr(specs[i], "members", ()), getattr(specs[i], "member_kind", ""))
+                  getattr(specs[i], "members", ()), getattr(specs[i], "member_kind", ""), sweep)
              for i in missing]
     bars = _Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
     errors: dict[int, BaseException | str] = {}
@@ -572,12 +575,32 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
     finally:
         bars.close()
     if errors:
-        failed = [pair for i, e in sorted(errors.items()) for pair in _failures(specs[i].label, e)]
-        runs = sum(max(1, len(t.members)) for t in tasks)
-        others = " (the others are stored)" if len(failed) < runs else ""
-        lines = [f"  {label}: {msg}" for label, msg in failed]
+        errs = [pair for i, e in sorted(errors.items()) for pair in _failures(specs[i].label, e)]
+        stored = _stored_runs(tasks, store)
+        failed = [label for label, _ in errs if not stored.get(label, False)]
+        runs, kept = len(stored), sum(stored.values())
+        others = " (the others are stored)" if kept == runs - len(failed) else f" ({kept} of {runs} are stored)"
+        lines = [f"  {label}: {msg}" + (" (stored nonetheless)" if stored.get(label) else "") for label, msg in errs]
         raise SweepRunError(f"{len(failed)} of {runs} runs failed{others}; rerun to complete the sweep "
                             f"once the cause below is fixed:\n" + "\n".join(lines)) from cause
+
+
+def _stored_runs(tasks: list[Task], store: Store) -> dict[str, bool]:
+    """Whether each run of ``tasks`` (a pack's members by their own labels) is stored now: what the closing line
+    counts, whatever the errors said (docs/store.md#what-the-store-guarantees)."""
+    out = {}
+    for t in tasks:
+        pairs = zip(t.members, [(t.member_kind, m) for m in t.config.members], strict=True) if t.members else [
+            (t.label, (t.kind, t.config))]
+        out.update({label: _is_stored(store, *run) for label, run in pairs})
+    return out
+
+
+def _is_stored(store: Store, kind: str, config: Any) -> bool:
+    try:
+        return store.get(kind, config) is not None
+    except Exception:  # an unreadable store: not stored
+        return False
 
 
 def _failures(label: str, error: BaseException | str) -> list[tuple[str, str]]:
@@ -605,6 +628,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     name = sweep_or_specs.name if isinstance(sweep_or_specs, Sweep) else ""
     specs: Sequence[RunSpec] = list(sweep_or_specs.runs if isinstance(sweep_or_specs, Sweep) else sweep_or_specs)
     results, missing = _lookup(specs, store)
+    sweep = uuid.uuid4().hex[:16]
     if missing:
         checkpoint.interval_seconds()  # STUDY_CHECKPOINT_SECONDS, read by every run that checkpoints
         scheduling.scheduling_on()  # STUDY_SCHEDULE: a misspelt value is one line, before any compute
@@ -615,7 +639,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
                 check_workers_see(client, store.root.resolve())
             try:
                 scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
-                    todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+                    todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name, sweep))
             except SchedulerLost as e:
                 kept = sum(store.contains(s.kind, s.config) for s in specs)
                 raise SweepRunError(f"{e}; {kept} of {len(specs)} runs are stored and kept, rerun once it is back "
@@ -632,7 +656,8 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
         out.append(r)
     out.name = name
     out.cached = sum(r is not None for r in results)
-    out.computed = len(missing)
+    out.computed = sum(out[i].meta.get("sweep") == sweep or "shards" in out[i].meta for i in missing)
+    out.waited = len(missing) - out.computed
     out.wall_seconds = time.perf_counter() - t0
     if progress:
         print(out.summary(), flush=True)

@@ -74,7 +74,7 @@ class Plan:
 
 
 def _meta(meta: dict) -> dict:
-    return {k: meta[k] for k in ("executor", "worker", "torch_threads", "started", "ended") if k in meta}
+    return {k: meta[k] for k in ("executor", "worker", "torch_threads", "started", "ended", "sweep") if k in meta}
 
 
 def _shards_meta(parts: Sequence[Any]) -> dict:
