@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from . import digest
 from .calibrate import conditions, fmt_seconds
 from .claims_table import robustness_tally
 from .claims_table import tally as claims_tally
@@ -311,6 +312,21 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
+def _sign_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("reference", nargs="?", default="reports/paper/digests", metavar="DIR",
+                   help="the digest folder to sign (default: reports/paper/digests)")
+
+
+@subcommand("sign", "write the manifest of a digest folder (each digest's sha256, config hash and kind, and the "
+            "sha256 of its claims.json files) that report, claims, compare and verify check", _sign_arguments)
+def cmd_sign(args: argparse.Namespace) -> int:
+    reference = folder(args.reference)
+    if not digest.is_digest_folder(reference):
+        raise UsageError(f"{args.reference}: not a digest folder (no index.json)")
+    print(f"signed: {digest.write_manifest(reference)}")
+    return EXIT_OK
+
+
 def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="paper", help="profile of every sweep file (default: paper)")
     p.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu",
@@ -524,6 +540,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if getattr(args, "results", "") is None:
             args.results = default_store()
+        elif isinstance(getattr(args, "results", None), str) and not args.results.strip():
+            raise UsageError(f"--results {args.results!r}: names no folder (the current folder would become the store)")
     except UsageError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

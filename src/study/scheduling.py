@@ -32,13 +32,14 @@ import numpy as np
 
 from . import checkpoint, digest
 from .calibrate import Estimate
-from .config import to_dict
+from .config import ConfigError, to_dict
 from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
 from .identity import plain_hash, resolve_config
+from .runs import KINDS
 from .runs import kind as run_kind
-from .store import Store
+from .store import Store, record_derived
 from .sweep import RunSpec
 
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
@@ -73,7 +74,7 @@ class Plan:
 
 
 def _meta(meta: dict) -> dict:
-    return {k: meta[k] for k in ("executor", "worker", "torch_threads", "started", "ended") if k in meta}
+    return {k: meta[k] for k in ("executor", "worker", "torch_threads", "started", "ended", "sweep") if k in meta}
 
 
 def _shards_meta(parts: Sequence[Any]) -> dict:
@@ -85,6 +86,15 @@ def _shards_meta(parts: Sequence[Any]) -> dict:
             meta[key] = pick(p.meta[key] for p in parts)
     return {**meta, "shards": [p.key for p in parts],
             "shard_seconds": [float(p.metrics["wall_seconds"]) for p in parts]}
+
+
+def scheduling_on() -> bool:
+    """False where STUDY_SCHEDULE=off (one task per run, as written); another value than on or off is a
+    ConfigError naming it (checked before any compute by run_sweep)."""
+    value = os.environ.get(SWITCH, "on").strip().lower()
+    if value not in ("on", "off", ""):
+        raise ConfigError(f"{SWITCH}={os.environ[SWITCH]!r}: expected on or off (off: one task per run, as written)")
+    return value != "off"
 
 
 def estimate(spec: RunSpec) -> float:
@@ -106,9 +116,13 @@ def _slices_file(store: Store, spec: RunSpec):
 
 
 def read_slices(path, agents: int | None) -> list[tuple[int, int]]:
-    """The (first, count) agent slices recorded in ``path``; ValueError unless they are contiguous slices
-    from 0 that cover ``agents`` agents exactly (any number where None)."""
-    data = json.loads(path.read_text())
+    """The (first, count) agent slices recorded in ``path``; ValueError unless the record names the run of its
+    folder and they are contiguous slices from 0 that cover ``agents`` agents exactly (any number where None)."""
+    record = read_json(path)
+    run = checkpoint.folder_run(Path(path).parent)
+    if not isinstance(record, dict) or set(record) != {"run", "slices"} or record["run"] != run:
+        raise ValueError(f"not the agent slices of run {checkpoint.run_name(run)}")
+    data = record["slices"]
     ok = isinstance(data, list) and data and all(
         isinstance(x, list) and len(x) == 2 and all(type(v) is int for v in x) for x in data)
     if not ok:
@@ -135,13 +149,21 @@ def shard_specs(store: Store, spec: RunSpec, shards: int, record: bool = True) -
     if slices is None:
         slices = agent_slices(spec.config.agents, shards)
         if record:
-            write_json(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)},
-                       sort_keys=True)
-            write_json(path, slices)
+            _record(path.with_name(checkpoint.CONFIG_FILE), {"kind": spec.kind, "config": to_dict(spec.config)})
+            _record(path, {"run": checkpoint.folder_run(path.parent), "slices": slices})
     shard = run_kind(run_kind(spec.kind).shard_kind)
     configs = [shard.slice(spec.config, a, n) for a, n in slices]
     return [RunSpec(run_kind(spec.kind).shard_kind, spec.group, {**spec.tags, "agents": f"{c.first_agent}+{c.agents}"},
                     c) for c in configs]
+
+
+def _record(path: Path, obj: Any) -> None:
+    """Write a record of .partial/; one that cannot be written (a full disk) warns and the sweep goes on without it
+    (a record, like a checkpoint, is an optimisation: docs/store.md#what-the-store-guarantees)."""
+    try:
+        write_json(path, obj, sort_keys=True)
+    except OSError as e:
+        checkpoint.warn(f"{path}: not recorded ({one_line(e)}); the sweep goes on, a rerun plans it again")
 
 
 def _damaged(path, why: str, record: bool) -> None:
@@ -177,7 +199,7 @@ def plan(specs: Sequence[RunSpec], store: Store, workers: int | None, record: bo
     ``record=False`` writes nothing to the store (a forecast)."""
     specs = list(specs)
     kinds = {s.kind: run_kind(s.kind) for s in specs}
-    if os.environ.get(SWITCH, "").lower() == "off" or not any(k.pack_kind or k.shard_kind for k in kinds.values()):
+    if not scheduling_on() or not any(k.pack_kind or k.shard_kind for k in kinds.values()):
         return Plan(specs)
     n_workers = 1 if workers == 0 else max(1, workers or os.cpu_count() or 1)
     est = [estimate(s) for s in specs]
@@ -213,9 +235,20 @@ def _pack_record(store: Store, kind: str, pack: Any):
     return store.root / checkpoint.PARTIAL_DIR / PACKS_DIR / f"{store.key(kind, pack)}.json"
 
 
+def read_json(path) -> Any:
+    """The JSON of a record of .partial/, never through a symbolic link; ValueError naming what is wrong."""
+    path = Path(path)
+    if path.is_symlink():
+        raise ValueError("a symbolic link (never followed)")
+    try:
+        return json.loads(path.read_text())
+    except RecursionError:
+        raise ValueError("nested too deeply") from None
+
+
 def read_pack_record(path) -> list[str]:
     """The member keys recorded in a pack record; ValueError unless it is a list of run keys."""
-    keys = json.loads(path.read_text())
+    keys = read_json(path)
     if not (isinstance(keys, list) and keys and all(isinstance(k, str) and re.fullmatch("[0-9a-f]{16}", k)
                                                     for k in keys)):
         raise ValueError("not a list of run keys")
@@ -271,7 +304,7 @@ def _pack(out: Plan, store: Store, members: list[RunSpec], est: float, record: b
                     members[0].kind)
     out.packs.append((task, members))
     if record:
-        write_json(_pack_record(store, task.kind, task.config), [store.key(s.kind, s.config) for s in members])
+        _record(_pack_record(store, task.kind, task.config), [store.key(s.kind, s.config) for s in members])
     return task, est
 
 
@@ -319,10 +352,12 @@ def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
     record is a list of run keys."""
     partial = Path(root) / checkpoint.PARTIAL_DIR
     intact, damaged = 0, []
-    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR):
+    links = sorted(p for p in [*partial.glob("*"), *(partial / PACKS_DIR).glob("*")] if p.is_symlink())
+    damaged += [(p, "a symbolic link (never followed)") for p in links]
+    for folder in sorted(p for p in partial.glob("*") if p.is_dir() and p.name != PACKS_DIR and p not in links):
         n, bad = _check_folder(folder)
         intact, damaged = intact + n, damaged + bad
-    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+    for record in sorted(p for p in (partial / PACKS_DIR).glob("*.json") if p not in links):
         try:
             read_pack_record(record)
             intact += 1
@@ -336,9 +371,9 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
     kind, _, key = folder.name.rpartition("-")
     intact, damaged, config = 0, [], None
     record = folder / checkpoint.CONFIG_FILE
-    if record.is_file():
+    if os.path.lexists(record):
         try:
-            rec = json.loads(record.read_text())
+            rec = read_json(record)
             if not isinstance(rec, dict) or rec.get("kind") != kind or "config" not in rec:
                 raise ValueError(f"not {{kind: {kind}, config: ...}}")
             if plain_hash(kind, rec["config"]) != key:
@@ -348,9 +383,9 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
         except Exception as e:
             damaged.append((record, one_line(e)))
     ck = folder / checkpoint.CHECKPOINT_FILE
-    if ck.is_file():
+    if os.path.lexists(ck):
         try:
-            state = checkpoint.read_file(ck)
+            state = checkpoint.read_file(ck, checkpoint.folder_run(folder))
             fits = getattr(sys.modules[type(run_kind(kind)).__module__], "check_state", None)  # the kind's module
             if config is not None and fits is not None:
                 fits(config, state)
@@ -358,7 +393,7 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
         except Exception as e:
             damaged.append((ck, f"cannot be resumed ({one_line(e)})"))
     slices = folder / SLICES_FILE
-    if slices.is_file():
+    if os.path.lexists(slices):
         try:
             read_slices(slices, config.agents if config is not None else None)
             intact += 1
@@ -367,16 +402,49 @@ def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
     return intact, damaged
 
 
+def orphans(store: Store) -> list[tuple[Path, str]]:
+    """(path, why) of what under ``.partial/`` no run can use any more: the folder of a run that is stored, a pack
+    record all of whose members are stored, a pack's folder that no pack record plans (docs/store.md)."""
+    partial, out = store.root / checkpoint.PARTIAL_DIR, []
+    stored = {p.name for k in _kinds(store) for p in (store.root / k).iterdir() if p.is_dir()}
+    records = {p.stem for p in (partial / PACKS_DIR).glob("*.json")}
+    pack_kinds = {run_kind(k).pack_kind for k in _kinds(store, registered=True)} - {None}
+    for folder in sorted(p for p in partial.glob("*-*") if p.is_dir() and not p.is_symlink()):
+        kind, _, key = folder.name.rpartition("-")
+        if (store.root / kind / key).is_dir():
+            out.append((folder, "orphaned: its run is stored"))
+        elif kind in pack_kinds and key not in records:
+            out.append((folder, "orphaned: no pack record plans this pack"))
+    for record in sorted((partial / PACKS_DIR).glob("*.json")):
+        with contextlib.suppress(OSError, ValueError):
+            if set(read_pack_record(record)) <= stored:
+                out.append((record, "orphaned: every member of the pack is stored"))
+    return out
+
+
+def _kinds(store: Store, registered: bool = False) -> list[str]:
+    """The kinds with a folder in the store (``registered``: every kind this package knows, too)."""
+    found = [p.name for p in store.root.glob("[!.]*") if p.is_dir()]
+    return sorted(set(found) | (set(KINDS) if registered else set()))
+
+
 def check_store(store: Store, repair: bool = False) -> Any:
     """What ``study store check`` reports: :meth:`Store.check` of every entry plus everything under
     ``.partial/``; ``repair`` also moves damaged ``.partial/`` files aside and writes damaged digests again."""
-    report = store.check(repair=repair)
+    report = store.check(repair=repair, derived=digest.entry_problems)
     for file in report.rewritten:
         if file.name == digest.DIGEST_FILE:
             with contextlib.suppress(OSError, ValueError, zipfile.BadZipFile), \
                     np.load(file.parent / "metrics.npz", allow_pickle=False) as z:
                 digest.write(file.parent, {name: z[name] for name in z.files})
+                record_derived(file.parent, digest.DIGEST_FILE)
     report.partial, damaged = check_partial(store.root)
+    damaged_paths = {p for p, _ in damaged}
+    for path, why in orphans(store):
+        if path not in damaged_paths:
+            report.orphaned.append((path, why))
+            if repair:
+                remove(path)
     for path, why in damaged:
         report.damaged.append((path, why))
         if repair and checkpoint.quarantine(path, why, quiet=True) is not None:
