@@ -3,6 +3,7 @@ the notebooks, HTML, PDFs or summary; floats at a fixed precision; run times onl
 run_times.json), and every local link of the generated HTML (index.html, the notebook exports) resolves."""
 from __future__ import annotations
 
+import html
 import json
 import re
 import shutil
@@ -15,7 +16,7 @@ import pytest
 
 from study.notebook import fixed_precision
 from study.report import report
-from study.reproduce import INDEX, RUN_TIMES
+from study.reproduce import INDEX, RUN_TIMES, SUMMARY_HTML, page_problems
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "reports" / "paper"
@@ -143,3 +144,71 @@ def test_every_local_link_of_the_committed_reference_resolves():
             assert page.name in linked, f"index.html does not link {page.name}"
     figures = {p.relative_to(REFERENCE).as_posix() for p in (REFERENCE / "figures").rglob("*.png")}
     assert figures and figures <= linked, figures - linked
+
+
+# --------------------------------------------------------------------------- pages that link up, offline
+
+
+def test_every_generated_page_has_its_title_a_back_link_utf8_and_no_network_script(twice):
+    out, (first, _) = twice
+    assert {INDEX, SUMMARY_HTML, f"{NOTEBOOK}.html"} <= {p.name for p in out.glob("*.html")}
+    assert page_problems(out) == []
+    page = (out / f"{NOTEBOOK}.html").read_text()
+    assert f"<title>{NOTEBOOK}" in page and 'href="index.html"' in page and "cdnjs" not in page
+    assert "<script src=" not in page, "no script is loaded, local or not: the page needs none"
+    assert ".jp-RenderedHTMLCommon td" in page and "text-align:left" in page, "claims tables left-aligned"
+
+
+def test_the_page_shows_every_parameter_the_call_uses(twice):
+    out, _ = twice
+    import nbformat
+
+    nb = nbformat.read(out / f"{NOTEBOOK}.ipynb", as_version=4)
+    injected = next(c.source for c in nb.cells if "injected-parameters" in c.metadata.get("tags", []))
+    assert all(f"{name} = " in injected for name in ("profile", "overrides", "options")), injected
+    page = re.sub(r"<[^>]+>", "", (out / f"{NOTEBOOK}.html").read_text())
+    assert "overrides = {}" in page and f'notebook.show("{NOTEBOOK}", profile, overrides, options)' in page.replace(
+        "&quot;", '"')
+
+
+def test_summary_html_is_the_summary_in_utf8_linked_from_the_index(twice):
+    out, _ = twice
+    page = (out / SUMMARY_HTML).read_text(encoding="utf-8")
+    assert '<meta charset="utf-8">' in page and "<table>" in page and 'href="index.html"' in page
+    assert f'<img src="figures/{NOTEBOOK}/' in page, "its figures, as in summary.md"
+    quote = next(r["quote"] for r in json.loads((out / "figures" / NOTEBOOK / "claims.json").read_text())
+                 if r.get("quote"))
+    assert "“" in page and html.escape(quote, quote=False)[:40] in page, "the paper's words, curly quotes intact"
+    assert f'href="{SUMMARY_HTML}"' in (out / INDEX).read_text()
+
+
+def test_figures_are_linked_from_the_page_not_embedded_again(twice):
+    out, _ = twice
+    page = (out / f"{NOTEBOOK}.html").read_text()
+    saved = sorted((out / "figures" / NOTEBOOK).glob("*.png"))
+    assert saved and all(f'src="figures/{NOTEBOOK}/{p.name}"' in page for p in saved)
+    from PIL import Image
+
+    assert all(Image.open(p).mode == "P" for p in saved), "palette PNGs"
+
+
+def test_index_captions_name_only_the_papers_figures_as_the_papers():
+    from study.reproduce import panel_headings
+
+    headings = panel_headings("entanglement")
+    assert headings["fig7_uqc_returns"].startswith("Fig. 7")
+    assert not headings["fig7_uqc_gradients"].startswith("Fig."), "the paper has no gradient panel in Fig. 7"
+    assert all(not h.startswith("Fig.") for h in panel_headings("robustness").values())
+
+
+def test_a_page_with_a_cdn_script_no_title_or_back_link_is_named(tmp_path):
+    (tmp_path / "x.html").write_text('<html><head><title>Notebook</title>'
+                                     '<script src="https://cdn.example/require.js"></script></head><body></body></html>')
+    got = page_problems(tmp_path)
+    assert len(got) == 4 and all(g.startswith("x.html: ") for g in got), got
+
+
+def test_the_committed_reference_pages_link_up_offline():
+    """Every page of reports/paper: charset, title, back link, no network script, at most 2 MB."""
+    assert page_problems(REFERENCE) == []
+    assert (REFERENCE / SUMMARY_HTML).exists()

@@ -163,8 +163,25 @@ def _flush_figures() -> None:
     heading (Jupyter's inline backend would show them all at the cell's end)."""
     for number in plt.get_fignums():
         figure = plt.figure(number)
-        _display(figure)
+        _display(_saved_image(figure) or figure)
         plt.close(figure)
+
+
+SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures (its file is sharper)
+
+
+def _saved_image(figure):
+    """The PNG :func:`study.plots.save` wrote for ``figure``, as an image whose metadata names its file (the
+    HTML export links that file, :func:`study.reproduce.export_html`); None for a figure not saved."""
+    from IPython.display import Image  # heavy (IPython): loaded only when a notebook is shown
+
+    png = getattr(figure, "saved_png", None)
+    if png is None or not Path(png).exists():
+        return None
+    data = Path(png).read_bytes()
+    width = int.from_bytes(data[16:20], "big")  # the IHDR chunk: width, then height, in pixels
+    return Image(data=data, format="png", width=round(width * SHOWN_DPI / plots.PNG_DPI),
+                 metadata={"figure": Path(png).name})
 
 
 def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None

@@ -312,8 +312,30 @@ def plot_loss(results, label: Callable | None = None, window: int = 100, **layou
     return plot_runs(results, ("loss",), label=label, steps_window=window, **layout)
 
 
+PNG_COLOURS = 256  # a palette PNG: a third of the RGBA file's bytes, the same to the eye at this resolution
+PNG_DPI = 130
+
+
+def palette_png(fig: plt.Figure) -> bytes:
+    """``fig`` as an optimised 8-bit palette PNG (no text chunks, so no date): matplotlib's RGBA rendering,
+    quantised by median cut without dithering, which keeps lines and text sharp."""
+    import io
+
+    from PIL import Image  # matplotlib's own dependency
+
+    raw = io.BytesIO()
+    fig.savefig(raw, dpi=PNG_DPI, bbox_inches="tight", format="png", metadata=NO_DATES["png"])
+    image = Image.open(raw).convert("RGB")
+    small = image.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    small.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
 def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
-    """Write fig as <folder>/<name>.png and .pdf (written, then renamed into place); closes nothing.
+    """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and .pdf (written, then renamed
+    into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a notebook shows that
+    file and its HTML export links it instead of embedding a second copy.
 
     No creation date or other time in either file: the same figure gives the same bytes
     (docs/study.md#s5-same-bytes)."""
@@ -323,10 +345,13 @@ def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
     for ext in ("png", "pdf"):
         final = folder / f"{name}.{ext}"
         with atomic_path(final) as tmp:
-            fig.savefig(tmp, dpi=130, bbox_inches="tight", format=ext, metadata=NO_DATES[ext])
+            if ext == "png":
+                tmp.write_bytes(palette_png(fig))
+            else:
+                fig.savefig(tmp, dpi=PNG_DPI, bbox_inches="tight", format=ext, metadata=NO_DATES[ext])
         paths.append(final)
+    fig.saved_png = paths[0]
     return paths
-
 
 
 # --------------------------------------------------------------------------- Fig. 8, 10, 11

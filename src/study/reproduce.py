@@ -23,6 +23,7 @@ import json
 import logging
 import time
 from collections import Counter
+from html.parser import HTMLParser
 from pathlib import Path
 
 from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
@@ -39,6 +40,8 @@ from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
 INDEX = "index.html"  # per report folder: links the summary, every report and every figure
+SUMMARY = "summary.md"  # per report folder: every notebook's figures and claims
+SUMMARY_HTML = "summary.html"  # the same, rendered for a browser (UTF-8)
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
 INJECTED_ID = "injected-parameters"  # the id of papermill's parameters cell (papermill draws a random one)
 
@@ -150,8 +153,68 @@ def _joined_streams(outputs: list) -> list:
     return joined
 
 
+PAGE_STYLE = (".qrl-nav{font-family:sans-serif;font-size:90%;margin:0 0 1em 0;padding:0.4em 0;"
+              "border-bottom:1px solid #ddd}.qrl-nav a{margin-right:1em}"
+              ".jp-RenderedHTMLCommon td,.jp-RenderedHTMLCommon th{text-align:left;vertical-align:top}")
+# The lab template without its network scripts: require.js (widgets), MathJax (no page has TeX) and mermaid (no
+# page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index.
+PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
+{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+{%- block extra_css -%}<style type="text/css">{{ resources.qrl_style }}</style>{%- endblock extra_css -%}
+{%- block body_header -%}{{ super() }}
+{{ resources.qrl_nav }}
+{%- endblock body_header -%}
+"""
+
+
+def page_nav(name: str, index: str = INDEX) -> str:
+    """The bar at the top of a report page: back to the index, then the summary (reproduce writes both)."""
+    links = [f'<a href="{index}">&larr; all reports ({index})</a>']
+    if index == INDEX:
+        links.append(f'<a href="{SUMMARY_HTML}">every claim with its numbers ({SUMMARY_HTML})</a>')
+    return f'<nav class="qrl-nav">{"".join(links)} <b>{html.escape(name)}</b></nav>'
+
+
+MARKDOWN_STYLE = ("body{font-family:sans-serif;max-width:80em;margin:1.5em auto;padding:0 1em;color:#222;"
+                  "line-height:1.4}table{border-collapse:collapse;font-size:90%;margin:0.5em 0 1.5em}"
+                  "th,td{border:1px solid #ccc;padding:0.25em 0.5em;text-align:left;vertical-align:top}"
+                  "th{background:#f4f4f4}img{max-width:100%;border:1px solid #ddd}code{font-size:95%}"
+                  "pre{background:#f8f8f8;padding:0.5em;overflow-x:auto}")
+
+
+def markdown_page(title: str, text: str, nav: str) -> str:
+    """A Markdown file as a self-contained HTML page in UTF-8 (tables, left-aligned), with ``nav`` on top:
+    what summary.md and a comparison's compare.md are in a browser. mistune is nbconvert's own renderer."""
+    import mistune  # heavy: loaded only when a page is written
+
+    body = mistune.create_markdown(escape=False, plugins=["table", "strikethrough"])(text)
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1.0">'
+            f"<title>{html.escape(title)}</title><style>{MARKDOWN_STYLE}{PAGE_STYLE}</style></head>"
+            f"<body>{nav}\n{body}</body></html>\n")
+
+
+def _linked_figures(nb, notebook: Path) -> int:
+    """Point each figure output saved beside the report (its metadata names the file, study.notebook) at that
+    file, so the HTML links ``figures/<name>/<file>.png`` instead of embedding the image a second time."""
+    linked = 0
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            name = out.get("metadata", {}).get("image/png", {}).get("figure")
+            rel = f"figures/{notebook.stem}/{name}"
+            if name and (notebook.parent / rel).exists():
+                out.metadata["filenames"] = {"image/png": rel}
+                linked += 1
+    return linked
+
+
 def export_html(notebook: Path) -> Path:
-    """<notebook>.html without the defaults cell (the injected-parameters cell shows what ran)."""
+    """<notebook>.html: titled with the notebook's name, a bar back to index.html, no network script, its
+    figures linked from ``figures/<name>/`` where they are saved there, claims tables left-aligned. The
+    notebook's own defaults cell is left out; the injected-parameters cell shows what ran (every parameter)."""
+    import jinja2  # heavy (nbconvert's own dependency): loaded only when a report is exported
     import nbformat  # heavy (nbconvert, traitlets): loaded only when a report is exported
     from nbconvert import HTMLExporter  # heavy, as above
     from traitlets.config import Config  # heavy, as above
@@ -159,9 +222,15 @@ def export_html(notebook: Path) -> Path:
     c = Config()
     c.TagRemovePreprocessor.enabled = True
     c.TagRemovePreprocessor.remove_cell_tags = ("parameters",)
-    html, _ = HTMLExporter(config=c).from_notebook_node(nbformat.read(str(notebook), as_version=4))
+    exporter = HTMLExporter(config=c, extra_loaders=[jinja2.DictLoader({"qrl_page.html.j2": PAGE_TEMPLATE})],
+                            template_file="qrl_page.html.j2")
+    nb = nbformat.read(str(notebook), as_version=4)
+    _linked_figures(nb, notebook)
+    resources = {"metadata": {"name": f"{notebook.stem}: qrl-study report"}, "qrl_style": PAGE_STYLE,
+                 "qrl_nav": page_nav(notebook.stem)}
+    page, _ = exporter.from_notebook_node(nb, resources=resources)
     path = notebook.with_suffix(".html")
-    write_text(path, html)  # atomic: an interrupted export leaves the previous HTML
+    write_text(path, page)  # atomic: an interrupted export leaves the previous HTML
     return path
 
 
@@ -188,11 +257,10 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         status["stage"] = "notebook"
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
-        params = {"profile": profile, "options": {"device": device, "scheduler": scheduler,
-                                                  "results_dir": shown_path(results, base),
-                                                  "figures_dir": shown_path(out / "figures", base)}}
-        if overrides:
-            params["overrides"] = dict(overrides)
+        # every parameter, overrides too where there are none: the page shows what the call below it uses
+        params = {"profile": profile, "overrides": dict(overrides or {}),
+                  "options": {"device": device, "scheduler": scheduler, "results_dir": shown_path(results, base),
+                              "figures_dir": shown_path(out / "figures", base)}}
         started = time.time()
         execute_notebook(root, name, out, params, cwd=base)
         _remove_older_figures(out / "figures" / name, started)
@@ -254,8 +322,11 @@ def reproduce(
         done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
                 if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
-    path = out / "summary.md"
-    write_text(path, summary_markdown(profile, out))
+    path = out / SUMMARY
+    text = summary_markdown(profile, out)
+    write_text(path, text)
+    write_text(out / SUMMARY_HTML, markdown_page(f"summary: qrl-study reproduction, profile {profile}", text,
+                                                 page_nav(SUMMARY_HTML)))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
     print(f"[reproduce] {tally(out)}", flush=True)
@@ -370,14 +441,20 @@ INDEX_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;paddi
                "figure img{max-width:34em;border:1px solid #ddd}figcaption{font-size:90%}")
 
 
-def _figure_html(out: Path, png: Path) -> str:
+def panel_headings(name: str) -> dict[str, str]:
+    """Panel -> the heading of the notebook section that shows it (``Fig. 8: variance vs number of qubits``):
+    only a section about one of the paper's figures names it as the paper's, so the captions do too."""
+    return {p: c.heading for c in getattr(STUDIES.get(name), "CAPTIONS", ()) for p in c.panels}
+
+
+def _figure_html(out: Path, png: Path, headings: dict[str, str]) -> str:
     rel = png.relative_to(out).as_posix()
     pdf = png.with_suffix(".pdf")
-    number = png.stem.split("_")[0].removeprefix("fig")
-    title = f"Fig. {number}: {png.stem}" if number.isdigit() else png.stem
+    heading = headings.get(png.stem)
+    title = f"{heading} ({png.stem})" if heading else png.stem
     also = f' (<a href="{html.escape(pdf.relative_to(out).as_posix())}">PDF</a>)' if pdf.exists() else ""
-    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}">'
-            f'</a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
+    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}" '
+            f'loading="lazy"></a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
 
 
 def index_html(profile: str, out: Path) -> str:
@@ -397,16 +474,72 @@ def index_html(profile: str, out: Path) -> str:
         state = ("" if s.get("ok", True) else
                  f"<p><b>{'Not in this report yet' if s.get('missing') else 'Failed'}</b>: "
                  f"{html.escape(str(s.get('error')))}</p>")
-        figures = "".join(_figure_html(out, png) for png in sorted(folder.glob("*.png")))
+        headings = panel_headings(name)
+        figures = "".join(_figure_html(out, png, headings) for png in sorted(folder.glob("*.png")))
         sections.append(f'<h2 id="{name}">{name}</h2>{state}<p>{" · ".join(links)}</p>{figures}')
     tally = ", ".join(f"{v} {html.escape(k)}" for k, v in counts.items())
     contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
-    summary = '<a href="summary.md">summary.md</a>' if (out / "summary.md").exists() else "summary.md (not written)"
+    summary = (f'<a href="{SUMMARY_HTML}">{SUMMARY_HTML}</a> (<a href="{SUMMARY}">Markdown</a>)'
+               if (out / SUMMARY).exists() else f"{SUMMARY_HTML} (not written)")
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
             f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
             + "".join(sections) + "</body></html>\n")
+
+
+PAGE_BYTES = 2_000_000  # the most one page of a report may weigh (docs/study.md#s5: a reference a browser opens)
+
+
+class _Page(HTMLParser):
+    """What :func:`page_problems` reads of a page: its charset, title, links and the scripts it loads."""
+
+    def __init__(self):
+        super().__init__()
+        self.charset, self.title, self.links, self.scripts, self._in_title = None, "", [], [], False
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "meta" and a.get("charset"):
+            self.charset = a["charset"].lower()
+        elif tag == "title":
+            self._in_title = True
+        elif tag == "a" and a.get("href"):
+            self.links.append(a["href"])
+        elif tag == "script" and a.get("src"):
+            self.scripts.append(a["src"])
+        elif tag == "link" and a.get("href") and "stylesheet" in (a.get("rel") or ""):
+            self.scripts.append(a["href"])
+
+    def handle_endtag(self, tag):
+        self._in_title = self._in_title and tag != "title"
+
+    def handle_data(self, data):
+        if self._in_title:
+            self.title += data
+
+
+def page_problems(folder: Path) -> list[str]:
+    """What is wrong with the HTML pages of a report folder, one line each (none: []): each declares UTF-8,
+    has a title naming its page (a notebook page its notebook), links back to index.html (but the index),
+    loads no script or style sheet from the network, and weighs at most PAGE_BYTES."""
+    problems = []
+    for page in sorted(Path(folder).glob("*.html")):
+        parsed = _Page()
+        parsed.feed(page.read_text(encoding="utf-8"))
+        name = page.stem
+        if parsed.charset != "utf-8":
+            problems.append(f"{page.name}: charset {parsed.charset or 'not declared'}, not utf-8")
+        if page.name != INDEX and name not in parsed.title:
+            problems.append(f"{page.name}: title {parsed.title.strip()!r} does not name {name}")
+        if page.name != INDEX and INDEX not in parsed.links:
+            problems.append(f"{page.name}: no link back to {INDEX}")
+        remote = [s for s in parsed.scripts if "//" in s.split("?")[0] or s.startswith(("http:", "https:"))]
+        if remote:
+            problems.append(f"{page.name}: loads from the network: {', '.join(remote)}")
+        if page.stat().st_size > PAGE_BYTES:
+            problems.append(f"{page.name}: {page.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB")
+    return problems
 
 
 def _read_json(path: Path):
