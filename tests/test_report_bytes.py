@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 
 from study.notebook import fixed_precision
+from study.pages import SUMMARY_HTML, page_problems
 from study.report import report
-from study.reproduce import INDEX, RUN_TIMES, SUMMARY_HTML, page_problems
+from study.reproduce import INDEX, RUN_TIMES
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "reports" / "paper"

@@ -23,7 +23,6 @@ import json
 import logging
 import time
 from collections import Counter
-from html.parser import HTMLParser
 from pathlib import Path
 
 from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
@@ -32,6 +31,7 @@ from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
 from .executors import run_sweep
 from .fileio import write_text
+from .pages import INDEX, PAGE_STYLE, SUMMARY, SUMMARY_HTML, markdown_page, page_nav, page_problems
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
 from .studies import STUDIES, names, study
@@ -39,9 +39,6 @@ from .sweep import describe_overrides, load_sweep
 from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
-INDEX = "index.html"  # per report folder: links the summary, every report and every figure
-SUMMARY = "summary.md"  # per report folder: every notebook's figures and claims
-SUMMARY_HTML = "summary.html"  # the same, rendered for a browser (UTF-8)
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
 INJECTED_ID = "injected-parameters"  # the id of papermill's parameters cell (papermill draws a random one)
 
@@ -153,9 +150,6 @@ def _joined_streams(outputs: list) -> list:
     return joined
 
 
-PAGE_STYLE = (".qrl-nav{font-family:sans-serif;font-size:90%;margin:0 0 1em 0;padding:0.4em 0;"
-              "border-bottom:1px solid #ddd}.qrl-nav a{margin-right:1em}"
-              ".jp-RenderedHTMLCommon td,.jp-RenderedHTMLCommon th{text-align:left;vertical-align:top}")
 # The lab template without its network scripts: require.js (widgets), MathJax (no page has TeX) and mermaid (no
 # page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index.
 PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
@@ -167,33 +161,6 @@ PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
 {{ resources.qrl_nav }}
 {%- endblock body_header -%}
 """
-
-
-def page_nav(name: str, index: str = INDEX) -> str:
-    """The bar at the top of a report page: back to the index, then the summary (reproduce writes both)."""
-    links = [f'<a href="{index}">&larr; all reports ({index})</a>']
-    if index == INDEX:
-        links.append(f'<a href="{SUMMARY_HTML}">every claim with its numbers ({SUMMARY_HTML})</a>')
-    return f'<nav class="qrl-nav">{"".join(links)} <b>{html.escape(name)}</b></nav>'
-
-
-MARKDOWN_STYLE = ("body{font-family:sans-serif;max-width:80em;margin:1.5em auto;padding:0 1em;color:#222;"
-                  "line-height:1.4}table{border-collapse:collapse;font-size:90%;margin:0.5em 0 1.5em}"
-                  "th,td{border:1px solid #ccc;padding:0.25em 0.5em;text-align:left;vertical-align:top}"
-                  "th{background:#f4f4f4}img{max-width:100%;border:1px solid #ddd}code{font-size:95%}"
-                  "pre{background:#f8f8f8;padding:0.5em;overflow-x:auto}")
-
-
-def markdown_page(title: str, text: str, nav: str) -> str:
-    """A Markdown file as a self-contained HTML page in UTF-8 (tables, left-aligned), with ``nav`` on top:
-    what summary.md and a comparison's compare.md are in a browser. mistune is nbconvert's own renderer."""
-    import mistune  # heavy: loaded only when a page is written
-
-    body = mistune.create_markdown(escape=False, plugins=["table", "strikethrough"])(text)
-    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-            f'<meta name="viewport" content="width=device-width, initial-scale=1.0">'
-            f"<title>{html.escape(title)}</title><style>{MARKDOWN_STYLE}{PAGE_STYLE}</style></head>"
-            f"<body>{nav}\n{body}</body></html>\n")
 
 
 def _linked_figures(nb, notebook: Path) -> int:
@@ -329,6 +296,8 @@ def reproduce(
                                                  page_nav(SUMMARY_HTML)))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
+    for problem in page_problems(out):  # a page that lacks its title, back link or charset, or needs the network
+        print(f"[reproduce] page check: {problem}", flush=True)
     print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
@@ -486,60 +455,6 @@ def index_html(profile: str, out: Path) -> str:
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
             f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
             + "".join(sections) + "</body></html>\n")
-
-
-PAGE_BYTES = 2_000_000  # the most one page of a report may weigh (docs/study.md#s5: a reference a browser opens)
-
-
-class _Page(HTMLParser):
-    """What :func:`page_problems` reads of a page: its charset, title, links and the scripts it loads."""
-
-    def __init__(self):
-        super().__init__()
-        self.charset, self.title, self.links, self.scripts, self._in_title = None, "", [], [], False
-
-    def handle_starttag(self, tag, attrs):
-        a = dict(attrs)
-        if tag == "meta" and a.get("charset"):
-            self.charset = a["charset"].lower()
-        elif tag == "title":
-            self._in_title = True
-        elif tag == "a" and a.get("href"):
-            self.links.append(a["href"])
-        elif tag == "script" and a.get("src"):
-            self.scripts.append(a["src"])
-        elif tag == "link" and a.get("href") and "stylesheet" in (a.get("rel") or ""):
-            self.scripts.append(a["href"])
-
-    def handle_endtag(self, tag):
-        self._in_title = self._in_title and tag != "title"
-
-    def handle_data(self, data):
-        if self._in_title:
-            self.title += data
-
-
-def page_problems(folder: Path) -> list[str]:
-    """What is wrong with the HTML pages of a report folder, one line each (none: []): each declares UTF-8,
-    has a title naming its page (a notebook page its notebook), links back to index.html (but the index),
-    loads no script or style sheet from the network, and weighs at most PAGE_BYTES."""
-    problems = []
-    for page in sorted(Path(folder).glob("*.html")):
-        parsed = _Page()
-        parsed.feed(page.read_text(encoding="utf-8"))
-        name = page.stem
-        if parsed.charset != "utf-8":
-            problems.append(f"{page.name}: charset {parsed.charset or 'not declared'}, not utf-8")
-        if page.name != INDEX and name not in parsed.title:
-            problems.append(f"{page.name}: title {parsed.title.strip()!r} does not name {name}")
-        if page.name != INDEX and INDEX not in parsed.links:
-            problems.append(f"{page.name}: no link back to {INDEX}")
-        remote = [s for s in parsed.scripts if "//" in s.split("?")[0] or s.startswith(("http:", "https:"))]
-        if remote:
-            problems.append(f"{page.name}: loads from the network: {', '.join(remote)}")
-        if page.stat().st_size > PAGE_BYTES:
-            problems.append(f"{page.name}: {page.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB")
-    return problems
 
 
 def _read_json(path: Path):
