@@ -77,7 +77,7 @@ run: setup  ## run one sweep: make run NOTEBOOK=scaling_ablation PROFILE=quick [
 	@test -n "$(NOTEBOOK)" || { echo "make run: name the sweep, e.g. make run NOTEBOOK=scaling_ablation PROFILE=quick" >&2; exit 2; }
 	@for f in $(SWEEPS); do $(PY) -m study run $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
 
-compare: setup  ## run NOTEBOOK (what is missing) and draw it against the reference: reports/compare/NOTEBOOK/
+compare: setup  ## run NOTEBOOK (what is missing) and draw it against the reference: reports/compare/NOTEBOOK-PROFILE-SET/
 	@test -n "$(NOTEBOOK)" || { echo "make compare: name the notebook, e.g. make compare NOTEBOOK=target_period PROFILE=quick SET=\"lr.variational=0.01\"" >&2; exit 2; }
 	@for f in $(SWEEPS); do $(PY) -m study compare $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
 

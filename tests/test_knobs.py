@@ -14,6 +14,7 @@ import pytest
 from study import compare, notebook, plots
 from study.cli import EXIT_OK, EXIT_USAGE, main
 from study.config import ConfigError
+from study.pages import page_problems
 from study.sweep import SweepError, command, load_sweep, parse_assignments
 
 matplotlib.use("Agg")
@@ -213,22 +214,43 @@ def test_claims_with_a_reference_store_show_both_verdicts(store, capsys):
     assert all("CartPole" in r["claim"] for r in out["reference_claims"])
 
 
-def test_overlay_draws_the_reference_dashed_grey_under_the_run(store):
+def test_overlay_draws_each_reference_curve_dashed_in_its_runs_colour_and_labelled(store):
     from study.studies import target_period as st
 
     mine = load_sweep(TARGET, "smoke", parse_assignments(f"{FAST} {KNOB}"))
     ref = compare.load_reference(mine, ROOT / "reports" / "paper" / "digests")
     yours, _ = notebook.run(mine, store, stored_only=True)
     fig, ref_fig = st.PANELS["fig5_target_returns_loss"](yours), st.PANELS["fig5_target_returns_loss"](ref.results)
-    own = [len(ax.get_lines()) for ax in fig.axes]
+    own = {id(ax): {ln.get_label(): ln for ln in ax.get_lines()} for ax in fig.axes}
     cartpole = [ax for ax in ref_fig.axes if ax.get_title() == "CartPole-v0"]
-    assert len(cartpole[0].get_lines()) == 4, "the reference's CartPole panel: C = 1..2500"
+    ref_labels = [ln.get_label() for ln in cartpole[0].get_lines()]
+    assert ref_labels == ["C = 1", "C = 500", "C = 1000", "C = 2500"], "the reference's CartPole panel"
     assert compare.overlay(fig, ref_fig) == 4 * len(fig.axes), "C = 1..2500 under each panel (returns and loss)"
-    for ax, n in zip(fig.axes, own):
-        grey = [ln for ln in ax.get_lines() if ln.get_label() == "_reference"]
-        assert grey and all(ln.get_color() == "0.6" and ln.get_linestyle() == "--" for ln in grey)
-        assert len(ax.get_lines()) - len(grey) == n, "the run's own curves are all still there"
+    for ax in fig.axes:
+        drawn = [ln for ln in ax.get_lines() if ln.get_label().endswith(compare.REFERENCE_SUFFIX)]
+        assert [ln.get_label() for ln in drawn] == [f"{lab}{compare.REFERENCE_SUFFIX}" for lab in ref_labels], \
+            "every reference line is labelled with its run"
+        for line in drawn:
+            assert line.get_linestyle() == "--", "dashed"
+            run = own[id(ax)].get(line.get_label().removesuffix(compare.REFERENCE_SUFFIX))
+            assert run is not None and line.get_color() == run.get_color(), "in the colour of the run it matches"
+    legend = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    assert legend[:2] == ["C = 1", f"C = 1{compare.REFERENCE_SUFFIX}"] and len(legend) == 8, legend
     assert fig.axes[0].get_xlim()[1] >= 300, "the returns axes grew to the reference's 300 episodes"
+
+
+def test_a_reference_curve_no_run_matches_is_grey_and_labelled(store):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([1, 2], [1, 2], label="C = 50")
+    ax.legend()
+    ref_fig, ref_ax = plt.subplots()
+    ref_ax.plot([1, 2, 3], [0, 1, 2], label="C = 500")
+    assert compare.overlay(fig, ref_fig) == 1
+    line = ax.get_lines()[-1]
+    assert line.get_label() == "C = 500 (reference)" and line.get_color() in compare.UNMATCHED
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["C = 50", "C = 500 (reference)"]
 
 
 def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, capsys):
@@ -238,17 +260,54 @@ def test_study_compare_draws_the_run_against_the_reference(store, tmp_path, caps
                  "--out", str(out), "--workers", "0", "--no-progress"]) == EXIT_OK
     printed = capsys.readouterr().out
     assert "reference verdict" in printed and "[compare] wrote" in printed
-    folder = out / "target_period"
+    folder = out / "target_period-smoke-agents=1_dqn.episodes=1_lr.variational=0.01"
     from study.studies import target_period as st
 
     assert {p.stem for p in folder.glob("*.png")} == set(st.PANELS) == {p.stem for p in folder.glob("*.pdf")}
     page = (folder / "compare.md").read_text()
     assert "profile smoke" in page and "lr.variational=0.01" in page and "reports/paper/digests (profile paper)" in page
     assert "| claim | numbers | verdict | reference numbers | reference verdict |" in page
+    assert "Too short to judge: 1 episode per agent" in page, "a one-episode run says nothing can be judged"
     record = json.loads((folder / "compare.json").read_text())
     committed = json.loads((ROOT / "reports/paper/figures/target_period/claims.json").read_text())
     assert record["overrides"]["lr.variational"] == 0.01 and record["reference_claims"] == committed
     assert load_sweep(TARGET, "smoke", {"device": "cpu"}).shown_overrides == {}
+    assert page_problems(folder) == [] and page_problems(out) == []
+
+
+def test_two_compares_with_different_overrides_both_remain_listed_in_the_index(store, tmp_path):
+    out = tmp_path / "compare"
+    for extra in (["--set", f"{FAST} {KNOB}"], []):
+        assert main(["compare", str(TARGET), "--profile", "smoke", *extra, *CARTPOLE, "--results", str(store),
+                     "--out", str(out), "--workers", "0", "--no-progress"]) == EXIT_OK
+    folders = sorted(p.parent.name for p in out.glob("*/compare.md"))
+    assert folders == ["target_period-smoke", "target_period-smoke-agents=1_dqn.episodes=1_lr.variational=0.01"]
+    index = (out / "index.html").read_text()
+    assert all(f'href="{f}/compare.html"' in index for f in folders)
+
+
+def test_a_comparison_folder_is_named_from_notebook_profile_and_overrides():
+    sweep = load_sweep(TARGET, "smoke", parse_assignments("dqn.target_every=[50, 100] agents=5"))
+    assert compare.folder_name(sweep) == "target_period-smoke-dqn.target_every=_50_100_agents=5"
+    long = load_sweep(TARGET, "smoke", {"lr.variational": 0.01, "dqn.batch_size": 16, "dqn.gamma": 0.98,
+                                        "dqn.epsilon_decay": 0.95, "dqn.buffer_size": 5000, "agents": 7})
+    name = compare.folder_name(long)
+    assert len(name) < 120 and name.startswith("target_period-smoke-")
+    assert compare.folder_name(load_sweep(TARGET, "quick")) == "target_period-quick"
+
+
+def test_a_one_episode_panel_says_it_is_too_short():
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    class R:  # one run of one agent, one episode
+        config = load_sweep(TARGET, "smoke", parse_assignments(FAST)).runs[0].config
+        tags = {"dqn.target_every": 1}
+        metrics = {"returns": np.ones((1, 1))}
+
+    fig = plots.plot_returns([R()])
+    assert any("too short to show anything: 1 episode per line" in t.get_text() for t in fig.axes[0].texts)
+    plt.close(fig)
 
 
 # --------------------------------------------------------------------------- reproduce: Ctrl-C, overrides, tally

@@ -6,26 +6,32 @@ sweep's own configurations without the overrides, under the profile a digest fol
 names, or for a results store under the run's own profile. Its verdicts come from
 the report drawn from those digests (``<profile>/figures/<notebook>/claims.json``) when
 there is one, else they are judged from its runs. ``study compare`` draws each of the
-study's figures from your runs, in colour, with the reference's curves dashed in grey
-underneath, and a footer naming both (docs/commands.md).
+study's figures from your runs, with each reference curve dashed underneath in the colour of
+your run of the same label and in the legend, and a footer naming both, into a folder of its
+own per notebook, profile and overrides, listed by ``index.html`` (docs/commands.md).
 """
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
+import numpy as np
 import pandas as pd
 
 from . import plots
 from .config import ConfigError
 from .digest import Digests, is_digest_folder, open_results, reference_digests
 from .executors import run_sweep
+from .fileio import write_json, write_text
+from .pages import INDEX, markdown_page, page_nav
 from .paths import resolve_dir, shown_path
 from .store import Store
 from .studies import STUDIES
@@ -33,7 +39,10 @@ from .sweep import Sweep, describe_overrides, load_sweep
 from .verdict import VerdictTable, settings_note
 from .verdict import records as claim_records
 
-GREY = {"color": "0.6", "linestyle": (0, (4, 2)), "linewidth": 1.0, "zorder": 1.5}  # the reference's curves
+REFERENCE_DASHES = (0, (4, 2))  # every reference curve, whatever the line style of the run it matches
+REFERENCE_LINE = {"linestyle": REFERENCE_DASHES, "linewidth": 1.0, "alpha": 0.85, "zorder": 1.5}
+UNMATCHED = ("0.45", "0.65", "0.3", "0.75")  # greys for reference curves no run of yours is labelled as
+REFERENCE_SUFFIX = " (reference)"  # a reference curve's legend label: its run's label, then this
 
 
 @dataclass(frozen=True)
@@ -156,25 +165,64 @@ def _axes_key(ax) -> tuple:
     return ax.get_title(), ax.get_xlabel(), ax.get_ylabel()
 
 
+def _labelled(lines) -> dict:
+    return {ln.get_label(): ln for ln in lines if not ln.get_label().startswith("_")}
+
+
+def _home(legend_axes: list, labels) -> Any:
+    """The legend of the block an axes belongs to: the one that lists most of its curves (else the first)."""
+    labels = set(labels)
+    return max(legend_axes, key=lambda a: len(labels & set(_legend_entries(a))), default=None)
+
+
+def _legend_entries(ax) -> dict:
+    legend = ax.get_legend()
+    return dict(zip((t.get_text() for t in legend.get_texts()), legend.legend_handles)) if legend else {}
+
+
 def overlay(fig, ref_fig) -> int:
     """Draw every curve of ``ref_fig`` into the matching axes of ``fig`` (same title and labels, else the same
-    place) in dashed grey, under the run's own curves; returns how many curves were drawn."""
+    place), dashed, under the run's own curves: in the colour of the run of the same label (``C = 500`` over
+    ``C = 500``), else in grey, and each in the legend as its run's label with `` (reference)``, next to the
+    run it matches. Returns how many curves were drawn."""
     by_key = {_axes_key(a): a for a in ref_fig.axes}
+    legend_axes = [a for a in fig.axes if a.get_legend() is not None]
+    added: dict[int, dict] = {id(a): {} for a in legend_axes}
+    greys: dict[str, str] = {}
     drawn = 0
     for i, ax in enumerate(fig.axes):
         ref_ax = by_key.get(_axes_key(ax)) or (ref_fig.axes[i] if i < len(ref_fig.axes) else None)
         if ref_ax is None:
             continue
+        own = _labelled(ax.get_lines())
+        home = _home(legend_axes, own)
         for line in ref_ax.get_lines():
-            ax.plot(line.get_xdata(), line.get_ydata(), label="_reference", **GREY)
+            label = line.get_label()
+            mine = own.get(label)
+            colour = mine.get_color() if mine is not None else greys.setdefault(label, UNMATCHED[len(greys) % 4])
+            shown = f"{label}{REFERENCE_SUFFIX}" if not label.startswith("_") else "_reference"
+            (ref_line,) = ax.plot(line.get_xdata(), line.get_ydata(), color=colour, label=shown,
+                                  marker=line.get_marker(), markersize=3, **REFERENCE_LINE)
+            if home is not None and not label.startswith("_"):
+                added[id(home)].setdefault(shown, ref_line)
             drawn += 1
         ax.relim()
         ax.autoscale_view()
+    for ax in legend_axes:  # each reference entry after the run it matches, the unmatched ones last
+        entries, extra = _legend_entries(ax), added[id(ax)]
+        merged: dict = {}
+        for label, handle in entries.items():
+            merged[label] = handle
+            if f"{label}{REFERENCE_SUFFIX}" in extra:
+                merged[f"{label}{REFERENCE_SUFFIX}"] = extra.pop(f"{label}{REFERENCE_SUFFIX}")
+        merged.update(extra)
+        ax.legend(list(merged.values()), list(merged), loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7,
+                  frameon=False, borderaxespad=0.0)
     return drawn
 
 
 def draw(study, results: list, reference: Reference, out: Path, names=None) -> list[Path]:
-    """Each panel of ``study`` (or ``names``) from ``results`` with the reference's curves in grey; saved as PNG
+    """Each panel of ``study`` (or ``names``) from ``results`` with the reference's curves (:func:`overlay`); saved as PNG
     and PDF into ``out``. A panel the runs cannot draw (a data setting they lack) is left out."""
     saved = []
     for name in names or study.PANELS:
@@ -191,19 +239,30 @@ def draw(study, results: list, reference: Reference, out: Path, names=None) -> l
     return saved
 
 
+def folder_name(sweep: Sweep) -> str:
+    """``target_period-quick-lr.variational=0.01``: a comparison's folder, from its notebook, profile and
+    overrides, so that each comparison keeps its own (a long one is cut and ends in a hash of the whole)."""
+    over = describe_overrides(sweep.shown_overrides) if sweep.shown_overrides else ""
+    slug = re.sub(r"[^A-Za-z0-9.=+-]+", "_", over.replace(", ", "_")).strip("_")
+    if len(slug) > 80:
+        slug = f"{slug[:64]}-{hashlib.sha256(over.encode()).hexdigest()[:10]}"
+    return "-".join(x for x in (sweep.name, sweep.profile, slug) if x)
+
+
 def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.PathLike | None = None,
             out: str | os.PathLike = "reports/compare", scheduler: str | None = None, workers: int | None = None,
             progress: bool = True) -> Path:
-    """Run (or load) ``sweep``, draw its figures against the reference and write ``<out>/<name>/compare.md``
-    with the figures and the side-by-side claims; returns that file."""
+    """Run (or load) ``sweep``, draw its figures against the reference and write ``compare.md`` (and
+    compare.html) with the figures and the side-by-side claims into ``<out>/<folder_name(sweep)>/``, then
+    ``<out>/index.html`` listing every comparison there; returns compare.md."""
     study = study_of(sweep)
     folder = wanted(reference, sweep) if reference is not None else _default(sweep)
     ref = load_reference(sweep, folder)
     done = run_sweep(sweep, Store(results_dir), scheduler=scheduler, workers=workers, progress=progress)
     results = [r.answering(s) for s, r in zip(sweep.runs, done)]
     over = describe_overrides(sweep.shown_overrides)
-    target = Path(out) / sweep.name
-    versus = f"grey dashed: the reference, {ref.describe()}"
+    target = Path(out) / folder_name(sweep)
+    versus = f"dashed, labelled (reference): the reference, {ref.describe()}, in the colour of the run it matches"
     plots.set_context(sweep.profile, over if sweep.shown_overrides else "", versus)
     try:
         figures = draw(study, results, ref, target)
@@ -211,18 +270,58 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
         plots.set_context(None)
     verdicts = study.claims(results)
     table = side_by_side(verdicts, sweep.profile, ref)
-    lines = [f"# {sweep.name}: profile {sweep.profile}, overrides {over}, against {ref.describe()}", "",
-             f"In colour: this run (profile {sweep.profile}, overrides {over}, store "
-             f"{shown_path(results_dir)}). Dashed grey: the reference, {ref.describe()}.", ""]
+    title = f"{sweep.name}: profile {sweep.profile}, overrides {over}, against {ref.describe()}"
+    lines = [f"# {title}", "",
+             f"Solid: this run (profile {sweep.profile}, overrides {over}, store {shown_path(results_dir)}). "
+             f"Dashed and labelled *(reference)*: the reference, {ref.describe()}, each curve in the colour of "
+             "your run of the same label (grey where you have none).", ""]
+    short = too_short(results)
+    lines += [f"**{short}**", ""] if short else []
     lines += [f"![{p.stem}]({p.name})" for p in figures if p.suffix == ".png"] + ["", table.to_markdown(), ""]
     path = target / "compare.md"
-    path.write_text("\n".join(lines))
-    (target / "compare.json").write_text(json.dumps(
-        {"profile": sweep.profile, "overrides": sweep.shown_overrides, "reference": ref.describe(),
-         "claims": claim_records(verdicts, sweep.profile), "reference_claims": ref.records},
-        indent=2, default=str))
+    write_text(path, "\n".join(lines))
+    write_text(target / "compare.html", markdown_page(f"{target.name}: compare", "\n".join(lines),
+                                                      page_nav(target.name, f"../{INDEX}")))
+    write_json(target / "compare.json",
+               {"notebook": sweep.name, "profile": sweep.profile, "overrides": sweep.shown_overrides,
+                "reference": ref.describe(), "too_short": short,
+                "claims": claim_records(verdicts, sweep.profile), "reference_claims": ref.records},
+               indent=2, default=str)
+    index = write_index(Path(out))
     print(table)
-    print(f"[compare] wrote {shown_path(path)} and {len(figures) // 2} figures beside it")
+    print(f"[compare] wrote {shown_path(path)} and {len(figures) // 2} figures beside it; every comparison: "
+          f"{shown_path(index)}")
+    return path
+
+
+def too_short(results: list) -> str:
+    """A sentence when the runs are too short to show a curve or judge a claim (one episode or none), else ""."""
+    episodes = [np.shape(r.metrics["returns"])[-1] for r in results if "returns" in (getattr(r, "metrics", None) or {})]
+    if episodes and max(episodes) <= 1:
+        return (f"Too short to judge: {max(episodes)} episode per agent, so each curve is one point and the "
+                "verdicts say only that there is not enough data; compare a longer run (e.g. PROFILE=quick).")
+    return ""
+
+
+def write_index(out: Path) -> Path:
+    """``<out>/index.html``: every comparison folder under ``out`` (its compare.json), with its notebook,
+    profile, overrides and reference, linking its page."""
+    rows = []
+    for record in sorted(out.glob("*/compare.json")):
+        info = json.loads(record.read_text())
+        name = record.parent.name
+        over = describe_overrides(info.get("overrides") or {})
+        rows.append(f"| [{name}]({name}/compare.html) | {info.get('notebook', name.split('-')[0])} | "
+                    f"{info.get('profile', '?')} | `{over}` | {info.get('reference', '?')} |"
+                    + (" too short to judge |" if info.get("too_short") else " |"))
+    text = "\n".join(["# Comparisons against the reference", "",
+                      "Each `study compare` (`make compare`) writes its own folder, named from the notebook, "
+                      "profile and overrides.", "",
+                      "| comparison | notebook | profile | overrides | reference | note |", "|---|---|---|---|---|---|",
+                      *rows, ""])
+    path = out / INDEX
+    write_text(path, markdown_page("compare: every comparison", text,
+                                   '<nav class="qrl-nav"><b>index.html: every comparison</b></nav>'))
     return path
 
 

@@ -87,7 +87,7 @@ def page_problems(folder: Path) -> list[str]:
             problems.append(f"{page.name}: charset {parsed.charset or 'not declared'}, not utf-8")
         if page.name != INDEX and name not in parsed.title:
             problems.append(f"{page.name}: title {parsed.title.strip()!r} does not name {name}")
-        if page.name != INDEX and INDEX not in parsed.links:
+        if page.name != INDEX and not any(link.split("#")[0].split("/")[-1] == INDEX for link in parsed.links):
             problems.append(f"{page.name}: no link back to {INDEX}")
         remote = [s for s in parsed.scripts if "//" in s.split("?")[0] or s.startswith(("http:", "https:"))]
         if remote:

@@ -223,8 +223,13 @@ def _panel(ax, runs, line_styles, metric: str, label: Callable, window: int, ste
         ax.plot(x, y, lw=1.2 if band is not None else 1.1, marker="o" if len(x) == 1 else None, label=label(r), **st)
         if band is not None:
             ax.fill_between(x, y - band, y + band, color=st["color"], alpha=0.12, lw=0)
-    if not ax.get_lines():
-        ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center", va="center", color="0.5")
+    lengths = [len(line.get_xdata()) for line in ax.get_lines()]
+    if not lengths or max(lengths) <= 1:  # nothing, or one point per line: say so rather than show a dot
+        what = METRICS[metric][0]
+        text = ("no runs" if not runs else f"too short to show anything: {max(lengths, default=0)} {what} per line"
+                if lengths else f"too short to show anything: no {what} recorded")
+        ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4", fontsize=8,
+                wrap=True)
     ax.set(xlabel=xlabel, ylabel=ylabel)
     if log and any(np.isfinite(y).any() and np.nanmin(y) > 0
                    for y in (np.asarray(line.get_ydata(), dtype=float) for line in ax.get_lines())):
