@@ -447,9 +447,10 @@ def _compare_arguments(p: argparse.ArgumentParser) -> None:
     store_arguments(p)
     executor_arguments(p)
     p.add_argument("--reference", default=None, metavar="DIR",
-                   help="the runs to draw in grey (a results store or digests; default: reports/paper/digests)")
+                   help="the runs to draw dashed (a results store or digests; default: reports/paper/digests)")
     p.add_argument("--out", default=os.path.join("reports", "compare"), metavar="DIR",
-                   help="where <sweep>-<profile>-<overrides>/compare.md, its figures and index.html go (default: reports/compare)")
+                   help="where <sweep>-<profile>-<overrides>/compare.md, its figures and index.html go "
+                        "(default: reports/compare)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 

@@ -222,8 +222,8 @@ def overlay(fig, ref_fig) -> int:
 
 
 def draw(study, results: list, reference: Reference, out: Path, names=None) -> list[Path]:
-    """Each panel of ``study`` (or ``names``) from ``results`` with the reference's curves (:func:`overlay`); saved as PNG
-    and PDF into ``out``. A panel the runs cannot draw (a data setting they lack) is left out."""
+    """Each panel of ``study`` (or ``names``) from ``results`` with the reference's curves (:func:`overlay`);
+    saved as PNG and PDF into ``out``. A panel the runs cannot draw (a data setting they lack) is left out."""
     saved = []
     for name in names or study.PANELS:
         try:
