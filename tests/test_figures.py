@@ -253,3 +253,49 @@ def test_long_legends_widen_the_figure_not_squeeze_its_panels():
         assert not tick_collisions(fig)
     finally:
         plt.close(fig)
+
+
+# --------------------------------------------------------------------------- legible at the page's size
+
+
+def test_shading_stays_inside_each_environments_return_range():
+    rng = np.random.default_rng(1)
+    results = [NS(config=NS(env=env, agents=3), tags={"qubits": str(n)}, kind="dqn",
+                  metrics={"returns": np.clip(rng.normal(mid, 150, (3, 40)), *plots.RETURN_RANGE[env])})
+               for env, mid in (("CartPole-v0", 190), ("Acrobot-v1", -480)) for n in (2, 4)]
+    fig = plots.plot_returns(results)
+    try:
+        for ax in fig.axes:
+            low, high = plots.RETURN_RANGE[ax.get_title()]
+            ys = np.concatenate([p.get_paths()[0].vertices[:, 1] for p in ax.collections])
+            assert ys.size and low <= ys.min() and ys.max() <= high, (ax.get_title(), ys.min(), ys.max())
+    finally:
+        plt.close(fig)
+
+
+def test_fig9_neighbouring_n_have_distinct_qualitative_colours_and_a_legend_per_row(figures):
+    fig, _ = figures["fig9_qubit_scaling"]
+    for env in ENVS:
+        axes, legend = _block(fig, env)
+        colours = [line.get_color() for line in axes[0].get_lines()]
+        assert len(set(map(tuple, map(matplotlib.colors.to_rgb, colours)))) == len(colours) == 6
+        assert all(matplotlib.colors.to_rgb(c) in plt.get_cmap("tab10").colors for c in colours)
+        rows = {ax.get_subplotspec().rowspan.start for ax in axes}
+        assert len(rows) == 1, "an environment's panels are one row, with its own legend"
+
+
+def test_line_styles_carry_markers_so_noisy_curves_stay_apart(figures):
+    fig, _ = figures["fig7_uqc_gradients"]
+    lines = [ln for ax in fig.axes for ln in ax.get_lines()]
+    by_style = {}
+    for ln in lines:
+        by_style.setdefault(ln.get_linestyle(), set()).add(ln.get_marker())
+    assert len(by_style) >= 2 and all(len(m) == 1 and m != {"None"} for m in by_style.values()), by_style
+    assert len({m for ms in by_style.values() for m in ms}) == len(by_style), "one marker per line style"
+
+
+def test_fig11_is_two_panels_wide_so_its_text_is_legible_at_the_page_width(figures):
+    for setting in ("two", "all"):
+        fig, _ = figures[f"fig11_gradients_{setting}"]
+        width, _ = fig.get_size_inches()
+        assert width * plots.PNG_DPI <= 1500, "about the width of a report page at 100 dpi, not 2600 px"

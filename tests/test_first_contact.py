@@ -178,12 +178,14 @@ def test_labels_in_words_and_two_factors_by_style_and_colour():
     assert st[0]["color"] == st[2]["color"] != st[1]["color"]
 
 
-def test_ordered_axes_avoid_viridis_yellow_and_ticks_are_integers():
+def test_ordered_axes_get_qualitative_colours_and_ticks_are_integers():
     import matplotlib.pyplot as plt
 
-    runs = _fake_runs([{"qubits": q} for q in ("2", "4", "6", "8")])
-    last = plots.styles(runs)[-1]["color"]
-    assert last == plt.get_cmap("viridis")(0.8)
+    runs = _fake_runs([{"qubits": q} for q in ("2", "4", "6", "8", "10", "12")])
+    colours = [st["color"] for st in plots.styles(runs)]
+    assert colours == list(plt.get_cmap("tab10").colors[:6]), "n = 2..12: neighbours easy to tell apart"
+    many = plots.palette(12)
+    assert len(set(many)) == 12 and many[-1] == plt.get_cmap("viridis")(0.8), "past ten: viridis without yellow"
     fig = plots.plot_returns(runs)
     ax = fig.axes[0]
     assert all(float(t).is_integer() for t in ax.get_xticks())

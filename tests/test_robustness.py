@@ -225,8 +225,9 @@ def test_a_rerun_the_variant_leaves_unchanged_is_drawn_once():
     fig = robustness._returns("observables")(runs)
     labels = [line.get_label() for ax in fig.axes for line in ax.get_lines() if not line.get_label().startswith("_")]
     changed = {r.tags["qubits"] for r in runs if r.tags["qubits"] in ("6", "8")}
-    assert sum("alternative" in label for label in labels) == len(changed) > 0
-    assert sum("reference" in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert sum("; observables, " in label for label in labels) == len(changed) > 0
+    assert sum("; reference, " in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert not any("choice =" in label or "alternative" in label for label in labels), labels
 
 
 def test_a_rerun_of_some_runs_gives_only_the_rows_those_runs_can_judge(monkeypatch):

@@ -114,31 +114,36 @@ def _factors(results, skip: Sequence[str] = ()) -> tuple[list, list]:
     return style, [tuple(t.get(k) for k in rest) for t in tags]
 
 
-def _numeric(keys: list[tuple]) -> bool:
-    """True when every colour key is one number (n, C): those get a sequential colour map."""
-    def number(v) -> bool:
-        try:
-            return not isinstance(v, bool) and float(v) == float(v)
-        except (TypeError, ValueError):
-            return False
-    return all(len(k) == 1 and number(k[0]) for k in keys)
+MARKERS = ("o", "s", "^", "D")  # with the line styles: a marker every tenth of a line tells noisy curves apart
+QUALITATIVE = "tab10"  # neighbouring values (n = 2, 4, 6; C = 500, 1000) in colours that are easy to tell apart
+RETURN_RANGE = {"CartPole-v0": (0.0, 200.0), "CartPole-v1": (0.0, 500.0), "Acrobot-v1": (-500.0, 0.0)}
+"""The returns an episode can have (study.envs: +1 a step up to 200 or 500 steps; -1 a step up to 500):
+the ± 1 std shading is clipped to it."""
+
+
+def palette(n: int) -> list:
+    """``n`` colours: the qualitative tab10 up to ten (the default cycle's order), else viridis without its
+    yellow end (unreadable on white)."""
+    if n <= 10:
+        return list(plt.get_cmap(QUALITATIVE).colors[:n])
+    cmap = plt.get_cmap("viridis")
+    return [cmap(0.8 * i / (n - 1)) for i in range(n)]
 
 
 def styles(results, skip: Sequence[str] = ()) -> list[dict]:
-    """matplotlib line properties per run: colour per colour key, line style per style key (tags in
-    ``skip``, which the panels split on, set neither)."""
+    """matplotlib line properties per run: colour per colour key (qualitative, :func:`palette`), line style and
+    marker per style key (tags in ``skip``, which the panels split on, set neither)."""
     style_keys, colour_keys = _factors(results, skip)
     colours = list(dict.fromkeys(repr(c) for c in colour_keys))
-    sequential = len(colours) > 1 and _numeric(colour_keys)
-    cmap = plt.get_cmap("viridis")
-    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    style_of = {k: STYLES[i % len(STYLES)] for i, k in enumerate(dict.fromkeys(style_keys))}
+    shades = palette(len(colours))
+    style_of = {k: i for i, k in enumerate(dict.fromkeys(style_keys))}
     out = []
     for s, c in zip(style_keys, colour_keys):
-        i = colours.index(repr(c))
-        # viridis stops at 0.8: its yellow end is unreadable on white
-        colour = cmap(0.8 * i / (len(colours) - 1)) if sequential else cycle[i % len(cycle)]
-        out.append({"color": colour, "linestyle": style_of[s] if s is not None else "-"})
+        st = {"color": shades[colours.index(repr(c))], "linestyle": "-"}
+        if s is not None:
+            i = style_of[s]
+            st.update(linestyle=STYLES[i % len(STYLES)], marker=MARKERS[i % len(MARKERS)])
+        out.append(st)
     return out
 
 
@@ -215,14 +220,20 @@ def _curve(r, metric: str, window: int, steps_window: int, cache: dict):
 
 def _panel(ax, runs, line_styles, metric: str, label: Callable, window: int, steps_window: int, cache: dict):
     xlabel, ylabel, log = METRICS[metric]
-    for r, st in zip(runs, line_styles):
+    for k, (r, st) in enumerate(zip(runs, line_styles)):
         y, band = _curve(r, metric, window, steps_window, cache)
         if not y.size:
             continue
         x = np.arange(1, len(y) + 1)
-        ax.plot(x, y, lw=1.2 if band is not None else 1.1, marker="o" if len(x) == 1 else None, label=label(r), **st)
+        every = max(1, len(x) // 10)
+        marks = {"marker": st.get("marker") or ("o" if len(x) == 1 else None), "markersize": 3.5,
+                 "markevery": (k * every // max(1, len(runs)) % every, every), "markerfacecolor": "white"}
+        ax.plot(x, y, lw=1.2 if band is not None else 1.1, label=label(r), color=st["color"],
+                linestyle=st["linestyle"], **marks)
         if band is not None:
-            ax.fill_between(x, y - band, y + band, color=st["color"], alpha=0.12, lw=0)
+            low, high = RETURN_RANGE.get(str(getattr(r.config, "env", "")), (-np.inf, np.inf))
+            ax.fill_between(x, np.clip(y - band, low, high), np.clip(y + band, low, high), color=st["color"],
+                            alpha=0.12, lw=0)
     lengths = [len(line.get_xdata()) for line in ax.get_lines()]
     if not lengths or max(lengths) <= 1:  # nothing, or one point per line: say so rather than show a dot
         what = METRICS[metric][0]
@@ -386,11 +397,11 @@ def plot_variance_scaling(curves: dict[str, dict], samples: int | None = None) -
 
 def _per_n(ax, metrics: dict, family: str, key: str, reduce=lambda v: np.nanmean(v, axis=-1)):
     qubits = np.asarray(metrics["qubits"])
-    cmap = plt.get_cmap("viridis")
-    for i, n in enumerate(qubits):
+    for i, (n, colour) in enumerate(zip(qubits, palette(len(qubits)))):
         values = reduce(metrics[f"{family}.{key}"][i])
-        colour = cmap(0.8 * i / max(1, len(qubits) - 1))  # no yellow: viridis stops at 0.8
-        ax.plot(np.arange(1, len(values) + 1), values, color=colour, lw=1.2, label=f"n = {n}")
+        every = max(1, len(values) // 8)
+        ax.plot(np.arange(1, len(values) + 1), values, color=colour, lw=1.2, label=f"n = {n}",
+                marker=MARKERS[i % len(MARKERS)], markersize=3, markevery=(i % every, every))
     _integer_x(ax)
 
 
@@ -402,12 +413,19 @@ def _models(metrics: dict, family: str) -> str:
 
 
 def _supervised(metrics: dict, families, panels, setting: str, footer_text: str) -> plt.Figure:
-    """One row per model family (the paper's subfigures), one panel per (key, title, y label, reduce, log)
-    entry of ``panels``; the data setting is the figure's title, so the image says which data it shows."""
+    """One row per model family (the paper's subfigures; two rows of two panels where there are four), one panel
+    per (key, title, y label, reduce, log) entry of ``panels``, a legend per family; the data setting is the
+    figure's title, so the image says which data it shows."""
     fams = [f for f in families if f"{f}.{panels[0][0]}" in metrics]
-    fig, axes = plt.subplots(len(fams), len(panels), figsize=(4.6 * len(panels) + 1.6, 3.0 * len(fams)),
+    cols = len(panels) if len(panels) <= 3 else 2  # four panels as two rows of two: legible at the page's width
+    rows = -(-len(panels) // cols)
+    fig, grid = plt.subplots(rows * len(fams), cols, figsize=(4.6 * cols + 1.6, 3.0 * rows * len(fams)),
                              squeeze=False, layout="constrained")
-    for row, family in zip(axes, fams):
+    blocks = [list(grid[i * rows:(i + 1) * rows].flat) for i in range(len(fams))]
+    for ax in (ax for block in blocks for ax in block[len(panels):]):  # an odd panel count leaves one cell
+        ax.remove()
+    blocks = [block[:len(panels)] for block in blocks]
+    for row, family in zip(blocks, fams):
         for ax, (key, title, ylabel, reduce, log) in zip(row, panels):
             _per_n(ax, metrics, family, key, reduce)
             ax.set(xlabel="epoch", ylabel=ylabel)

@@ -83,17 +83,31 @@ def _returns(name: str):
         own = {r.key for r in runs["reference"]}
         changed = [a for a in runs["alternative"] if a.key not in own]
         return plots.plot_runs(runs["reference"] + changed, ("returns",), skip=("pair",), window=10,
-                               envs_across=True, note=f"{name}: {_about(name)['about']}; choice: reference or "
-                                                      "alternative")
+                               envs_across=True, label=_choice_label(name),
+                               note=f"{name}: {_about(name)['about']}; solid: the reference's runs, dashed: "
+                                    f"the rerun's ({name})")
     return plot
+
+
+def _who(choice: str, name: str) -> str:
+    """``reference``, or the variant's name for its rerun (``data_seed_1``): what a legend calls a choice."""
+    return "reference" if choice == "reference" else name
+
+
+def _choice_label(name: str):
+    """A legend label that says which run it is: ``Skolik re-uploading, output scaling; agents_46, 36 agents``
+    (the reference's runs: ``; reference, 10 agents``), not the tag's ``choice = alternative``."""
+    def label(r) -> str:
+        return f"{plots.describe(r, ('pair', 'choice'))}; {_who(r.tags.get('choice'), name)}, {r.config.agents} agents"
+    return label
 
 
 def _accuracy(name: str):
     """Final validation accuracy per n of both families, the reference's data (solid) and the variant's (dashed)."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
-        curves = {choice: {s: supervised.metrics(rs, s) for s in supervised.SETTINGS
-                           if any(r.config.informative == s for r in rs)} for choice, rs in runs.items()}
+        curves = {_who(choice, name): {s: supervised.metrics(rs, s) for s in supervised.SETTINGS
+                                       if any(r.config.informative == s for r in rs)} for choice, rs in runs.items()}
         return plots.plot_supervised_choices(curves, supervised.FAMILIES, note=f"{name}: {_about(name)['about']}")
     return plot
 
@@ -102,7 +116,7 @@ def _variance(name: str):
     """Fig. 8's variance against n under both seeds, each cost with its fits."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
-        curves = {f"{choice}: {cost}": c for choice, rs in runs.items()
+        curves = {f"{_who(choice, name)}: {cost}": c for choice, rs in runs.items()
                   for cost, c in barren_plateau.curves(rs).items()}
         return plots.plot_variance_scaling(curves, samples=runs["reference"][0].config.agents if runs["reference"]
                                            else None)
