@@ -1,6 +1,18 @@
 # qrl-study: `make help` lists the targets and variables. Every target but help, lock and clean builds .venv
 # from environment.lock first when missing. Override a variable on the command line:
 # make reproduce PROFILE=quick NOTEBOOK=supervised
+ROOT := $(patsubst %/,%,$(dir $(abspath $(lastword $(MAKEFILE_LIST)))))
+ifneq ($(abspath $(CURDIR)),$(ROOT))
+# make -f path/to/Makefile from another folder: the same targets and variables, run from the checkout root
+GOALS := $(or $(MAKECMDGOALS),help)
+.PHONY: $(GOALS)
+$(firstword $(GOALS)):
+	@$(MAKE) --no-print-directory -C '$(ROOT)' -f Makefile $(MAKECMDGOALS)
+ifneq ($(words $(GOALS)),1)
+$(wordlist 2,$(words $(GOALS)),$(GOALS)):
+	@:
+endif
+else
 PYTHON ?= python3.11
 VENV   := .venv
 PY     := $(VENV)/bin/python
@@ -10,7 +22,13 @@ DEVICE ?= cpu
 NOTEBOOK ?=
 REPORTS ?= reports
 SET ?=
+WORKERS ?=
 STUDY_ARGS := $(if $(SCHEDULER),--scheduler $(SCHEDULER)) --device $(DEVICE)
+WORKERS_ARGS := $(if $(WORKERS),--workers $(WORKERS))
+# what plan, run and compare print first: the settings they apply
+SAYS = @echo 'make $@: PROFILE=$(PROFILE), overrides: $(or $(SET),none)$(if $(WORKERS),; WORKERS=$(WORKERS))'
+# JupyterLab refuses to start as root (a container's default) without --allow-root
+LAB_ARGS = $(if $(filter 0,$(shell id -u 2>/dev/null)),--allow-root)
 NOTEBOOK_ARGS := $(foreach n,$(NOTEBOOK),--notebook $(n))
 SET_ARGS := $(if $(SET),--set '$(SET)')
 # the sweep files of NOTEBOOK (default: all); a misspelt name stops with one line naming the choices
@@ -29,6 +47,7 @@ help:  ## list the targets and variables
 	@echo "  SET        config overrides for run/reproduce/plan/ls/compare, e.g. SET=\"lr.variational=0.01 agents=5\" (now: $(or $(SET),none))"
 	@echo "  DEVICE     cpu, cuda or auto (CUDA for the runs it measures faster; now: $(DEVICE))"
 	@echo "  SCHEDULER  Dask scheduler address such as tcp://127.0.0.1:8786 (now: $(or $(SCHEDULER),local processes))"
+	@echo "  WORKERS    local worker processes for plan/run/compare (now: $(or $(WORKERS),every core); run/compare: 0 runs in make's process)"
 	@echo "  REPORTS    where reproduce writes PROFILE/ (now: $(REPORTS); reports/paper/ holds the committed reference)"
 
 $(VENV)/.done: environment.lock pyproject.toml
@@ -71,15 +90,18 @@ verify: setup  ## retrain the first episodes of a sample of reference runs and c
 	$(PY) -m study verify
 
 plan: setup  ## runs, agent-steps and estimated wall time of every notebook (or NOTEBOOK=...) for PROFILE and SET
-	@for f in $(SWEEPS); do $(PY) -m study plan $$f --profile $(PROFILE) $(SET_ARGS) || exit $$?; done
+	$(SAYS)
+	@for f in $(SWEEPS); do $(PY) -m study plan $$f --profile $(PROFILE) $(WORKERS_ARGS) $(SET_ARGS) || exit $$?; done
 
 run: setup  ## run one sweep: make run NOTEBOOK=scaling_ablation PROFILE=quick [SET="lr.variational=0.01"]
 	@test -n "$(NOTEBOOK)" || { echo "make run: name the sweep, e.g. make run NOTEBOOK=scaling_ablation PROFILE=quick" >&2; exit 2; }
-	@for f in $(SWEEPS); do $(PY) -m study run $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
+	$(SAYS)
+	@for f in $(SWEEPS); do $(PY) -m study run $$f --profile $(PROFILE) $(STUDY_ARGS) $(WORKERS_ARGS) $(SET_ARGS) || exit $$?; done
 
 compare: setup  ## run NOTEBOOK (what is missing) and draw it against the reference: reports/compare/NOTEBOOK-PROFILE-SET/
 	@test -n "$(NOTEBOOK)" || { echo "make compare: name the notebook, e.g. make compare NOTEBOOK=target_period PROFILE=quick SET=\"lr.variational=0.01\"" >&2; exit 2; }
-	@for f in $(SWEEPS); do $(PY) -m study compare $$f --profile $(PROFILE) $(STUDY_ARGS) $(SET_ARGS) || exit $$?; done
+	$(SAYS)
+	@for f in $(SWEEPS); do $(PY) -m study compare $$f --profile $(PROFILE) $(STUDY_ARGS) $(WORKERS_ARGS) $(SET_ARGS) || exit $$?; done
 
 reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into REPORTS/PROFILE/ with summary.md
 	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS) $(SET_ARGS)
@@ -94,7 +116,7 @@ ls: setup  ## what the results store holds and lacks for PROFILE (every sweep, o
 	$(PY) -m study ls $(if $(NOTEBOOK),$(SWEEPS)) --profile $(PROFILE) $(SET_ARGS)
 
 lab: setup  ## start JupyterLab on the notebooks
-	$(VENV)/bin/jupyter lab notebooks/
+	$(VENV)/bin/jupyter lab notebooks/ $(LAB_ARGS)
 
 sync: setup  ## bring each notebook and its .py twin (Jupytext percent format) in line, the newer one winning
 	$(VENV)/bin/jupytext --sync notebooks/*.ipynb
@@ -102,3 +124,4 @@ sync: setup  ## bring each notebook and its .py twin (Jupytext percent format) i
 clean:  ## remove figures/ and every report but the committed reports/paper/ (keeps the results store)
 	rm -rf figures
 	[ ! -d reports ] || find reports -mindepth 1 -maxdepth 1 ! -name paper -exec rm -rf {} +
+endif

@@ -125,6 +125,32 @@ def test_make_passes_set_to_every_target_of_the_loop(target):
     assert "target_period" in dry.stdout
 
 
+@pytest.mark.parametrize("target", ["run", "plan", "compare"])
+def test_make_says_the_overrides_it_applies_and_passes_workers(target):
+    dry = _make(target, "NOTEBOOK=target_period", "PROFILE=quick", f"SET={KNOB}", "WORKERS=2")
+    assert dry.returncode == 0, dry.stderr
+    assert f"make {target}: PROFILE=quick, overrides: {KNOB}; WORKERS=2" in dry.stdout
+    assert "--workers 2" in dry.stdout
+    plain = _make(target, "NOTEBOOK=target_period").stdout
+    assert f"make {target}: PROFILE=paper, overrides: none'" in plain and "--workers" not in plain
+
+
+def test_make_runs_from_another_folder_with_f(tmp_path):
+    dry = subprocess.run(["make", "-f", str(ROOT / "Makefile"), "-n", "plan", "NOTEBOOK=supervised", "PROFILE=quick"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert dry.returncode == 0, dry.stderr
+    assert "No rule" not in dry.stderr and "for f in params/supervised.yaml" in dry.stdout
+    assert "study plan $f --profile quick" in dry.stdout
+
+
+def test_make_lab_passes_allow_root_only_as_root():
+    import os
+
+    dry = _make("lab").stdout
+    assert "jupyter lab notebooks/" in dry
+    assert ("--allow-root" in dry) == (os.geteuid() == 0)
+
+
 def test_make_plan_honours_notebook():
     dry = _make("plan", "NOTEBOOK=supervised").stdout
     assert "params/supervised.yaml" in dry and "params/target_period.yaml" not in dry
