@@ -263,3 +263,14 @@ def test_a_variant_not_run_in_full_gives_only_the_rows_its_runs_can_judge(monkey
     assert robustness._pairs(partial)["seed_1"]["missing"] and not robustness._pairs(runs)["seed_1"]["missing"]
     assert sorted({v.claim for v in robustness.claims(partial)}) == ["6"]
     assert sorted({v.claim for v in robustness.claims(runs)}) == ["1", "6"]
+
+
+def test_the_notebook_says_how_its_run_count_splits_into_reference_runs_and_reruns():
+    from study.notebook import choice_counts, load
+
+    said = choice_counts(load("robustness", "paper"))
+    sweep = load("robustness", "paper")
+    alt = [s for s in sweep.runs if s.tags["choice"] == "alternative"]
+    assert f"{len(sweep.runs) - len(alt)} are the reference's runs" in said and f"{len(alt)} reruns" in said
+    assert "the reruns the README counts" in said
+    assert choice_counts(load("target_period", "paper")) == ""

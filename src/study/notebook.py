@@ -31,7 +31,7 @@ from . import plots
 from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
 from .config import ConfigError, field, from_dict
-from .digest import Digests, open_results
+from .digest import Digests, match_key, open_results
 from .draw import draw_circuits
 from .executors import run_sweep
 from .fileio import write_json
@@ -190,6 +190,22 @@ def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapp
     return setup(name, profile, overrides, options).show()
 
 
+def choice_counts(sweep: Sweep) -> str:
+    """For a sweep of reruns (runs tagged ``choice``, the robustness notebook), how its run count splits:
+    ``; of these, 178 are the reference's runs each variant is judged against (54 distinct) and 178 reruns
+    (168 distinct runs beyond the reference's own, the reruns the README counts)``; "" for any other sweep."""
+    keys: dict[str, list[str]] = {}
+    for spec in sweep.runs:
+        if "choice" in spec.tags:
+            keys.setdefault(spec.tags["choice"], []).append(match_key(spec.kind, spec.config))
+    if not keys.get("alternative"):
+        return ""
+    ref, alt = keys.get("reference", []), keys["alternative"]
+    return (f"; of these, {len(ref)} are the reference's runs each variant is judged against ({len(set(ref))} "
+            f"distinct runs of the paper's notebooks, served from the store) and {len(alt)} reruns "
+            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns the README counts)")
+
+
 def setup(name: str, profile: str = "quick", overrides: Any = None,
           options: Mapping[str, Any] | RunOptions | None = None) -> Notebook:
     """Everything a notebook does before its panels, from its parameters: load params/<name>.yaml under
@@ -200,7 +216,7 @@ def setup(name: str, profile: str = "quick", overrides: Any = None,
     sweep = load(name, profile, {"device": opts.device, **config_overrides(overrides)})
     shown = sweep.shown_overrides
     print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
-          + (f", overrides {describe_overrides(shown)}" if shown else ""))
+          + (f", overrides {describe_overrides(shown)}" if shown else "") + choice_counts(sweep))
     try:
         ref = load_reference(sweep, wanted(opts.reference, sweep))
     except ConfigError as e:
