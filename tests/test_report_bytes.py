@@ -157,7 +157,10 @@ def test_every_generated_page_has_its_title_a_back_link_utf8_and_no_network_scri
     page = (out / f"{NOTEBOOK}.html").read_text()
     assert f"<title>{NOTEBOOK}" in page and 'href="index.html"' in page and "cdnjs" not in page
     assert "<script src=" not in page, "no script is loaded, local or not: the page needs none"
-    assert ".jp-RenderedHTMLCommon td" in page and "text-align:left" in page, "claims tables left-aligned"
+    lab = page.index(":not(.jp-RenderedMarkdown).jp-RenderedHTMLCommon td")  # JupyterLab's: right-aligned
+    style = page.rindex(".jp-RenderedHTMLCommon td,")
+    assert "text-align:left !important" in page[style:] and style > lab, \
+        "claims tables left-aligned: the page's rule comes after JupyterLab's right alignment and wins"
 
 
 def test_the_page_shows_every_parameter_the_call_uses(twice):

@@ -13,7 +13,8 @@ SUMMARY_HTML = "summary.html"  # the same, rendered for a browser (UTF-8)
 
 PAGE_STYLE = (".qrl-nav{font-family:sans-serif;font-size:90%;margin:0 0 1em 0;padding:0.4em 0;"
               "border-bottom:1px solid #ddd}.qrl-nav a{margin-right:1em}"
-              ".jp-RenderedHTMLCommon td,.jp-RenderedHTMLCommon th{text-align:left;vertical-align:top}")
+              ".jp-RenderedHTMLCommon td,.jp-RenderedHTMLCommon th,.jp-RenderedHTMLCommon tr"
+              "{text-align:left !important;vertical-align:top}")
 
 
 def page_nav(name: str, index: str = INDEX) -> str:
