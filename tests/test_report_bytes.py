@@ -216,3 +216,25 @@ def test_the_committed_reference_pages_link_up_offline():
     """Every page of reports/paper: charset, title, back link, no network script, at most 2 MB."""
     assert page_problems(REFERENCE) == []
     assert (REFERENCE / SUMMARY_HTML).exists()
+
+
+def test_the_weight_check_names_what_is_over_budget(tmp_path, monkeypatch):
+    from study import pages
+
+    (tmp_path / "digests").mkdir()
+    (tmp_path / "digests" / "a.npz").write_bytes(b"x" * 300)
+    (tmp_path / "big.ipynb").write_bytes(b"x" * 200)
+    (tmp_path / "small.html").write_bytes(b"x" * 10)
+    assert pages.weight(tmp_path) == {"digests": 300, "figures": 0, "pages": 10, "notebooks": 200, "other": 0,
+                                      "total": 510}
+    monkeypatch.setattr(pages, "REPORT_BYTES", 500)
+    monkeypatch.setattr(pages, "PAGE_BYTES", 100)
+    got = pages.weight_problems(tmp_path)
+    assert len(got) == 2 and "over 0 MB (digests 0.0" in got[0] and got[1].startswith("big.ipynb: "), got
+
+
+def test_the_committed_reference_is_within_its_weight_budget():
+    """reports/paper at most 60 MB (a fresh clone carries it), no HTML page or executed notebook over 2 MB."""
+    from study.pages import weight_problems
+
+    assert weight_problems(REFERENCE) == []

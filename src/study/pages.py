@@ -44,7 +44,8 @@ def markdown_page(title: str, text: str, nav: str) -> str:
             f"<body>{nav}\n{body}</body></html>\n")
 
 
-PAGE_BYTES = 2_000_000  # the most one page of a report may weigh (docs/study.md#s5: a reference a browser opens)
+PAGE_BYTES = 2_000_000  # the most one page of a report (HTML or executed notebook) may weigh
+REPORT_BYTES = 60_000_000  # the most a report folder may weigh, digests included (a clone carries reports/paper)
 
 
 class _Page(HTMLParser):
@@ -95,4 +96,30 @@ def page_problems(folder: Path) -> list[str]:
             problems.append(f"{page.name}: loads from the network: {', '.join(remote)}")
         if page.stat().st_size > PAGE_BYTES:
             problems.append(f"{page.name}: {page.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB")
+    return problems
+
+
+def weight(folder: Path) -> dict[str, int]:
+    """Bytes of a report folder by part: ``digests``, ``figures``, ``pages`` (HTML), ``notebooks`` (.ipynb), ``other``
+    and ``total``."""
+    parts = dict.fromkeys(("digests", "figures", "pages", "notebooks", "other"), 0)
+    for path in Path(folder).rglob("*"):
+        if path.is_file():
+            top = path.relative_to(folder).parts[0]
+            part = top if top in ("digests", "figures") else {".html": "pages", ".ipynb": "notebooks"}.get(
+                path.suffix, "other")
+            parts[part] += path.stat().st_size
+    return {**parts, "total": sum(parts.values())}
+
+
+def weight_problems(folder: Path) -> list[str]:
+    """What is over the weight budget in a report folder, one line each: the folder over REPORT_BYTES, an HTML
+    page or executed notebook over PAGE_BYTES."""
+    parts = weight(folder)
+    problems = [f"{Path(folder).name}/: {parts['total'] / 1e6:.1f} MB, over {REPORT_BYTES / 1e6:.0f} MB ("
+                + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")"] \
+        if parts["total"] > REPORT_BYTES else []
+    problems += [f"{p.name}: {p.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB"
+                 for p in sorted([*Path(folder).glob("*.html"), *Path(folder).glob("*.ipynb")])
+                 if p.stat().st_size > PAGE_BYTES]
     return problems

@@ -31,7 +31,17 @@ from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
 from .executors import run_sweep
 from .fileio import write_text
-from .pages import INDEX, PAGE_STYLE, SUMMARY, SUMMARY_HTML, markdown_page, page_nav, page_problems
+from .pages import (
+    INDEX,
+    PAGE_STYLE,
+    SUMMARY,
+    SUMMARY_HTML,
+    markdown_page,
+    page_nav,
+    page_problems,
+    weight,
+    weight_problems,
+)
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
 from .studies import STUDIES, names, study
@@ -296,8 +306,11 @@ def reproduce(
                                                  page_nav(SUMMARY_HTML)))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
-    for problem in page_problems(out):  # a page that lacks its title, back link or charset, or needs the network
+    for problem in page_problems(out) + weight_problems(out):  # no title, back link or charset; the network; weight
         print(f"[reproduce] page check: {problem}", flush=True)
+    parts = weight(out)
+    print(f"[reproduce] {shown_path(out)}: {parts['total'] / 1e6:.1f} MB ("
+          + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")", flush=True)
     print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
