@@ -226,8 +226,9 @@ def test_a_rerun_the_variant_leaves_unchanged_is_drawn_once():
     fig = robustness._returns("observables")(runs)
     labels = [line.get_label() for ax in fig.axes for line in ax.get_lines() if not line.get_label().startswith("_")]
     changed = {r.tags["qubits"] for r in runs if r.tags["qubits"] in ("6", "8")}
-    assert sum("alternative" in label for label in labels) == len(changed) > 0
-    assert sum("reference" in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert sum("; observables, " in label for label in labels) == len(changed) > 0
+    assert sum("; reference, " in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert not any("choice =" in label or "alternative" in label for label in labels), labels
 
 
 def test_a_rerun_of_some_runs_gives_only_the_rows_those_runs_can_judge(monkeypatch):
@@ -289,3 +290,14 @@ def test_a_variant_that_reads_the_same_runs_again_is_not_counted():
     assert "1 judgements read the reference's own runs again (epochs_10) and are not counted" in summary
     assert robustness._reread(robustness._against(_verdict(V.HOLDS), None, "seed_1", "x", KEY)).details.get(
         "counted") is None
+
+
+def test_the_notebook_says_how_its_run_count_splits_into_reference_runs_and_reruns():
+    from study.notebook import choice_counts, load
+
+    said = choice_counts(load("robustness", "paper"))
+    sweep = load("robustness", "paper")
+    alt = [s for s in sweep.runs if s.tags["choice"] == "alternative"]
+    assert f"{len(sweep.runs) - len(alt)} are the reference's runs" in said and f"{len(alt)} reruns" in said
+    assert "the reruns the README counts" in said
+    assert choice_counts(load("target_period", "paper")) == ""

@@ -32,6 +32,17 @@ from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
 from .executors import run_sweep
 from .fileio import write_text
+from .pages import (
+    INDEX,
+    PAGE_STYLE,
+    SUMMARY,
+    SUMMARY_HTML,
+    markdown_page,
+    page_nav,
+    page_problems,
+    weight,
+    weight_problems,
+)
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
 from .studies import STUDIES, names, study
@@ -39,7 +50,6 @@ from .sweep import describe_overrides, load_sweep
 from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
-INDEX = "index.html"  # per report folder: links the summary, every report and every figure
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
 INJECTED_ID = "injected-parameters"  # the id of papermill's parameters cell (papermill draws a random one)
 
@@ -151,8 +161,38 @@ def _joined_streams(outputs: list) -> list:
     return joined
 
 
+# The lab template without its network scripts: require.js (widgets), MathJax (no page has TeX) and mermaid (no
+# page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index.
+PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
+{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+{%- block html_head_css -%}<style type="text/css">{{ resources.qrl_style }}</style>{%- endblock html_head_css -%}
+{%- block body_header -%}{{ super() }}
+{{ resources.qrl_nav }}
+{%- endblock body_header -%}
+"""
+
+
+def _linked_figures(nb, notebook: Path) -> int:
+    """Point each figure output saved beside the report (its metadata names the file, study.notebook) at that
+    file, so the HTML links ``figures/<name>/<file>.png`` instead of embedding the image a second time."""
+    linked = 0
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            name = out.get("metadata", {}).get("image/png", {}).get("figure")
+            rel = f"figures/{notebook.stem}/{name}"
+            if name and (notebook.parent / rel).exists():
+                out.metadata["filenames"] = {"image/png": rel}
+                linked += 1
+    return linked
+
+
 def export_html(notebook: Path) -> Path:
-    """<notebook>.html without the defaults cell (the injected-parameters cell shows what ran)."""
+    """<notebook>.html: titled with the notebook's name, a bar back to index.html, no network script, its
+    figures linked from ``figures/<name>/`` where they are saved there, claims tables left-aligned. The
+    notebook's own defaults cell is left out; the injected-parameters cell shows what ran (every parameter)."""
+    import jinja2  # heavy (nbconvert's own dependency): loaded only when a report is exported
     import nbformat  # heavy (nbconvert, traitlets): loaded only when a report is exported
     from nbconvert import HTMLExporter  # heavy, as above
     from traitlets.config import Config  # heavy, as above
@@ -160,9 +200,15 @@ def export_html(notebook: Path) -> Path:
     c = Config()
     c.TagRemovePreprocessor.enabled = True
     c.TagRemovePreprocessor.remove_cell_tags = ("parameters",)
-    html, _ = HTMLExporter(config=c).from_notebook_node(nbformat.read(str(notebook), as_version=4))
+    exporter = HTMLExporter(config=c, extra_loaders=[jinja2.DictLoader({"qrl_page.html.j2": PAGE_TEMPLATE})],
+                            template_file="qrl_page.html.j2")
+    nb = nbformat.read(str(notebook), as_version=4)
+    _linked_figures(nb, notebook)
+    resources = {"metadata": {"name": f"{notebook.stem}: qrl-study report"}, "qrl_style": PAGE_STYLE,
+                 "qrl_nav": page_nav(notebook.stem)}
+    page, _ = exporter.from_notebook_node(nb, resources=resources)
     path = notebook.with_suffix(".html")
-    write_text(path, html)  # atomic: an interrupted export leaves the previous HTML
+    write_text(path, page)  # atomic: an interrupted export leaves the previous HTML
     return path
 
 
@@ -189,11 +235,10 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         status["stage"] = "notebook"
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
-        params = {"profile": profile, "options": {"device": device, "scheduler": scheduler,
-                                                  "results_dir": shown_path(results, base),
-                                                  "figures_dir": shown_path(out / "figures", base)}}
-        if overrides:
-            params["overrides"] = dict(overrides)
+        # every parameter, overrides too where there are none: the page shows what the call below it uses
+        params = {"profile": profile, "overrides": dict(overrides or {}),
+                  "options": {"device": device, "scheduler": scheduler, "results_dir": shown_path(results, base),
+                              "figures_dir": shown_path(out / "figures", base)}}
         started = time.time()
         execute_notebook(root, name, out, params, cwd=base)
         _remove_older_figures(out / "figures" / name, started)
@@ -255,10 +300,18 @@ def reproduce(
         done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
                 if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
-    path = out / "summary.md"
-    write_text(path, summary_markdown(profile, out))
+    path = out / SUMMARY
+    text = summary_markdown(profile, out)
+    write_text(path, text)
+    write_text(out / SUMMARY_HTML, markdown_page(f"summary: qrl-study reproduction, profile {profile}", text,
+                                                 page_nav(SUMMARY_HTML)))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
+    for problem in page_problems(out) + weight_problems(out):  # no title, back link or charset; the network; weight
+        print(f"[reproduce] page check: {problem}", flush=True)
+    parts = weight(out)
+    print(f"[reproduce] {shown_path(out)}: {parts['total'] / 1e6:.1f} MB ("
+          + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")", flush=True)
     print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
@@ -377,14 +430,20 @@ INDEX_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;paddi
                "figure img{max-width:34em;border:1px solid #ddd}figcaption{font-size:90%}")
 
 
-def _figure_html(out: Path, png: Path) -> str:
+def panel_headings(name: str) -> dict[str, str]:
+    """Panel -> the heading of the notebook section that shows it (``Fig. 8: variance vs number of qubits``):
+    only a section about one of the paper's figures names it as the paper's, so the captions do too."""
+    return {p: c.heading for c in getattr(STUDIES.get(name), "CAPTIONS", ()) for p in c.panels}
+
+
+def _figure_html(out: Path, png: Path, headings: dict[str, str]) -> str:
     rel = png.relative_to(out).as_posix()
     pdf = png.with_suffix(".pdf")
-    number = png.stem.split("_")[0].removeprefix("fig")
-    title = f"Fig. {number}: {png.stem}" if number.isdigit() else png.stem
+    heading = headings.get(png.stem)
+    title = f"{heading} ({png.stem})" if heading else png.stem
     also = f' (<a href="{html.escape(pdf.relative_to(out).as_posix())}">PDF</a>)' if pdf.exists() else ""
-    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}">'
-            f'</a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
+    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}" '
+            f'loading="lazy"></a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
 
 
 def index_html(profile: str, out: Path) -> str:
@@ -401,13 +460,15 @@ def index_html(profile: str, out: Path) -> str:
         state = ("" if s.get("ok", True) else
                  f"<p><b>{'Not in this report yet' if s.get('missing') else 'Failed'}</b>: "
                  f"{html.escape(str(s.get('error')))}</p>")
-        figures = "".join(_figure_html(out, png) for png in sorted(folder.glob("*.png")))
+        headings = panel_headings(name)
+        figures = "".join(_figure_html(out, png, headings) for png in sorted(folder.glob("*.png")))
         sections.append(f'<h2 id="{name}">{name}</h2>{state}<p>{" · ".join(links)}</p>{figures}')
     rows = every_row(out)
     counted = html.escape(count_verdicts(rows).sentence())
     robust = f" {html.escape(robustness_tally(rows))}." if any(r.get("choice") for r in rows) else ""
     contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
-    summary = '<a href="summary.md">summary.md</a>' if (out / "summary.md").exists() else "summary.md (not written)"
+    summary = (f'<a href="{SUMMARY_HTML}">{SUMMARY_HTML}</a> (<a href="{SUMMARY}">Markdown</a>)'
+               if (out / SUMMARY).exists() else f"{SUMMARY_HTML} (not written)")
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
