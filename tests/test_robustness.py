@@ -299,5 +299,5 @@ def test_the_notebook_says_how_its_run_count_splits_into_reference_runs_and_reru
     sweep = load("robustness", "paper")
     alt = [s for s in sweep.runs if s.tags["choice"] == "alternative"]
     assert f"{len(sweep.runs) - len(alt)} are the reference's runs" in said and f"{len(alt)} reruns" in said
-    assert "the reruns the README counts" in said
+    assert "distinct runs beyond the reference's own: the reruns)" in said
     assert choice_counts(load("target_period", "paper")) == ""

@@ -209,7 +209,7 @@ def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapp
 def choice_counts(sweep: Sweep) -> str:
     """For a sweep of reruns (runs tagged ``choice``, the robustness notebook), how its run count splits:
     ``; of these, 178 are the reference's runs each variant is judged against (54 distinct) and 178 reruns
-    (168 distinct runs beyond the reference's own, the reruns the README counts)``; "" for any other sweep."""
+    (168 distinct runs beyond the reference's own, the reruns)``; "" for any other sweep."""
     keys: dict[str, list[str]] = {}
     for spec in sweep.runs:
         if "choice" in spec.tags:
@@ -219,7 +219,7 @@ def choice_counts(sweep: Sweep) -> str:
     ref, alt = keys.get("reference", []), keys["alternative"]
     return (f"; of these, {len(ref)} are the reference's runs each variant is judged against ({len(set(ref))} "
             f"distinct runs of the paper's notebooks, served from the store) and {len(alt)} reruns "
-            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns the README counts)")
+            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns)")
 
 
 def setup(name: str, profile: str = "quick", overrides: Any = None,
