@@ -79,20 +79,24 @@ variants:
     study: supervised
     about: "the models of one n see the same mini-batches (batches: shared) instead of each its own order"
     set: {batches: shared}
+    only: ["data_seed=0"]  # the reference's first dataset, the one it was run on
   epochs_10:
     study: supervised
     about: "10 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 10}
+    only: ["data_seed=0"]
     reread: "the first 10 epochs of the 50-epoch training"
   epochs_25:
     study: supervised
     about: "25 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 25}
+    only: ["data_seed=0"]
     reread: "the first 25 epochs of the 50-epoch training"
   epochs_100:
     study: supervised
     about: "100 epochs instead of 50 (the paper gives no epoch count)"
     set: {epochs: 100}
+    only: ["data_seed=0"]
     reread: "the 50-epoch training, continued to 100"
   # Tables 4 and 5 give the UQC studies Table 3's target periods; the reference runs C = 1 (CartPole-v0) and
   # 250 (Acrobot-v1, as scaling_ablation). One variant per other C, n = 2 to 8 (qubit_scaling) and 2, 4

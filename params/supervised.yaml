@@ -19,9 +19,19 @@ groups:
       # The paper does not say how make_classification was set up: claim 10 is judged under the sklearn
       # default (two informative features) and with every feature informative, each its own rows.
       informative: [two, all]
+      # Five datasets per n, so that claim 10's intervals hold the data's variance beside the models'
+      # (docs/study.md#s9-judging); dataset 0 is the master seed's, the one the figures show.
+      data_seed: &datasets
+        - {label: "0", set: {}}
+        - {label: "1", set: {data_seed: 1}}
+        - {label: "2", set: {data_seed: 2}}
+        - {label: "3", set: {data_seed: 3}}
+        - {label: "4", set: {data_seed: 4}}
 profiles:
   paper: {}
   quick:
     defaults: {models: 3, epochs: 8}
+    groups: {make_classification: {vary: {data_seed: [{label: "0", set: {}}]}}}
   smoke:
     defaults: {models: 2, epochs: 2, n_samples: 100, qubits: [2, 4]}
+    groups: {make_classification: {vary: {data_seed: [{label: "0", set: {}}]}}}

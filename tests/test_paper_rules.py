@@ -226,8 +226,10 @@ def test_claim9_extension_rows_are_marked():
 # --------------------------------------------------------------------------- claim 10 (Fig. 10, 11)
 
 
-def sv_run(family, informative, val, norm, var, qubits=(2, 4, 6, 8, 10, 12), models=10, epochs=50, noise=0.005):
-    cfg = SupervisedConfig(qubits=tuple(qubits), models=models, families=(family,), informative=informative)
+def sv_run(family, informative, val, norm, var, qubits=(2, 4, 6, 8, 10, 12), models=10, epochs=50, noise=0.005,
+           data_seed=None):
+    cfg = SupervisedConfig(qubits=tuple(qubits), models=models, families=(family,), informative=informative,
+                           data_seed=data_seed)
     Q, z = len(qubits), np.linspace(-1, 1, models)
     grid = lambda x: np.broadcast_to(np.asarray(x, dtype=float)[:, None, None], (Q, epochs, models))  # noqa: E731
     acc = grid(val) + noise * z
@@ -323,3 +325,18 @@ def test_claim10_second_series_without_the_output_weight():
         r.metrics[f + ".grad_norm_body_var"] = r.metrics[f + ".grad_norm_var"][::-1].copy()
     v = supervised.claims(runs)[2]
     assert v.outcome == HOLDS and v.details["rho_norm_without_w_out epoch 1"] == pytest.approx(1.0)
+
+
+def test_claim10_reads_the_datasets_variance():
+    """One dataset where UQC trails Skolik at n = 2 beyond the models' noise is a finding on that dataset only;
+    over datasets (paired by data seed, SE sd / sqrt(D)) a dataset that goes the other way leaves it open."""
+    sk = [0.85, 0.8, 0.75, 0.72, 0.7, 0.66]
+    uq0 = [0.83] + [a + 0.05 for a in sk[1:]]  # UQC behind at n = 2 on dataset 0
+    uq1 = [0.88] + [a + 0.05 for a in sk[1:]]  # ahead on dataset 1
+    norms = dict(norm=FIG10["uq_norm"], var=FIG10["uq_var"])
+    one = [sv_run("skolik_reuploading", "two", sk, **norms), sv_run("uqc_full", "two", uq0, **norms)]
+    assert rows10(one)[0] == FAILS
+    two = one + [sv_run("skolik_reuploading", "two", sk, data_seed=1, **norms),
+                 sv_run("uqc_full", "two", uq1, data_seed=1, **norms)]
+    row = [v for v in supervised.claims(two) if "informative=two" in v.env][0]
+    assert row.outcome == UNKNOWN and "over 2 datasets" in row.headline and row.details["datasets"] == 2

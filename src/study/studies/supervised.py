@@ -39,9 +39,17 @@ PARTS = (
 READ_EPOCHS = (1, 10, 25, 50)  # the paper gives no epoch count: trends are read at these epochs and over the curve
 
 
+def dataset(r) -> int:
+    """The make_classification dataset a run trained on: its data seed (None: the master seed, docs/study.md#s8)."""
+    return r.config.seed if r.config.data_seed is None else r.config.data_seed
+
+
 def metrics(results, informative: str = "two") -> dict:
-    """The metrics of the runs trained on one data setting, merged (one run per family)."""
-    return merge_metrics([r for r in results if r.config.informative == informative])
+    """The metrics of the runs trained on one data setting, merged (one run per family), on the first dataset
+    present (the figures show one dataset; the claims read every one)."""
+    runs = [r for r in results if r.config.informative == informative]
+    first = min((dataset(r) for r in runs), default=None)
+    return merge_metrics([r for r in runs if dataset(r) == first])
 
 
 def _figure(plot, setting: str):
@@ -77,7 +85,11 @@ def claims(results) -> list[Verdict]:
 def _claims(results) -> list[Verdict]:
     out = []
     for setting, label in SETTINGS.items():
-        runs = {f: r for r in results if r.config.informative == setting for f in r.config.families}
+        runs: dict[str, dict[int, object]] = {}
+        for r in results:
+            if r.config.informative == setting:
+                for f in r.config.families:
+                    runs.setdefault(f, {})[dataset(r)] = r
         if not runs:
             out += [p.unknown(label, f"no runs with informative={setting}") for p in PARTS]
             continue
@@ -86,9 +98,11 @@ def _claims(results) -> list[Verdict]:
 
 
 def judge(runs: dict, label: str, rs: Resampler) -> list[Verdict]:
-    """The parts from family -> run (its metrics hold ``<family>.<metric>`` (n, epochs, models))."""
-    stats = {f: _stats(r, f, rs) for f, r in runs.items()}
-    qubits = [int(n) for n in next(iter(runs.values())).metrics["qubits"]]
+    """The parts from family -> dataset -> run (its metrics hold ``<family>.<metric>`` (n, epochs, models)),
+    every family read on the datasets all families share."""
+    shared = sorted(set.intersection(*(set(by) for by in runs.values())))
+    stats = {f: _pool([_stats(by[d], f, rs) for d in shared]) for f, by in runs.items()}
+    qubits = [int(n) for n in next(iter(runs.values()))[shared[0]].metrics["qubits"]]
     sk, uq = stats.get("skolik_reuploading"), stats.get("uqc_full")
     return [_above(PARTS[0], qubits, sk, uq, label, ("val", "train"), +1), _skolik_12(qubits, sk, label),
             _trend(qubits, sk, PARTS[2], "decrease", label), _trend(qubits, uq, PARTS[3], "none", label),
@@ -123,14 +137,40 @@ def _stats(r, family: str, rs: Resampler) -> dict[str, np.ndarray]:
     return out
 
 
+def _pool(per: list[dict]) -> dict:
+    """One family's statistics over D datasets: the mean over datasets of each one's mean over models. With
+    D >= 2 every SE is the spread of the dataset means (sd / sqrt(D): the models' and the data's variance
+    together); with one dataset, the models' SE. ``each`` keeps the per-dataset statistics (paired contrasts)."""
+    if len(per) == 1:
+        return {**per[0], "datasets": 1, "each": per}
+    out = {"datasets": len(per), "each": per, "models": per[0]["models"]}
+    for k in ("val", "train", "mse", "val_mse", "val_curve"):
+        x = np.stack([p[k] for p in per])
+        out[k], out[k + "_se"] = x.mean(0), x.std(0, ddof=1) / np.sqrt(len(per))
+    for k in ("norm", "var", "body", "body_var"):
+        if all(k in p for p in per):
+            out[k] = np.mean([p[k] for p in per], axis=0)
+    return out
+
+
+def _contrast(sk: dict, uq: dict, k: str, sign: int) -> tuple[np.ndarray, np.ndarray]:
+    """UQC minus Skolik on statistic k (times sign) and its SE, per resample and n: paired by dataset over D >= 2
+    datasets (sd of the per-dataset differences / sqrt(D)), else the two model SEs combined."""
+    if uq["datasets"] > 1:
+        d = np.stack([sign * (u[k] - s[k]) for u, s in zip(uq["each"], sk["each"])])
+        return d.mean(0), d.std(0, ddof=1) / np.sqrt(len(d))
+    return sign * (uq[k] - sk[k]), np.hypot(uq[k + "_se"], sk[k + "_se"])
+
+
 def _above(part: V.Part, qubits, sk, uq, label: str, keys: tuple[str, str], sign: int) -> Verdict:
-    """UQC above (sign +1) or below (-1) Skolik beyond the noise at every n on both metrics of ``keys``;
-    against: the reverse beyond the noise at some n; otherwise not enough data."""
+    """UQC above (sign +1) or below (-1) Skolik beyond the noise at every n on both metrics of ``keys``, with
+    per-n intervals over datasets and models (:func:`_contrast`); against: the reverse beyond the noise at some
+    n; otherwise not enough data."""
     if sk is None or uq is None:
         return part.unknown(label, "needs both families")
-    sides, powers, details = [], [], {"qubits": qubits}
+    sides, powers, details = [], [], {"qubits": qubits, "datasets": uq["datasets"]}
     for k in keys:
-        d, se = sign * (uq[k] - sk[k]), np.hypot(uq[k + "_se"], sk[k + "_se"])
+        d, se = _contrast(sk, uq, k, sign)
         sides.append(V.beyond(d, se))
         powers += [V.power(x, y, uq["models"], "models per arm") for x, y in zip(d[0], se[0])]
         details[f"{k}_diff"], details[f"{k}_stderr"] = sign * d[0], se[0]
@@ -140,7 +180,13 @@ def _above(part: V.Part, qubits, sk, uq, label: str, keys: tuple[str, str], sign
     headline = f"final {keys[0]} UQC - Skolik: " + ", ".join(
         f"n={n}: {d:+.3f} ({'+' if s > 0 else '-' if s < 0 else '='})" for n, d, s in zip(qubits, d0, sides[0][0]))
     headline += f"; {keys[1]} beyond the noise at {int((sides[1][0] != 0).sum())}/{len(qubits)} n"
+    headline += _over(uq)
     return part.decide(label, V.codes(ok, bad), headline, details, power=V.weakest(powers))
+
+
+def _over(s: dict) -> str:
+    """The headline's note of how many datasets a row's intervals span."""
+    return f"; over {s['datasets']} datasets (data seeds), SE over datasets and models" if s["datasets"] > 1 else ""
 
 
 def _skolik_12(qubits, sk, label: str) -> Verdict:
@@ -152,7 +198,8 @@ def _skolik_12(qubits, sk, label: str) -> Verdict:
     best, se = sk["val_curve"][:, i, best_epoch], sk["val_curve_se"][:, i, best_epoch]
     side = V.beyond(best, se, V.SKOLIK_12Q_ACCURACY)
     return PARTS[1].decide(label, V.codes(side < 0, side > 0),
-                           f"best epoch ({best_epoch + 1}) mean validation accuracy {best[0]:.3f} +- {se[0]:.3f}",
+                           f"best epoch ({best_epoch + 1}) mean validation accuracy {best[0]:.3f} +- {se[0]:.3f}"
+                           + _over(sk),
                            {"best_val_acc": best[0], "stderr": se[0], "epoch": int(best_epoch) + 1},
                            power=V.power(best[0] - V.SKOLIK_12Q_ACCURACY, se[0], sk["models"], "models"))
 
@@ -220,11 +267,13 @@ def _no_drop(qubits, uq, label: str) -> Verdict:
     if uq is None or len(qubits) < V.SPEARMAN_MIN_POINTS:
         return part.unknown(label, f"needs UQC at {V.SPEARMAN_MIN_POINTS}+ values of n")
     fit = V.linear_fits(qubits, uq["val"])
-    se = np.hypot(np.nan_to_num(fit.stderr[0]), np.nan_to_num(V.boot_se(fit.slope)))
+    spread = V.boot_se(fit.slope) if uq["datasets"] == 1 else float(
+        np.std([V.linear_fits(qubits, e["val"]).slope[0] for e in uq["each"]], ddof=1) / np.sqrt(uq["datasets"]))
+    se = np.hypot(np.nan_to_num(fit.stderr[0]), np.nan_to_num(spread))
     m = V.th().ACCURACY_SLOPE_MARGIN
     side = V.not_below(fit.slope, se, m)
     headline = (f"UQC final validation accuracy, slope per qubit {fit.slope[0]:+.4f} +- {se:.4f} (margin -{m:.3f}): "
-                + ", ".join(f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0])))
+                + ", ".join(f"n={n}: {a:.3f}" for n, a in zip(qubits, uq["val"][0])) + _over(uq))
     return part.decide(label, V.codes(side > 0, side < 0), headline,
                        {"qubits": qubits, "slope": fit.slope[0], "stderr": se, "margin": m, "val_acc": uq["val"][0]},
                        power=V.power(fit.slope[0] + m, se, uq["models"], "models",
