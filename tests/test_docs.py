@@ -79,6 +79,6 @@ def test_one_tally_everywhere():
     places = {"README counts": " ".join(readme.split()), "summary.md": (paper / "summary.md").read_text(),
               "index.html": html.unescape((paper / "index.html").read_text()), "terminal": terminal(paper)}
     for where, text in places.items():
-        found = re.findall(r"\d+ of \d+ verdicts on the paper's sentences[^.(]*", text)
+        found = re.findall(r"\d+ of \d+ verdicts on the paper's sentences[^.(;]*", text)
         assert found and {f.strip().rstrip(";") for f in found} == {sentence.split(";")[0]}, where
         assert sentence in " ".join(text.split()), where
