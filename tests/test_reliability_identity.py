@@ -369,3 +369,12 @@ def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, m
     out = run_sweep(specs, store, workers=0, progress=True)
     assert (out.cached, out.computed, out.waited) == (0, 1, 1)
     assert "0 cached, 1 computed, 1 computed by another process meanwhile" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("text", ["a." * 5000 + "b=1", "seed=" + "9" * 120 * 1024], ids=["deep key", "huge value"])
+def test_a_deep_or_huge_set_is_one_short_line(text):
+    from study.sweep import SweepError, parse_assignments
+
+    with pytest.raises(SweepError) as e:
+        parse_assignments(text)
+    assert "\n" not in str(e.value) and len(str(e.value)) < 300 and "levels deep" in str(e.value)

@@ -548,6 +548,15 @@ ASSIGNMENT = re.compile(r"\s+(?=[A-Za-z_][\w.]*=)")  # where one "k=v k2=v2" tex
 SET_EXAMPLE = '{"lr.variational": 0.01} or "lr.variational=0.01 dqn.batch_size=32"'
 
 
+MAX_KEY_DEPTH, MAX_VALUE_CHARS = 16, 10_000  # of one --set KEY=VALUE: deeper than any config, longer than any list
+
+
+def _clipped(text: str, limit: int = 80) -> str:
+    """``repr(text)``, cut to ``limit`` characters: an error line never echoes a huge input in full."""
+    shown = repr(text)
+    return shown if len(shown) <= limit else f"{shown[:limit]}... ({len(text)} characters)"
+
+
 def parse_assignments(texts: str | Sequence[str], what: str = "--set") -> dict[str, Any]:
     """``"a.b=3 c=[x, y]"`` (or several such texts, as repeated ``--set``) -> ``{"a.b": 3, "c": ["x", "y"]}``,
     values parsed as YAML. A text splits where whitespace precedes ``key=``, so ``SET="k=v k2=v2"`` is
@@ -558,11 +567,15 @@ def parse_assignments(texts: str | Sequence[str], what: str = "--set") -> dict[s
             key, sep, value = item.partition("=")
             key = key.strip()
             if not sep or not key or not re.fullmatch(r"[A-Za-z_][\w.]*", key):
-                raise SweepError(f"{what} {item!r}: expected KEY=VALUE, e.g. agents=3")
+                raise SweepError(f"{what} {_clipped(item)}: expected KEY=VALUE, e.g. agents=3")
+            if key.count(".") >= MAX_KEY_DEPTH or len(value) > MAX_VALUE_CHARS:
+                raise SweepError(f"{what} {_clipped(key)}: keys go at most {MAX_KEY_DEPTH} levels deep and values "
+                                 f"{MAX_VALUE_CHARS} characters long (this one: {key.count('.') + 1} levels, "
+                                 f"{len(value)} characters)")
             try:
                 out[key] = load_yaml(value) if value.strip() else ""
             except yaml.YAMLError as e:
-                raise SweepError(f"{what} {key}={value!r}: value is not valid YAML ({yaml_error(e)})") from None
+                raise SweepError(f"{what} {key}={_clipped(value)}: value is not valid YAML ({yaml_error(e)})") from None
     return out
 
 
