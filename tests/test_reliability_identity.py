@@ -378,3 +378,34 @@ def test_a_deep_or_huge_set_is_one_short_line(text):
     with pytest.raises(SweepError) as e:
         parse_assignments(text)
     assert "\n" not in str(e.value) and len(str(e.value)) < 300 and "levels deep" in str(e.value)
+
+
+def test_a_pack_record_of_other_members_is_named_by_store_check(tmp_path, capsys, monkeypatch):
+    from test_reliability_partial import packable
+
+    monkeypatch.setattr(scheduling, "estimate", lambda s: 1.0)
+    store = Store(tmp_path)
+    (task, members), = scheduling.plan(packable(), store, workers=0).packs
+    folder = checkpoint.path_for(tmp_path, task.kind, task.config).parent
+    folder.mkdir(parents=True)
+    (folder / "config.json").write_text(json.dumps({"kind": task.kind, "config": to_dict(task.config)}))
+    record = tmp_path / ".partial" / "packs" / f"{folder.name.rpartition('-')[2]}.json"
+    assert "0 damaged" in _check(tmp_path, capsys)
+    record.write_text(json.dumps([store.key("dqn", dqn_cfg(seed=9))] * 2))
+    out = _check(tmp_path, capsys)
+    assert f"{record}: ValueError: its members are not those of the pack" in out and "1 damaged" in out
+
+
+def test_a_record_that_does_not_fit_on_the_disk_warns_and_the_sweep_goes_on(tmp_path, capsys, monkeypatch):
+    import errno
+
+    from test_reliability_partial import packable
+
+    def no_space(*a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(scheduling, "estimate", lambda s: 1.0)
+    monkeypatch.setattr(scheduling, "write_json", no_space)
+    (task, members), = scheduling.plan(packable(), Store(tmp_path), workers=0).packs
+    (line,) = warnings(capsys.readouterr().err)
+    assert "not recorded" in line and "No space left on device" in line and len(members) == 2

@@ -36,7 +36,7 @@ from .config import ConfigError, to_dict
 from .digest import store_run
 from .errors import one_line
 from .fileio import remove, write_json
-from .identity import plain_hash, resolve_config
+from .identity import config_hash, plain_hash, resolve_config
 from .runs import KINDS
 from .runs import kind as run_kind
 from .store import Store, record_derived
@@ -348,8 +348,8 @@ def run(specs: Sequence[RunSpec], store: Store, workers: int | None,
 
 def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
     """(files intact, [(file, why)] damaged) of everything under ``<root>/.partial/``: each run's config.json
-    hashes to its folder's name, its checkpoint and agent slices load and fit that config, and every pack
-    record is a list of run keys."""
+    hashes to its folder's name, its checkpoint and agent slices name that run, load and fit its config, and every
+    pack record is a list of run keys, the members of its pack where the pack's folder records its config."""
     partial = Path(root) / checkpoint.PARTIAL_DIR
     intact, damaged = 0, []
     links = sorted(p for p in [*partial.glob("*"), *(partial / PACKS_DIR).glob("*")] if p.is_symlink())
@@ -359,11 +359,22 @@ def check_partial(root: Any) -> tuple[int, list[tuple[Any, str]]]:
         intact, damaged = intact + n, damaged + bad
     for record in sorted(p for p in (partial / PACKS_DIR).glob("*.json") if p not in links):
         try:
-            read_pack_record(record)
+            _check_pack_members(partial, record, read_pack_record(record))
             intact += 1
         except Exception as e:
             damaged.append((record, one_line(e)))
     return intact, damaged
+
+
+def _check_pack_members(partial: Path, record: Path, keys: list[str]) -> None:
+    """ValueError where the folder of the pack a record is named after holds a config of other members."""
+    for member_kind in (k for k in KINDS if run_kind(k).pack_kind):
+        pack_kind = run_kind(member_kind).pack_kind
+        config_file = partial / f"{pack_kind}-{record.stem}" / checkpoint.CONFIG_FILE
+        if config_file.is_file() and not config_file.is_symlink():
+            pack = resolve_config(pack_kind, read_json(config_file)["config"])
+            if [config_hash(member_kind, m) for m in pack.members] != keys:
+                raise ValueError(f"its members are not those of the pack {pack_kind}-{record.stem}")
 
 
 def _check_folder(folder: Path) -> tuple[int, list[tuple[Path, str]]]:
