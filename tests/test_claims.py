@@ -319,3 +319,15 @@ def test_rl_studies_run_on_minimal_results(study):
     runs = [run(flat(20, episodes=3), family="uqc_full" if study is not scaling_ablation else "skolik_baseline")]
     v = study.claims(runs, RANDOM) if study is not qubit_scaling else study.claims(runs)
     assert v and all(x.outcome == UNKNOWN for x in v)
+
+
+def test_the_loss_must_also_grow_more_stable():
+    """"The loss function becomes more stable": lower peaks with C are not enough when the loss swings more after
+    its peak as C grows (the spread after the peak rises with C beyond the noise: against)."""
+    runs = target_runs([150, 140, 100, 50], [9, 5, 3, 2])
+    swing = np.where(np.arange(200) % 2, 1.0, -1.0)  # averages out of the rolling mean, not out of the spread
+    for i, r in enumerate(runs):
+        r.metrics["loss"][:, 300:] = 1 + (0.05 + 0.3 * i) * swing
+    row = target_period.claims(runs, RANDOM)[2]
+    assert row.outcome == FAILS and "spread after the peak" in row.headline
+    assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM))[2] == HOLDS

@@ -1,6 +1,8 @@
 """Target-network period C (paper Fig. 5, 6): claim 6 of docs/study.md#s9, one row per part and environment."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from .. import plots
@@ -71,7 +73,7 @@ def _judge(test: str, env: str, runs, random_returns: dict | None) -> Verdict:
         if len(keep) < MIN_PERIODS:
             return _edge_unknown(part, env, cs, keep, "loss")
         peaks = np.stack([judged[i][0] for i in keep], axis=-1)
-        return _trend(part, env, [cs[i] for i in keep], peaks, "loss peak", _edges(cs, keep))
+        return _stability(part, env, [cs[i] for i in keep], peaks, [runs[i] for i in keep], _edges(cs, keep))
     if test == "gradients":
         return _gradient_peaks(part, env, cs, runs)
     (first, se1), (second, se2) = (_rl.agent_mean_and_se(r, rs, _rl.per_agent_mean(r)) for r in runs[:2])
@@ -106,6 +108,35 @@ def _trend(part: V.Part, env: str, cs: list[int], values: np.ndarray, what: str,
     details = {"C": cs, what.replace(" ", "_"): values[0], "rho": rho[0], "no_peak": list(edges)}
     return part.decide(env, V.codes(side < 0, side > 0), headline, details,
                        power=V.rank_power(rho[0], len(cs), "values of C"))
+
+
+def _spread_after_peak(r) -> float:
+    """How unstable the loss is once past its peak: the coefficient of variation (std / mean) of the per-step
+    mean loss over agents from the peak of its rolling mean to the end of the gradients' window."""
+    from ..metrics import loss_curve, steps_before_first_stop
+
+    end = steps_before_first_stop(r.metrics)
+    smooth, raw = loss_curve(r.metrics)[:end], loss_curve(r.metrics, window=1)[:end]
+    tail = raw[int(np.nanargmax(smooth)):]
+    return float(np.nanstd(tail) / np.nanmean(tail)) if len(tail) > 1 else float("nan")
+
+
+def _stability(part: V.Part, env: str, cs: list[int], peaks: np.ndarray, runs, edges: list[int]) -> Verdict:
+    """"The loss function becomes more stable and the maximum values it achieves start decreasing": both read.
+    Holds when Spearman(C, loss peak) falls beyond the noise and Spearman(C, the loss's spread after its peak,
+    :func:`_spread_after_peak`) does not rise beyond it; against: either rises beyond the noise."""
+    row = _trend(part, env, cs, peaks, "loss peak", edges)
+    spread = [_spread_after_peak(r) for r in runs]
+    rho, side = V.rank_trend(cs, np.array(spread))
+    code = {V.HOLDS: 0, V.FAILS: 1, V.UNKNOWN: 2}[row.outcome]
+    if side > 0:
+        code = 1  # the loss grows less stable with C beyond the noise
+    headline = row.headline + f"; spread after the peak (std / mean) Spearman {rho:+.2f}: " + ", ".join(
+        f"C={c}: {v:.2f}" for c, v in zip(cs, spread))
+    return dataclasses.replace(row, outcome=V.OUTCOMES[code], headline=headline,
+                               details={**row.details, "spread_after_peak": spread, "rho_spread": rho},
+                               robustness=row.robustness if code == {V.HOLDS: 0, V.FAILS: 1, V.UNKNOWN: 2}[
+                                   row.outcome] else None)
 
 
 def _gradient_peaks(part: V.Part, env: str, cs: list[int], runs) -> Verdict:
