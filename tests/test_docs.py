@@ -82,3 +82,13 @@ def test_one_tally_everywhere():
         found = re.findall(r"\d+ of \d+ verdicts on the paper's sentences[^.(;]*", text)
         assert found and {f.strip().rstrip(";") for f in found} == {sentence.split(";")[0]}, where
         assert sentence in " ".join(text.split()), where
+    # study claims prints the same words for one notebook's rows
+    import contextlib
+    import io
+
+    from study.cli import main
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["claims", str(ROOT / "params" / "target_period.yaml"), "--results", str(paper / "digests")]) == 0
+    own = json.loads((paper / "figures" / "target_period" / "claims.json").read_text())
+    assert f"verdicts: {tally(own).sentence()}" in out.getvalue().splitlines()

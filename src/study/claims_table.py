@@ -147,10 +147,11 @@ def matrix(rows: list[tuple[str, dict]], prefix: str = "reports/paper") -> str:
     its robustness, linked to its notebook's table in summary.md; a part's "left out" row is a note in its cell.
     "open" is "not enough data"."""
     rows = [(name, r) for name, r in rows if not r.get("extension")]
-    envs = list(dict.fromkeys(r["env"] for _, r in rows))
+    column = lambda env: env.split(" ")[0]  # noqa: E731  "CartPole-v0 first step" is CartPole's, "informative=two (...)"
+    envs = list(dict.fromkeys(column(r["env"]) for _, r in rows))
     parts: dict[tuple, dict[str, list]] = {}
-    for name, r in rows:
-        parts.setdefault((r["id"], r["part"]), {}).setdefault(r["env"], []).append((name, r))
+    for name, r in sorted(rows, key=lambda nr: int(nr[1]["id"]) if str(nr[1]["id"]).isdigit() else 0):
+        parts.setdefault((r["id"], r["part"]), {}).setdefault(column(r["env"]), []).append((name, r))
     lines = ["| claim | " + " | ".join(envs) + " |", "|---|" + "---|" * len(envs)]
     for (claim, part), cells in parts.items():
         line = [f"{claim}. {_cell(part)}"]
