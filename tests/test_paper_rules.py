@@ -51,7 +51,7 @@ def test_claim1_poor_without_output_scaling():
     assert main(scaling_ablation.no_output_scaling(paper, RANDOM)) == [HOLDS]
     mirrored = fig3(CART, {(True, False): 180, (False, False): 170}, {(True, False): 175, (False, False): 160})
     assert main(scaling_ablation.no_output_scaling(mirrored, RANDOM)) == [FAILS]
-    line = 22 + V.LEARNED_GAP * (195 - 22)  # flat noise around the learned line cannot tell
+    line = 22 + V.th().EQUIV_SHARE * (195 - 22)  # flat noise around random play + the margin cannot tell
     rows = [run(noisy(line, seed=s), output_scaling=False, input_scaling=bool(s)) for s in range(2)]
     assert main(scaling_ablation.no_output_scaling(rows, RANDOM)) == [UNKNOWN]
 
@@ -146,7 +146,7 @@ def test_claim7_entanglement():
     rows = entanglement.needs_entanglement(mirrored, CART, RANDOM) + \
         [entanglement.full_without_entanglement(mirrored, CART, RANDOM)]
     assert main(rows) == [FAILS, FAILS]
-    line = 22 + V.LEARNED_GAP * (195 - 22)
+    line = 22 + V.th().LEARNED_GAP * (195 - 22)
     at_line = fig7(line, line, line, noise=60)
     rows = entanglement.needs_entanglement(at_line, CART, RANDOM) + \
         [entanglement.full_without_entanglement(at_line + [uqc(190, "uqc_full", True)], CART, RANDOM)]
@@ -177,8 +177,10 @@ def test_claim8_global_exponential_local_on_the_border():
         runs = [bp_run("local", local, **kw), bp_run("global", global_, seed=1, **kw)]
         return [v.outcome for v in barren_plateau.claims(runs)]
 
-    # Global like 2^-n; local between a power law and an exponential: both fits describe it.
-    assert claim8(lambda n: 0.5 * n**-2.0, lambda n: np.exp(-0.75 * n)) == [HOLDS] * 3
+    # Global like 2^-n; local between a power law and an exponential: both fits describe it equally well.
+    assert claim8(lambda n: n**-1.0 * np.exp(-0.15 * n), lambda n: np.exp(-0.75 * n)) == [HOLDS] * 3
+    # A pure power law decays more slowly, yet is not on the border: the polynomial fit is clearly better.
+    assert claim8(lambda n: 0.5 * n**-2.0, lambda n: np.exp(-0.75 * n)) == [HOLDS, HOLDS, FAILS]
     # Mirrored: a power-law global cost, and the local one exponential and falling faster.
     assert claim8(lambda n: np.exp(-0.9 * n), lambda n: 0.5 * n**-3.0) == [FAILS, FAILS, FAILS]
     # Flat noise: nothing to fit.
@@ -224,8 +226,10 @@ def test_claim9_extension_rows_are_marked():
 # --------------------------------------------------------------------------- claim 10 (Fig. 10, 11)
 
 
-def sv_run(family, informative, val, norm, var, qubits=(2, 4, 6, 8, 10, 12), models=10, epochs=50, noise=0.005):
-    cfg = SupervisedConfig(qubits=tuple(qubits), models=models, families=(family,), informative=informative)
+def sv_run(family, informative, val, norm, var, qubits=(2, 4, 6, 8, 10, 12), models=10, epochs=50, noise=0.005,
+           data_seed=None):
+    cfg = SupervisedConfig(qubits=tuple(qubits), models=models, families=(family,), informative=informative,
+                           data_seed=data_seed)
     Q, z = len(qubits), np.linspace(-1, 1, models)
     grid = lambda x: np.broadcast_to(np.asarray(x, dtype=float)[:, None, None], (Q, epochs, models))  # noqa: E731
     acc = grid(val) + noise * z
@@ -257,7 +261,8 @@ def test_claim10_supervised():
     # accuracy above, Skolik below 70% at 12, Skolik gradients fall, UQC no trend, cost below, UQC no drop
     assert rows10(fig10()) == [HOLDS] * 6
     mirrored = dict(sk_val=FIG10["uq_val"][::-1], uq_val=FIG10["sk_val"], sk_norm=2 ** (N / 4) * 0.1,
-                    sk_var=0.01 * 2.0 ** (N / 2), uq_norm=0.5 * 2 ** (-N / 2), uq_var=0.1 * 2.0 ** -N)
+                    sk_var=0.01 * 2.0 ** (N / 2), uq_norm=0.5 * 2 ** -N, uq_var=0.1 * 4.0 ** -N)  # UQC: twice the
+    # barren-plateau rate, a clear trend beyond claim 10's equivalence margin
     assert rows10(fig10(**mirrored)) == [FAILS] * 6
     flat_ = dict(sk_val=[0.7] * 6, uq_val=[0.7] * 6)
     runs = [sv_run("skolik_reuploading", "two", flat_["sk_val"], [0.2] * 6, [0.01] * 6, noise=0.2),
@@ -320,3 +325,18 @@ def test_claim10_second_series_without_the_output_weight():
         r.metrics[f + ".grad_norm_body_var"] = r.metrics[f + ".grad_norm_var"][::-1].copy()
     v = supervised.claims(runs)[2]
     assert v.outcome == HOLDS and v.details["rho_norm_without_w_out epoch 1"] == pytest.approx(1.0)
+
+
+def test_claim10_reads_the_datasets_variance():
+    """One dataset where UQC trails Skolik at n = 2 beyond the models' noise is a finding on that dataset only;
+    over datasets (paired by data seed, SE sd / sqrt(D)) a dataset that goes the other way leaves it open."""
+    sk = [0.85, 0.8, 0.75, 0.72, 0.7, 0.66]
+    uq0 = [0.83] + [a + 0.05 for a in sk[1:]]  # UQC behind at n = 2 on dataset 0
+    uq1 = [0.88] + [a + 0.05 for a in sk[1:]]  # ahead on dataset 1
+    norms = dict(norm=FIG10["uq_norm"], var=FIG10["uq_var"])
+    one = [sv_run("skolik_reuploading", "two", sk, **norms), sv_run("uqc_full", "two", uq0, **norms)]
+    assert rows10(one)[0] == FAILS
+    two = one + [sv_run("skolik_reuploading", "two", sk, data_seed=1, **norms),
+                 sv_run("uqc_full", "two", uq1, data_seed=1, **norms)]
+    row = [v for v in supervised.claims(two) if "informative=two" in v.env][0]
+    assert row.outcome == UNKNOWN and "over 2 datasets" in row.headline and row.details["datasets"] == 2

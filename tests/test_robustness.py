@@ -80,9 +80,10 @@ def test_a_row_under_another_choice_says_whether_it_agrees(ref, alt, agreement):
 def test_rows_under_another_choice_stay_out_of_the_reference_counts(tmp_path):
     ref, other = V.records([_verdict(V.HOLDS)], "paper")[0], robustness._against(_verdict(V.UNKNOWN), _verdict(V.HOLDS),
                                                                          "seed_1", "target_period", KEY).record("paper")
-    counts: dict = {}
-    text = "\n".join(claims_table.markdown_rows([ref, other], counts))
-    assert counts["holds"] == 1 and counts.get("not enough data", 0) == 0 and counts["choice"] == 1
+    text = "\n".join(claims_table.markdown_rows([ref, other]))
+    counted = claims_table.tally([ref, other])
+    assert counted.paper["holds"] == 1 and counted.paper["not enough data"] == 0 and counted.rows == 1
+    assert claims_table.robustness_tally([ref, other]).startswith("1 robustness judgements")
     assert claims_table.CHOICE_HEADING in text
     summary = claims_table.robustness_summary([other])
     assert summary.startswith("1 reference rows were judged again under another seed or choice (1 judgements): 0 "
@@ -225,8 +226,9 @@ def test_a_rerun_the_variant_leaves_unchanged_is_drawn_once():
     fig = robustness._returns("observables")(runs)
     labels = [line.get_label() for ax in fig.axes for line in ax.get_lines() if not line.get_label().startswith("_")]
     changed = {r.tags["qubits"] for r in runs if r.tags["qubits"] in ("6", "8")}
-    assert sum("alternative" in label for label in labels) == len(changed) > 0
-    assert sum("reference" in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert sum("; observables, " in label for label in labels) == len(changed) > 0
+    assert sum("; reference, " in label for label in labels) == len({r.tags["qubits"] for r in runs})
+    assert not any("choice =" in label or "alternative" in label for label in labels), labels
 
 
 def test_a_rerun_of_some_runs_gives_only_the_rows_those_runs_can_judge(monkeypatch):
@@ -262,3 +264,40 @@ def test_a_variant_not_run_in_full_gives_only_the_rows_its_runs_can_judge(monkey
     assert robustness._pairs(partial)["seed_1"]["missing"] and not robustness._pairs(runs)["seed_1"]["missing"]
     assert sorted({v.claim for v in robustness.claims(partial)}) == ["6"]
     assert sorted({v.claim for v in robustness.claims(runs)}) == ["1", "6"]
+
+
+def test_the_stopping_rule_counts_every_pooled_look_and_no_more_than_two():
+    """A second seed and more agents are looks alike: the third pooled judgement of a row is shown, marked, and
+    stays out of the robustness counts (docs/study.md#s11)."""
+    names = ["seed_1, pooled", "agents_23, pooled", "agents_74, pooled", "truncation"]
+    rows = [robustness._against(_verdict(V.UNKNOWN), _verdict(V.UNKNOWN), n, "target_period", KEY) for n in names]
+    judged = robustness.stopping_rule(rows)
+    assert [r.details.get("look") for r in judged] == [1, 2, 3, None]
+    assert [r.details.get("counted") for r in judged] == [True, True, False, None]
+    assert judged[2].headline.startswith("look 3 of 2 allowed, not counted")
+    summary = claims_table.robustness_summary([r.record("paper") for r in judged])
+    assert summary.startswith("1 reference rows were judged again under another seed or choice (3 judgements)")
+    assert "1 pooled looks past the stopping rule's 2 per row" in summary
+
+
+def test_a_variant_that_reads_the_same_runs_again_is_not_counted():
+    """epochs_10 reads the first 10 epochs of the reference's own 50-epoch training (the digests agree bit for
+    bit): its rows say so and the robustness counts leave them out."""
+    row = robustness._reread(robustness._against(_verdict(V.HOLDS), _verdict(V.UNKNOWN), "epochs_10", "supervised",
+                                                 KEY))
+    assert row.details["counted"] is False and row.headline.startswith("the same runs read again (the first 10")
+    summary = claims_table.robustness_summary([row.record("paper")])
+    assert "1 judgements read the reference's own runs again (epochs_10) and are not counted" in summary
+    assert robustness._reread(robustness._against(_verdict(V.HOLDS), None, "seed_1", "x", KEY)).details.get(
+        "counted") is None
+
+
+def test_the_notebook_says_how_its_run_count_splits_into_reference_runs_and_reruns():
+    from study.notebook import choice_counts, load
+
+    said = choice_counts(load("robustness", "paper"))
+    sweep = load("robustness", "paper")
+    alt = [s for s in sweep.runs if s.tags["choice"] == "alternative"]
+    assert f"{len(sweep.runs) - len(alt)} are the reference's runs" in said and f"{len(alt)} reruns" in said
+    assert "distinct runs beyond the reference's own: the reruns)" in said
+    assert choice_counts(load("target_period", "paper")) == ""

@@ -317,6 +317,22 @@ def cmd_verify(args: argparse.Namespace) -> int:
     return EXIT_OK if ok else EXIT_FAILED
 
 
+def _sign_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("reference", nargs="?", default="reports/paper/digests", metavar="DIR",
+                   help="the digest folder to sign (default: reports/paper/digests)")
+
+
+@subcommand("sign", "write the manifest of a digest folder (each digest's sha256, config hash and kind, and the "
+            "sha256 of its claims.json files) that report, claims, compare and verify check", _sign_arguments)
+def cmd_sign(args: argparse.Namespace) -> int:
+    from . import digest
+    reference = folder(args.reference)
+    if not digest.is_digest_folder(reference):
+        raise UsageError(f"{args.reference}: not a digest folder (no index.json)")
+    print(f"signed: {digest.write_manifest(reference)}")
+    return EXIT_OK
+
+
 def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--profile", default="paper", help="profile of every sweep file (default: paper)")
     p.add_argument("--device", choices=["cpu", "cuda", "auto"], default="cpu",
@@ -433,6 +449,8 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("claims", "print a study's verdict table from stored results or digests (nothing is trained)",
             _claims_arguments)
 def cmd_claims(args: argparse.Namespace) -> int:
+    from .claims_table import robustness_tally
+    from .claims_table import tally as claims_tally
     from .compare import load_reference, side_by_side, study_of, wanted
     from .notebook import run
     from .sweep import command
@@ -459,6 +477,9 @@ def cmd_claims(args: argparse.Namespace) -> int:
     else:
         versus = f" against {reference.describe()}" if reference else ""
         print(f"{study.NAME}, profile {sweep.profile}: {len(verdicts)} verdicts from {args.results}{versus}")
+        rows = claim_records(verdicts, sweep.profile)
+        print(f"verdicts: {claims_tally(rows).sentence()}"
+              + (f"; {robustness_tally(rows)}" if any(r.get("choice") for r in rows) else ""))
         print(side_by_side(verdicts, sweep.profile, reference) if reference else verdict_table(verdicts, sweep.profile))
     return EXIT_OK
 
@@ -468,9 +489,10 @@ def _compare_arguments(p: argparse.ArgumentParser) -> None:
     store_arguments(p)
     executor_arguments(p)
     p.add_argument("--reference", default=None, metavar="DIR",
-                   help="the runs to draw in grey (a results store or digests; default: reports/paper/digests)")
+                   help="the runs to draw dashed (a results store or digests; default: reports/paper/digests)")
     p.add_argument("--out", default=os.path.join("reports", "compare"), metavar="DIR",
-                   help="where <sweep>/compare.md and its figures go (default: reports/compare)")
+                   help="where <sweep>-<profile>-<overrides>/compare.md, its figures and index.html go "
+                        "(default: reports/compare)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -543,6 +565,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if getattr(args, "results", "") is None:
             args.results = default_store()
+        elif isinstance(getattr(args, "results", None), str) and not args.results.strip():
+            raise UsageError(f"--results {args.results!r}: names no folder (the current folder would become the store)")
     except UsageError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -31,7 +31,7 @@ from . import plots
 from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
 from .config import ConfigError, field, from_dict
-from .digest import Digests, open_results
+from .digest import Digests, match_key, open_results
 from .draw import OWN, draw_circuits, drawer
 from .executors import run_sweep
 from .fileio import write_json
@@ -180,14 +180,47 @@ def _flush_figures() -> None:
     heading (Jupyter's inline backend would show them all at the cell's end)."""
     for number in plt.get_fignums():
         figure = plt.figure(number)
-        _display(figure)
+        _display(_saved_image(figure) or figure)
         plt.close(figure)
+
+
+SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures (its file is sharper)
+
+
+def _saved_image(figure):
+    """The PNG :func:`study.plots.save` wrote for ``figure``, as an image whose metadata names its file (the
+    HTML export links that file, :func:`study.reproduce.export_html`); None for a figure not saved."""
+    from IPython.display import Image  # 0.2 s (IPython), not in study claims: only when a notebook is shown
+
+    png = getattr(figure, "saved_png", None)
+    if png is None or not Path(png).exists():
+        return None
+    data = Path(png).read_bytes()
+    width = int.from_bytes(data[16:20], "big")  # the IHDR chunk: width, then height, in pixels
+    return Image(data=data, format="png", width=round(width * SHOWN_DPI / plots.PNG_DPI),
+                 metadata={"figure": Path(png).name})
 
 
 def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None
          ) -> Notebook:
     """The notebook ``name`` from its three parameters: :func:`setup`, then :meth:`Notebook.show`."""
     return setup(name, profile, overrides, options).show()
+
+
+def choice_counts(sweep: Sweep) -> str:
+    """For a sweep of reruns (runs tagged ``choice``, the robustness notebook), how its run count splits:
+    ``; of these, 178 are the reference's runs each variant is judged against (54 distinct) and 178 reruns
+    (168 distinct runs beyond the reference's own, the reruns)``; "" for any other sweep."""
+    keys: dict[str, list[str]] = {}
+    for spec in sweep.runs:
+        if "choice" in spec.tags:
+            keys.setdefault(spec.tags["choice"], []).append(match_key(spec.kind, spec.config))
+    if not keys.get("alternative"):
+        return ""
+    ref, alt = keys.get("reference", []), keys["alternative"]
+    return (f"; of these, {len(ref)} are the reference's runs each variant is judged against ({len(set(ref))} "
+            f"distinct runs of the paper's notebooks, served from the store) and {len(alt)} reruns "
+            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns)")
 
 
 def setup(name: str, profile: str = "quick", overrides: Any = None,
@@ -200,7 +233,7 @@ def setup(name: str, profile: str = "quick", overrides: Any = None,
     sweep = load(name, profile, {"device": opts.device, **config_overrides(overrides)})
     shown = sweep.shown_overrides
     print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
-          + (f", overrides {describe_overrides(shown)}" if shown else ""))
+          + (f", overrides {describe_overrides(shown)}" if shown else "") + choice_counts(sweep))
     try:
         ref = load_reference(sweep, wanted(opts.reference, sweep))
     except ConfigError as e:

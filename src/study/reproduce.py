@@ -25,12 +25,24 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from .claims_table import COVER_HEADING, OUTCOMES, load_rows, markdown_rows
+from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
+from .claims_table import tally as count_verdicts
 from .config import ConfigError
 from .digest import Digests, MissingDigests, open_results
 from .errors import one_line
 from .executors import run_sweep
 from .fileio import write_text
+from .pages import (
+    INDEX,
+    PAGE_STYLE,
+    SUMMARY,
+    SUMMARY_HTML,
+    markdown_page,
+    page_nav,
+    page_problems,
+    weight,
+    weight_problems,
+)
 from .paths import project_root, resolve_dir, shown_path, work_root
 from .store import environment_meta
 from .studies import STUDIES, names, study
@@ -38,7 +50,6 @@ from .sweep import describe_overrides, load_sweep
 from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
-INDEX = "index.html"  # per report folder: links the summary, every report and every figure
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
 INJECTED_ID = "injected-parameters"  # the id of papermill's parameters cell (papermill draws a random one)
 
@@ -150,8 +161,38 @@ def _joined_streams(outputs: list) -> list:
     return joined
 
 
+# The lab template without its network scripts: require.js (widgets), MathJax (no page has TeX) and mermaid (no
+# page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index.
+PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
+{%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
+{%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
+{%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+{%- block html_head_css -%}<style type="text/css">{{ resources.qrl_style }}</style>{%- endblock html_head_css -%}
+{%- block body_header -%}{{ super() }}
+{{ resources.qrl_nav }}
+{%- endblock body_header -%}
+"""
+
+
+def _linked_figures(nb, notebook: Path) -> int:
+    """Point each figure output saved beside the report (its metadata names the file, study.notebook) at that
+    file, so the HTML links ``figures/<name>/<file>.png`` instead of embedding the image a second time."""
+    linked = 0
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            name = out.get("metadata", {}).get("image/png", {}).get("figure")
+            rel = f"figures/{notebook.stem}/{name}"
+            if name and (notebook.parent / rel).exists():
+                out.metadata["filenames"] = {"image/png": rel}
+                linked += 1
+    return linked
+
+
 def export_html(notebook: Path) -> Path:
-    """<notebook>.html without the defaults cell (the injected-parameters cell shows what ran)."""
+    """<notebook>.html: titled with the notebook's name, a bar back to index.html, no network script, its
+    figures linked from ``figures/<name>/`` where they are saved there, claims tables left-aligned. The
+    notebook's own defaults cell is left out; the injected-parameters cell shows what ran (every parameter)."""
+    import jinja2  # nbconvert's own dependency, loaded with it: only when a report is exported
     import nbformat  # 4.2 s with nbconvert and traitlets: only when a report is exported
     from nbconvert import HTMLExporter  # as above
     from traitlets.config import Config  # as above
@@ -159,9 +200,15 @@ def export_html(notebook: Path) -> Path:
     c = Config()
     c.TagRemovePreprocessor.enabled = True
     c.TagRemovePreprocessor.remove_cell_tags = ("parameters",)
-    html, _ = HTMLExporter(config=c).from_notebook_node(nbformat.read(str(notebook), as_version=4))
+    exporter = HTMLExporter(config=c, extra_loaders=[jinja2.DictLoader({"qrl_page.html.j2": PAGE_TEMPLATE})],
+                            template_file="qrl_page.html.j2")
+    nb = nbformat.read(str(notebook), as_version=4)
+    _linked_figures(nb, notebook)
+    resources = {"metadata": {"name": f"{notebook.stem}: qrl-study report"}, "qrl_style": PAGE_STYLE,
+                 "qrl_nav": page_nav(notebook.stem)}
+    page, _ = exporter.from_notebook_node(nb, resources=resources)
     path = notebook.with_suffix(".html")
-    write_text(path, html)  # atomic: an interrupted export leaves the previous HTML
+    write_text(path, page)  # atomic: an interrupted export leaves the previous HTML
     return path
 
 
@@ -188,11 +235,10 @@ def reproduce_one(root: Path, name: str, profile: str, out: Path, results: Path,
         status["stage"] = "notebook"
         print(f"[reproduce] {name}: runs ready; executing the notebook", flush=True)
         base = work_root()
-        params = {"profile": profile, "options": {"device": device, "scheduler": scheduler,
-                                                  "results_dir": shown_path(results, base),
-                                                  "figures_dir": shown_path(out / "figures", base)}}
-        if overrides:
-            params["overrides"] = dict(overrides)
+        # every parameter, overrides too where there are none: the page shows what the call below it uses
+        params = {"profile": profile, "overrides": dict(overrides or {}),
+                  "options": {"device": device, "scheduler": scheduler, "results_dir": shown_path(results, base),
+                              "figures_dir": shown_path(out / "figures", base)}}
         started = time.time()
         execute_notebook(root, name, out, params, cwd=base)
         _remove_older_figures(out / "figures" / name, started)
@@ -254,23 +300,32 @@ def reproduce(
         done = (f"done in {s['seconds']:.0f} s" if s["ok"] else f"not in this report yet: {s['error']}"
                 if s.get("missing") else f"FAILED ({s['stage']}): {s['error']}")
         print(f"[reproduce] {i}/{len(names)} {name}: {done}", flush=True)
-    path = out / "summary.md"
-    write_text(path, summary_markdown(profile, out))
+    path = out / SUMMARY
+    text = summary_markdown(profile, out)
+    write_text(path, text)
+    write_text(out / SUMMARY_HTML, markdown_page(f"summary: qrl-study reproduction, profile {profile}", text,
+                                                 page_nav(SUMMARY_HTML)))
     write_text(out / INDEX, index_html(profile, out))
     bad = [s["notebook"] for s in failed(statuses(out))]
+    for problem in page_problems(out) + weight_problems(out):  # no title, back link or charset; the network; weight
+        print(f"[reproduce] page check: {problem}", flush=True)
+    parts = weight(out)
+    print(f"[reproduce] {shown_path(out)}: {parts['total'] / 1e6:.1f} MB ("
+          + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")", flush=True)
     print(f"[reproduce] {tally(out)}", flush=True)
     print(f"[reproduce] wrote {path}" + (f"; failed: {', '.join(bad)}" if bad else ""), flush=True)
     return path
 
 
+def every_row(out: Path) -> list[dict]:
+    """The claims.json rows of every notebook reported in ``out``, robustness judgements included."""
+    return [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []]
+
+
 def tally(out: Path) -> str:
-    """``verdicts: 25 hold, 12 do not hold, 3 not enough data (40 over 6 notebooks)``: the claims.json files of
-    every notebook reported in ``out``."""
-    records = [r for n in reported_notebooks(out) for r in _read_json(out / "figures" / n / "claims.json") or []
-               if not r.get("choice")]  # a row under another choice is not one of the reference's verdicts
-    count = {v: sum(r.get("verdict") == v for r in records) for v in ("holds", "does not hold", "not enough data")}
-    return (f"verdicts: {count['holds']} hold, {count['does not hold']} do not hold, {count['not enough data']} "
-            f"not enough data ({len(records)} over {len(reported_notebooks(out))} notebooks)")
+    """``verdicts: <the one tally> (over 6 notebooks)``: claims_table.tally of every notebook reported in ``out``,
+    the words README, summary.md and index.html print."""
+    return f"verdicts: {count_verdicts(every_row(out)).sentence()} (over {len(reported_notebooks(out))} notebooks)"
 
 
 def reported_notebooks(out: Path) -> list[str]:
@@ -304,7 +359,7 @@ def _listed(labels: list[str]) -> str:
     return "; ".join(f"{pair}: {n} run{'s' * (n > 1)}" for pair, n in pairs.items())
 
 
-def _section(out: Path, status: dict, counts: dict) -> list[str]:
+def _section(out: Path, status: dict) -> list[str]:
     name = status["notebook"]
     folder = out / "figures" / name
     body = [f"## {name}", ""]
@@ -328,7 +383,7 @@ def _section(out: Path, status: dict, counts: dict) -> list[str]:
                  "figures and verdicts below use the others.", ""]
     body += [f"![{png.stem}](figures/{name}/{png.name})" for png in sorted(folder.glob("*.png"))] + [""]
     rows = _read_json(folder / "claims.json") or []
-    body += markdown_rows(rows, counts)
+    body += markdown_rows(rows)
     cover = getattr(STUDIES.get(name), "cover", None)  # a study that judges the others' rows again (robustness)
     if cover is not None:
         body += [f"### {COVER_HEADING}", ""] + cover(load_rows(out, reported_notebooks(out))) + [""]
@@ -343,18 +398,23 @@ def summary_markdown(profile: str, out: Path) -> str:
     lines = [f"# qrl-study reproduction: profile `{profile}`", "",
              f"The notebooks' run times on the machine that wrote this are in `{RUN_TIMES}` (not tracked); "
              "[index.html](index.html) links every report and figure.", ""]
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0, "extension": 0, "sensitive": 0, "choice": 0}
     body: list[str] = []
     for s in stats:
-        body += _section(out, s, counts)
+        body += _section(out, s)
     bad = failed(stats)
     missing = [s["notebook"] for s in stats if s.get("missing")]
-    lines.append("Verdicts on the paper's sentences: " + ", ".join(f"{counts[k]} {k}" for k in OUTCOMES)
-                 + f" ({counts['sensitive']} sensitive); {counts['extension']} rows of this package's extension"
-                 + (f"; {counts['choice']} rows under another choice (robustness)" if counts["choice"] else "")
-                 + f"; notebooks: {len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
+    rows = every_row(out)
+    counted = count_verdicts(rows)
+    robust = f" {robustness_tally(rows)}." if any(r.get("choice") for r in rows) else ""
+    lines.append(f"Verdicts: {counted.sentence()} ({counted.sensitive} sensitive).{robust} Notebooks: "
+                 f"{len(stats) - len(bad) - len(missing)} ran, {len(bad)} failed"
                  + (f", {len(missing)} without digests ({', '.join(missing)})" if missing else "") + ".")
     lines.append("")
+    if robust:  # every reference row some rerun moves, with the reruns that move it (the README links here)
+        loaded = load_rows(out, reported_notebooks(out))
+        reference = [(n, r) for n, rs in loaded for r in rs if not r.get("choice")]
+        lines += ["**Under another seed or choice** (the robustness notebook, docs/study.md#s11): "
+                  + robustness_summary([r for r in rows if r.get("choice")], reference), ""]
     note = settings_note(profile)
     lines += [f"**{note}**", ""] if note else []
     if bad:
@@ -370,26 +430,29 @@ INDEX_STYLE = ("body{font-family:sans-serif;max-width:72em;margin:2em auto;paddi
                "figure img{max-width:34em;border:1px solid #ddd}figcaption{font-size:90%}")
 
 
-def _figure_html(out: Path, png: Path) -> str:
+def panel_headings(name: str) -> dict[str, str]:
+    """Panel -> the heading of the notebook section that shows it (``Fig. 8: variance vs number of qubits``):
+    only a section about one of the paper's figures names it as the paper's, so the captions do too."""
+    return {p: c.heading for c in getattr(STUDIES.get(name), "CAPTIONS", ()) for p in c.panels}
+
+
+def _figure_html(out: Path, png: Path, headings: dict[str, str]) -> str:
     rel = png.relative_to(out).as_posix()
     pdf = png.with_suffix(".pdf")
-    number = png.stem.split("_")[0].removeprefix("fig")
-    title = f"Fig. {number}: {png.stem}" if number.isdigit() else png.stem
+    heading = headings.get(png.stem)
+    title = f"{heading} ({png.stem})" if heading else png.stem
     also = f' (<a href="{html.escape(pdf.relative_to(out).as_posix())}">PDF</a>)' if pdf.exists() else ""
-    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}">'
-            f'</a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
+    return (f'<figure><a href="{html.escape(rel)}"><img src="{html.escape(rel)}" alt="{html.escape(png.stem)}" '
+            f'loading="lazy"></a><figcaption>{html.escape(title)}{also}</figcaption></figure>')
 
 
 def index_html(profile: str, out: Path) -> str:
     """index.html of a report folder: the verdict tally, summary.md, and per notebook its HTML report,
     executed notebook, claims and figures; only files that exist are linked (no date: same bytes)."""
-    counts = {"holds": 0, "does not hold": 0, "not enough data": 0}
     sections = []
     for s in statuses(out):
         name = s["notebook"]
         folder = out / "figures" / name
-        for row in _read_json(folder / "claims.json") or []:
-            counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
         links = [f'<a href="{f}">{label}</a>' for f, label in ((f"{name}.html", "report (HTML)"),
                  (f"{name}.ipynb", "notebook"), (f"{name}.failed.ipynb", "partial notebook (failed)"),
                  (f"figures/{name}/claims.json", "claims.json"), (f"figures/{name}/run_info.json", "run_info.json"))
@@ -397,15 +460,19 @@ def index_html(profile: str, out: Path) -> str:
         state = ("" if s.get("ok", True) else
                  f"<p><b>{'Not in this report yet' if s.get('missing') else 'Failed'}</b>: "
                  f"{html.escape(str(s.get('error')))}</p>")
-        figures = "".join(_figure_html(out, png) for png in sorted(folder.glob("*.png")))
+        headings = panel_headings(name)
+        figures = "".join(_figure_html(out, png, headings) for png in sorted(folder.glob("*.png")))
         sections.append(f'<h2 id="{name}">{name}</h2>{state}<p>{" · ".join(links)}</p>{figures}')
-    tally = ", ".join(f"{v} {html.escape(k)}" for k, v in counts.items())
+    rows = every_row(out)
+    counted = html.escape(count_verdicts(rows).sentence())
+    robust = f" {html.escape(robustness_tally(rows))}." if any(r.get("choice") for r in rows) else ""
     contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
-    summary = '<a href="summary.md">summary.md</a>' if (out / "summary.md").exists() else "summary.md (not written)"
+    summary = (f'<a href="{SUMMARY_HTML}">{SUMMARY_HTML}</a> (<a href="{SUMMARY}">Markdown</a>)'
+               if (out / SUMMARY).exists() else f"{SUMMARY_HTML} (not written)")
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
-            f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
+            f"<p>Verdicts: {counted}.{robust} Every claim with its numbers: {summary}.</p><p>{contents}</p>"
             + "".join(sections) + "</body></html>\n")
 
 
