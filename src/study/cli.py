@@ -6,8 +6,9 @@ ones). Bad input (unknown key, wrong type or value, missing profile or file)
 exits with status 2 and a one-line message before any compute starts.
 
 A command imports the modules it uses when it runs, not when the parser is built: ``python -m study --help``
-loads argparse, numpy and this module (0.2 s) instead of torch, matplotlib, scipy and the whole package
-(5 to 7 s), and a command loads only its own layer (``study ls`` never loads matplotlib).
+loads argparse, numpy and three modules of the package (0.25 to 0.5 s on the 2-core machine, as busy as it
+was) instead of torch, matplotlib, PennyLane and every command's modules (6 to 13 s), and a command loads only
+what it uses (``study ls`` never loads matplotlib; benchmarks/bench_cli.py measures the start-up).
 """
 from __future__ import annotations
 
@@ -288,7 +289,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 VERIFY_EPISODES = 100  # study.verify.DEFAULT_EPISODES, written here so that --help need not load the trainers
-# (tests/test_cli.py checks the two agree)
+# (tests/test_without_pennylane.py checks the two agree)
 
 
 def _verify_arguments(p: argparse.ArgumentParser) -> None:
