@@ -75,7 +75,7 @@ lint: setup  ## ruff check of src/, tests/ and benchmarks/, and the import layer
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/lint-imports
 
-bench: setup  ## speed benchmarks against PennyLane; writes the untracked benchmarks/latest.json (python -m benchmarks --record: results.json)
+bench: setup  ## speed benchmarks against PennyLane and the CLI start-up; writes the untracked benchmarks/latest.json (python -m benchmarks --record: results.json)
 	$(PY) -m benchmarks
 
 gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA into benchmarks/results.json (a few minutes)
