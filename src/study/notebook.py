@@ -44,11 +44,8 @@ from .verdict import Verdict, records, verdict_table
 KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "epochs": "epochs", "seed": "seed"}
 """Short names a notebook's ``overrides`` takes for the study's knobs, and the config keys they set."""
 
-# Its last clause predates study.draw's own drawer (CIRCUITS_NOTE_OWN); the sentence stands in every committed report
-# page, so it changes with the next export of the reference, not before (make report must leave git status clean).
 CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
-                 "(the tests' gate-by-gate reference); without `pennylane` (`pip install \"qrl-study[test]\"`) "
-                 "no circuit is drawn.")
+                 "(the tests' gate-by-gate reference); without `pennylane` the package's own drawer draws them.")
 CIRCUITS_NOTE_OWN = ("The first two layers, gate names without angles (a box per rotation, two joined dots per CZ), "
                      "drawn by the package's own drawer `study.draw` from the gate list the simulator evolves: "
                      "PennyLane, which draws the tests' gate-by-gate reference `study.pennylane_ref`, is not "
