@@ -1,9 +1,9 @@
 """Checkpoints within a run, so that a long run killed midway resumes where it was.
 
 While the executor runs a task it sets the run's :class:`Checkpoint` (see :func:`running`); the
-DQN trainer then resumes from it and saves every ``interval_s`` seconds of wall time (a short run
-never writes one). A DQN checkpoint holds everything a tick reads: parameters, target, optimiser
-state, replay buffers, every random stream, the environments and the metrics so far, so a resumed
+DQN trainer then resumes from it and saves after ``FIRST_S`` (60 s), then every ``interval_s`` seconds
+of wall time (a short run never writes one). A DQN checkpoint holds everything a tick reads: parameters,
+target, optimiser state, replay buffers, every random stream, the environments and the metrics so far, so a resumed
 run ends with the same metrics as an uninterrupted one. Kinds that loop over independent items
 (supervised: each (family, n); barren plateau: each chunk of agents) save the items done so far
 with :meth:`Checkpoint.tick_state`. A checkpoint lives inside the results store at
@@ -42,6 +42,7 @@ from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"
 INTERVAL_ENV, DEFAULT_INTERVAL_S = "STUDY_CHECKPOINT_SECONDS", 180.0
+FIRST_S = 60.0  # the first save comes within a minute, so that an interrupt early in a run loses at most that
 
 
 def interval_seconds() -> float:
@@ -157,6 +158,8 @@ class Checkpoint:
     def __init__(self, path: str | os.PathLike, interval_s: float | None = None, record: dict | None = None):
         self.path, self.record = Path(path), record
         self.interval_s = interval_seconds() if interval_s is None else float(interval_s)
+        # an interval the caller names holds from the start; the default's first save comes after FIRST_S
+        self.first_s = min(FIRST_S, self.interval_s) if interval_s is None else self.interval_s
         self.last, self.saves, self.save_seconds = time.monotonic(), 0, 0.0
         self.failed = False  # a save failed (warned once); later ones are still tried
         self.resumed = False  # this run went on from a checkpoint that fitted it
@@ -195,9 +198,12 @@ class Checkpoint:
         self.last = time.monotonic()
 
     def tick(self, stack) -> None:
-        """Save if the interval has passed since the last save (or the start)."""
-        if time.monotonic() - self.last >= self.interval_s:
+        """Save if the interval has passed since the last save (the first: ``first_s`` since the start)."""
+        if time.monotonic() - self.last >= self._due():
             self.save(stack)
+
+    def _due(self) -> float:
+        return self.interval_s if self.saves else min(self.first_s, self.interval_s)
 
     def save(self, stack) -> None:
         self._write(lambda tmp: torch.save({**stack.checkpoint_state(), **_streams()}, tmp))
@@ -221,7 +227,7 @@ class Checkpoint:
 
     def tick_state(self, state: Any) -> None:
         """Save a picklable ``state`` (metrics of the items done so far) if the interval has passed."""
-        if time.monotonic() - self.last < self.interval_s:
+        if time.monotonic() - self.last < self._due():
             return
 
         def dump(tmp: Path) -> None:

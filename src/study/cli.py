@@ -539,7 +539,7 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             raise
         what = "terminated" if isinstance(e, _Terminated) else "interrupted"
-        print(f"{prog}: {what} (completed runs are stored)", file=sys.stderr)
+        print(f"{prog}: {what} ({e.args[0] if e.args and e.args[0] else 'completed runs are stored'})", file=sys.stderr)
         return EXIT_TERMINATED if isinstance(e, _Terminated) else EXIT_INTERRUPTED
     except Exception as e:
         if debug:

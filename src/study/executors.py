@@ -587,6 +587,32 @@ def _failures(label: str, error: BaseException | str) -> list[tuple[str, str]]:
     return [(label, error if isinstance(error, str) else one_line(error))]
 
 
+def interrupted_note(specs: Sequence[RunSpec], store: Store, now: float | None = None) -> str:
+    """What an interrupted sweep keeps: ``3 of 12 runs stored; a rerun resumes CartPole-v0 C=500 and
+    CartPole-v0 C=1000 from their checkpoint of 40 s ago; the other 7 start from the beginning``."""
+    now = time.time() if now is None else now
+    kept = [s for s in specs if store.contains(s.kind, s.config)]
+    label = {store.key(s.kind, s.config): s.label for s in specs}
+    partial = store.root / checkpoint.PARTIAL_DIR
+    resumes, covered = [], set()
+    for ck in sorted(partial.glob(f"*/{checkpoint.CHECKPOINT_FILE}"), key=lambda p: p.stat().st_mtime):
+        key = ck.parent.name.rsplit("-", 1)[-1]
+        members = [key]
+        record = partial / scheduling.PACKS_DIR / f"{key}.json"
+        with contextlib.suppress(OSError, ValueError):  # a pack: its members' keys
+            members = scheduling.read_pack_record(record) if record.is_file() else members
+        mine = [k for k in members if k in label and label[k] not in covered]
+        if mine:
+            covered.update(label[k] for k in mine)
+            resumes.append(f"{', '.join(label[k] for k in mine)} from their checkpoint of "
+                           f"{fmt_seconds(max(0.0, now - ck.stat().st_mtime))} ago")
+    rest = len(specs) - len(kept) - len(covered)
+    words = [f"{len(kept)} of {len(specs)} runs stored"]
+    words += [f"a rerun resumes {'; '.join(resumes)}"] if resumes else []
+    words += [f"{'the other' if resumes else 'a rerun starts the other'} {rest} from the beginning"] if rest else []
+    return "; ".join(words)
+
+
 def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os.PathLike = "results",
               scheduler: Any = None, workers: int | None = None, progress: bool = True,
               torch_threads: int | None = 1) -> SweepResults:
@@ -615,6 +641,12 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
             try:
                 scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
                     todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name))
+            except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM: say what is kept and where each run goes on
+                try:
+                    note = interrupted_note(specs, store)
+                except Exception:  # the store is not readable now: the plain interruption
+                    raise e from None
+                raise type(e)(note) from None
             except SchedulerLost as e:
                 kept = sum(store.contains(s.kind, s.config) for s in specs)
                 raise SweepRunError(f"{e}; {kept} of {len(specs)} runs are stored and kept, rerun once it is back "
