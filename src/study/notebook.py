@@ -167,21 +167,21 @@ def _flush_figures() -> None:
         plt.close(figure)
 
 
-SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures (its file is sharper)
+SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures
 
 
 def _saved_image(figure):
-    """The PNG :func:`study.plots.save` wrote for ``figure``, as an image whose metadata names its file (the
-    HTML export links that file, :func:`study.reproduce.export_html`); None for a figure not saved."""
+    """A figure :func:`study.plots.save` wrote, as the notebook shows it: a palette PNG at Jupyter's inline size
+    (``SHOWN_DPI``, lighter than the file) whose metadata names the saved file, which the HTML export links at
+    that width instead (sharper, :func:`study.reproduce.export_html`); None for a figure not saved."""
     from IPython.display import Image  # heavy (IPython): loaded only when a notebook is shown
 
     png = getattr(figure, "saved_png", None)
     if png is None or not Path(png).exists():
         return None
-    data = Path(png).read_bytes()
+    data = plots.palette_png(figure, dpi=SHOWN_DPI)
     width = int.from_bytes(data[16:20], "big")  # the IHDR chunk: width, then height, in pixels
-    return Image(data=data, format="png", width=round(width * SHOWN_DPI / plots.PNG_DPI),
-                 metadata={"figure": Path(png).name})
+    return Image(data=data, format="png", width=width, metadata={"figure": Path(png).name})
 
 
 def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None

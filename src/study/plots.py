@@ -332,7 +332,7 @@ PNG_COLOURS = 256  # a palette PNG: a third of the RGBA file's bytes, the same t
 PNG_DPI = 130
 
 
-def palette_png(fig: plt.Figure) -> bytes:
+def palette_png(fig: plt.Figure, dpi: int = PNG_DPI) -> bytes:
     """``fig`` as an optimised 8-bit palette PNG (no text chunks, so no date): matplotlib's RGBA rendering,
     quantised by median cut without dithering, which keeps lines and text sharp."""
     import io
@@ -340,7 +340,7 @@ def palette_png(fig: plt.Figure) -> bytes:
     from PIL import Image  # matplotlib's own dependency
 
     raw = io.BytesIO()
-    fig.savefig(raw, dpi=PNG_DPI, bbox_inches="tight", format="png", metadata=NO_DATES["png"])
+    fig.savefig(raw, dpi=dpi, bbox_inches="tight", format="png", metadata=NO_DATES["png"])
     image = Image.open(raw).convert("RGB")
     small = image.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     out = io.BytesIO()
@@ -350,7 +350,7 @@ def palette_png(fig: plt.Figure) -> bytes:
 
 def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
     """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and .pdf (written, then renamed
-    into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a notebook shows that
+    into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a notebook names that
     file and its HTML export links it instead of embedding a second copy.
 
     No creation date or other time in either file: the same figure gives the same bytes
