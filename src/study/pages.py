@@ -8,6 +8,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 INDEX = "index.html"  # per report folder: links the summary, every report and every figure
+NO_ICON = '<link rel="icon" href="data:,">'  # no favicon request: offline, a page asks the network for nothing
 SUMMARY = "summary.md"  # per report folder: every notebook's figures and claims
 SUMMARY_HTML = "summary.html"  # the same, rendered for a browser (UTF-8)
 
@@ -39,7 +40,7 @@ def markdown_page(title: str, text: str, nav: str) -> str:
 
     body = mistune.create_markdown(escape=False, plugins=["table", "strikethrough"])(text)
     return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-            f'<meta name="viewport" content="width=device-width, initial-scale=1.0">'
+            f'<meta name="viewport" content="width=device-width, initial-scale=1.0">{NO_ICON}'
             f"<title>{html.escape(title)}</title><style>{MARKDOWN_STYLE}{PAGE_STYLE}</style></head>"
             f"<body>{nav}\n{body}</body></html>\n")
 

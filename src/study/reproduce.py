@@ -33,6 +33,7 @@ from .executors import run_sweep
 from .fileio import write_text
 from .pages import (
     INDEX,
+    NO_ICON,
     PAGE_STYLE,
     SUMMARY,
     SUMMARY_HTML,
@@ -166,7 +167,8 @@ PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
 {%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
 {%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
 {%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
-{%- block html_head_css -%}<style type="text/css">{{ resources.qrl_style }}</style>{%- endblock html_head_css -%}
+{%- block html_head_css -%}{{ resources.qrl_icon }}<style type="text/css">{{ resources.qrl_style }}</style>
+{%- endblock html_head_css -%}
 {%- block body_header -%}{{ super() }}
 {{ resources.qrl_nav }}
 {%- endblock body_header -%}
@@ -204,7 +206,7 @@ def export_html(notebook: Path) -> Path:
     nb = nbformat.read(str(notebook), as_version=4)
     _linked_figures(nb, notebook)
     resources = {"metadata": {"name": f"{notebook.stem}: qrl-study report"}, "qrl_style": PAGE_STYLE,
-                 "qrl_nav": page_nav(notebook.stem)}
+                 "qrl_icon": NO_ICON, "qrl_nav": page_nav(notebook.stem)}
     page, _ = exporter.from_notebook_node(nb, resources=resources)
     path = notebook.with_suffix(".html")
     write_text(path, page)  # atomic: an interrupted export leaves the previous HTML
@@ -448,7 +450,8 @@ def index_html(profile: str, out: Path) -> str:
         name = s["notebook"]
         folder = out / "figures" / name
         for row in _read_json(folder / "claims.json") or []:
-            counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
+            if not row.get("choice"):  # a row under another choice (robustness) is not one of this run's verdicts
+                counts[row["verdict"]] = counts.get(row["verdict"], 0) + 1
         links = [f'<a href="{f}">{label}</a>' for f, label in ((f"{name}.html", "report (HTML)"),
                  (f"{name}.ipynb", "notebook"), (f"{name}.failed.ipynb", "partial notebook (failed)"),
                  (f"figures/{name}/claims.json", "claims.json"), (f"figures/{name}/run_info.json", "run_info.json"))
@@ -463,10 +466,11 @@ def index_html(profile: str, out: Path) -> str:
     contents = " · ".join(f'<a href="#{s["notebook"]}">{s["notebook"]}</a>' for s in statuses(out))
     summary = (f'<a href="{SUMMARY_HTML}">{SUMMARY_HTML}</a> (<a href="{SUMMARY}">Markdown</a>)'
                if (out / SUMMARY).exists() else f"{SUMMARY_HTML} (not written)")
-    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">{NO_ICON}'
             f"<title>qrl-study reproduction: profile {html.escape(profile)}</title><style>{INDEX_STYLE}</style>"
             f"</head><body><h1>qrl-study reproduction: profile <code>{html.escape(profile)}</code></h1>"
-            f"<p>Verdicts: {tally}. Every claim with its numbers: {summary}.</p><p>{contents}</p>"
+            f"<p>Verdicts: {tally} (the robustness page judges them again under other seeds and choices). "
+            f"Every claim with its numbers: {summary}.</p><p>{contents}</p>"
             + "".join(sections) + "</body></html>\n")
 
 
