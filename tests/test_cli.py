@@ -270,8 +270,8 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path, sweep_file):
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
-    assert "Traceback" not in err and re.search(r"terminated \(0 of (\d+) runs stored; a rerun starts the other \1 from "
-                                                r"the beginning\)$", err.strip().splitlines()[-1]), err
+    said = r"terminated \(0 of (\d+) runs stored; a rerun starts the other \1 from the beginning\)$"
+    assert "Traceback" not in err and re.search(said, err.strip().splitlines()[-1]), err
     deadline = time.time() + 5
     while any(_alive(k) for k in kids) and time.time() < deadline:
         time.sleep(0.1)

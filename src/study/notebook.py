@@ -163,25 +163,25 @@ def _flush_figures() -> None:
     heading (Jupyter's inline backend would show them all at the cell's end)."""
     for number in plt.get_fignums():
         figure = plt.figure(number)
-        _display(_saved_image(figure) or figure)
+        _display(_shown_image(figure))
         plt.close(figure)
 
 
-SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures
+SHOWN_DPI = 100  # a figure is shown at the size of Jupyter's inline figures
+SHOWN_COLOURS = 64  # the notebook's copy: a light palette PNG (the saved file and the HTML keep 256 colours)
 
 
-def _saved_image(figure):
-    """A figure :func:`study.plots.save` wrote, as the notebook shows it: a palette PNG at Jupyter's inline size
-    (``SHOWN_DPI``, lighter than the file) whose metadata names the saved file, which the HTML export links at
-    that width instead (sharper, :func:`study.reproduce.export_html`); None for a figure not saved."""
+def _shown_image(figure):
+    """``figure`` as the notebook shows it: a palette PNG at Jupyter's inline size (``SHOWN_DPI``, a third of
+    the inline backend's RGBA bytes). For a figure :func:`study.plots.save` wrote, its metadata names that
+    file, which the HTML export links at the same width instead (sharper, :func:`study.reproduce.export_html`)."""
     from IPython.display import Image  # heavy (IPython): loaded only when a notebook is shown
 
-    png = getattr(figure, "saved_png", None)
-    if png is None or not Path(png).exists():
-        return None
-    data = plots.palette_png(figure, dpi=SHOWN_DPI)
+    data = plots.palette_png(figure, dpi=SHOWN_DPI, colours=SHOWN_COLOURS)
     width = int.from_bytes(data[16:20], "big")  # the IHDR chunk: width, then height, in pixels
-    return Image(data=data, format="png", width=width, metadata={"figure": Path(png).name})
+    png = getattr(figure, "saved_png", None)
+    saved = {"figure": Path(png).name} if png is not None and Path(png).exists() else None
+    return Image(data=data, format="png", width=width, metadata=saved)
 
 
 def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None

@@ -332,7 +332,7 @@ PNG_COLOURS = 256  # a palette PNG: a third of the RGBA file's bytes, the same t
 PNG_DPI = 130
 
 
-def palette_png(fig: plt.Figure, dpi: int = PNG_DPI) -> bytes:
+def palette_png(fig: plt.Figure, dpi: int = PNG_DPI, colours: int = PNG_COLOURS) -> bytes:
     """``fig`` as an optimised 8-bit palette PNG (no text chunks, so no date): matplotlib's RGBA rendering,
     quantised by median cut without dithering, which keeps lines and text sharp."""
     import io
@@ -342,7 +342,7 @@ def palette_png(fig: plt.Figure, dpi: int = PNG_DPI) -> bytes:
     raw = io.BytesIO()
     fig.savefig(raw, dpi=dpi, bbox_inches="tight", format="png", metadata=NO_DATES["png"])
     image = Image.open(raw).convert("RGB")
-    small = image.quantize(colors=PNG_COLOURS, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    small = image.quantize(colors=colours, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
     out = io.BytesIO()
     small.save(out, format="PNG", optimize=True)
     return out.getvalue()
