@@ -241,3 +241,29 @@ def test_the_committed_reference_is_within_its_weight_budget():
     from study.pages import weight_problems
 
     assert weight_problems(REFERENCE) == []
+
+
+def test_a_saved_figure_is_shown_light_and_names_its_file(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from IPython.core.formatters import DisplayFormatter
+    from PIL import Image
+
+    from study import notebook, plots
+
+    fig = plt.figure(figsize=(6, 3))
+    plt.plot([1, 2, 3])
+    plots.save(fig, tmp_path, "fig1_x")
+    data, meta = DisplayFormatter().format(notebook._shown_image(fig))
+    plain = plt.figure(figsize=(6, 3))
+    _, plain_meta = DisplayFormatter().format(notebook._shown_image(plain))
+    plt.close("all")
+    assert meta["image/png"]["figure"] == "fig1_x.png" and "figure" not in plain_meta["image/png"]
+    import base64
+    import io
+
+    shown = Image.open(io.BytesIO(base64.b64decode(data["image/png"])))
+    saved = Image.open(tmp_path / "fig1_x.png")
+    assert shown.mode == saved.mode == "P" and meta["image/png"]["width"] == shown.width < saved.width
