@@ -2,6 +2,7 @@
 each weakness of the earlier checks tested at its boundary."""
 from __future__ import annotations
 
+import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
@@ -90,7 +91,7 @@ def test_silent_drop_is_its_own_row():
     runs = ablation(in_base=20, out_base=21)  # the baseline pair never learns
     rows = scaling_ablation.input_scaling(runs, RANDOM)
     assert outcomes(rows) == [HOLDS, UNKNOWN]
-    assert "skolik_baseline" in rows[1].headline and "stayed below the learned line" in rows[1].headline
+    assert "skolik_baseline" in rows[1].headline and "neither run is shown better than random play" in rows[1].headline
     # An environment where no pair learned gives only the "not enough data" row.
     acro = ablation(-495, -494, -493, -492, env=ACRO)
     assert outcomes(scaling_ablation.input_scaling(runs + acro, RANDOM), env=ACRO) == [UNKNOWN]
@@ -154,13 +155,13 @@ def target_runs(aucs, loss_peaks, env=CART):
     out = []
     for c, auc, peak in zip([1, 500, 1000, 2500], aucs, loss_peaks):
         loss = np.ones((4, 500))
-        loss[:, 200:250] = peak
-        out.append(run(flat(auc, noise=1, seed=c), env=env, loss=loss, target_every=c))
+        loss[:, 200:250] = peak  # an interior peak, inside the gradients' window (the loss is read on it)
+        out.append(run(flat(auc, noise=1, seed=c), env=env, norms=np.ones((4, 500)), loss=loss, target_every=c))
     return out
 
 
 def test_target_period():
-    """Speed, C = 1, loss, gradients; the gradient series here are too short (10 steps) to read."""
+    """Speed, C = 1, loss, gradients; the gradient curves here are flat: no interior peak to read."""
     assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM)) \
         == [HOLDS] * 3 + [UNKNOWN]
     assert outcomes(target_period.claims(target_runs([50, 100, 140, 150], [2, 3, 5, 9]), RANDOM)) \
@@ -177,6 +178,16 @@ def test_constant_series_is_not_enough_data():
     for r in runs:
         r.metrics["loss"] = np.ones((4, 500))
     assert outcomes(target_period.claims(runs, RANDOM))[2] == UNKNOWN
+
+
+def test_a_peak_at_the_window_edge_is_no_peak():
+    """A loss still rising when the window ends has its maximum in the last EDGE_SHARE: no peak is read there,
+    and with fewer than three interior peaks the loss row is not enough data, naming the C."""
+    runs = target_runs([150, 140, 100, 50], [9, 5, 3, 2])
+    for r in runs[:2]:
+        r.metrics["loss"] = np.linspace(1, 20, 500)[None].repeat(4, 0)  # rising to the last step
+    row = target_period.claims(runs, RANDOM)[2]
+    assert row.outcome == UNKNOWN and "C=1, C=500" in row.headline and row.details["no_peak"] == [1, 500]
 
 
 # --------------------------------------------------------------------------- claim 7
@@ -242,7 +253,7 @@ def test_needs_more_qubits_is_not_best_of_many():
 # --------------------------------------------------------------------------- claim 9
 
 
-def test_same_order_barren_plateau_decline_does_not_hold(monkeypatch):
+def test_same_order_barren_plateau_decline_does_not_hold():
     """A barren-plateau fall (norm 2^-n/2, variance 2^-n) fails; a steady 3x / 9.8x fall over n = 2..12 passes
     the max/min < 10 test and the whole-rate bound, and fails at a quarter of the rate (the sensitivity)."""
     qubits = [2, 4, 6, 8, 10, 12]
@@ -253,16 +264,18 @@ def test_same_order_barren_plateau_decline_does_not_hold(monkeypatch):
     decline = {"norm": (3.0 ** (-(n - 2) / 10))[None], "var": (9.8 ** (-(n - 2) / 10))[None]}
     holds, fails, numbers = qubit_scaling.judge_levels(qubits, decline)
     assert holds[0] and numbers["var"]["max_over_min"] < 10
-    monkeypatch.setattr(V, "BP_RATE_SHARE", 0.25)
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, decline)
+    quarter = dataclasses.replace(V.th(), BP_RATE_SHARE=0.25)
+    with V.judging(quarter):
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, decline)
     assert not holds[0] and fails[0]
     rng = np.random.default_rng(0)
     level = {"norm": (1 + 0.05 * rng.standard_normal(6))[None], "var": (1 + 0.1 * rng.standard_normal(6))[None]}
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, level)
-    assert holds[0] and not fails[0]
     wild = {"norm": np.array([[1, 3, 0.4, 2, 0.5, 1.5]]), "var": np.ones((1, 6))}
-    holds, fails, _ = qubit_scaling.judge_levels(qubits, wild)  # no trend, but too noisy to bound it
-    assert not holds[0] and not fails[0]
+    with V.judging(quarter):
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, level)
+        assert holds[0] and not fails[0]
+        holds, fails, _ = qubit_scaling.judge_levels(qubits, wild)  # no trend, but too noisy to bound it
+        assert not holds[0] and not fails[0]
 
 
 def scaled_runs(norm_of_n, spread_of_n, qubits=(2, 4, 6, 8, 10, 12)):
@@ -306,3 +319,15 @@ def test_rl_studies_run_on_minimal_results(study):
     runs = [run(flat(20, episodes=3), family="uqc_full" if study is not scaling_ablation else "skolik_baseline")]
     v = study.claims(runs, RANDOM) if study is not qubit_scaling else study.claims(runs)
     assert v and all(x.outcome == UNKNOWN for x in v)
+
+
+def test_the_loss_must_also_grow_more_stable():
+    """"The loss function becomes more stable": lower peaks with C are not enough when the loss swings more after
+    its peak as C grows (the spread after the peak rises with C beyond the noise: against)."""
+    runs = target_runs([150, 140, 100, 50], [9, 5, 3, 2])
+    swing = np.where(np.arange(200) % 2, 1.0, -1.0)  # averages out of the rolling mean, not out of the spread
+    for i, r in enumerate(runs):
+        r.metrics["loss"][:, 300:] = 1 + (0.05 + 0.3 * i) * swing
+    row = target_period.claims(runs, RANDOM)[2]
+    assert row.outcome == FAILS and "spread after the peak" in row.headline
+    assert outcomes(target_period.claims(target_runs([150, 140, 100, 50], [9, 5, 3, 2]), RANDOM))[2] == HOLDS

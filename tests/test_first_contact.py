@@ -205,14 +205,13 @@ def test_ordered_axes_get_qualitative_colours_and_ticks_are_integers():
 def test_every_figure_has_a_footer_with_profile_agents_and_shading(tmp_path):
     import matplotlib.pyplot as plt
 
-    plots.set_context("smoke")
-    fig = plots.plot_returns(_fake_runs([{"model.entanglement": True}, {"model.entanglement": False}], agents=2))
+    with plots.drawing(plots.FigureContext("smoke")):
+        fig = plots.plot_returns(_fake_runs([{"model.entanglement": True}, {"model.entanglement": False}], agents=2))
     texts = " ".join(t.get_text() for t in fig.texts)
     assert "profile smoke" in texts and "2 agents" in texts and "shading" in texts
     paths = plots.save(fig, tmp_path, "fig")
     assert [p.suffix for p in paths] == [".png", ".pdf"] and all(p.stat().st_size > 1000 for p in paths)
     plt.close(fig)
-    plots.set_context(None)
 
 
 # --------------------------------------------------------------------------- reports
@@ -249,7 +248,7 @@ def test_reproduce_exit_status_counts_failures_not_notebooks_without_digests(tmp
         _report(out, "target_period", {"ok": True, "seconds": 1, "computed": 1, "cached": 0})
         return out / "summary.md"
 
-    monkeypatch.setattr("study.cli.reproduce", fake_reproduce)  # the name the command calls
+    monkeypatch.setattr("study.reproduce.reproduce", fake_reproduce)  # the name the command imports when it runs
     argv = ["reproduce", "--profile", "smoke", "--notebook", "target_period", "--reports", str(tmp_path / "reports"),
             "--results", str(tmp_path / "results")]
     assert main(argv) == code
@@ -347,7 +346,6 @@ def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=2)
     out = capsys.readouterr().out
     assert out.startswith("WARNING: profile 'paper'") and "8 of 8 runs" in out and "about 2 h 0 min on 2" in out
-    plots.set_context(None)
 
 
 def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
@@ -357,7 +355,6 @@ def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=1)
     out = capsys.readouterr().out
     assert "8 of 8 runs are not stored" in out and " on 1 local worker)" in out, out
-    plots.set_context(None)
 
 
 def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
@@ -371,4 +368,3 @@ def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
     results, info = notebook.run(sweep, tmp_path / "results", stored_only=True)
     assert len(results) == 1 and info["computed"] == 0 and len(info["missing"]) == 7
     assert "missing (7): CartPole-v0 target_every=500" in capsys.readouterr().out
-    plots.set_context(None)

@@ -192,12 +192,10 @@ def store(tmp_path_factory):
 def test_footers_and_run_info_name_the_overrides(store, tmp_path):
     nb = notebook.setup("target_period", "smoke", f"{FAST} {KNOB}",
                         {"reference": False, "results_dir": store, "figures_dir": tmp_path, "stored_only": True})
-    try:
+    with plots.drawing(nb.context):
         fig = plots.plot_returns(nb.results)
-        footer = " ".join(t.get_text() for t in fig.texts)
-        assert "profile smoke" in footer and "overrides" in footer and KNOB in footer
-    finally:
-        plots.set_context(None)
+    footer = " ".join(t.get_text() for t in fig.texts)
+    assert "profile smoke" in footer and "overrides" in footer and KNOB in footer
     nb.claims()
     info = json.loads((tmp_path / "target_period" / "run_info.json").read_text())
     assert info["overrides"] == {"agents": 1, "dqn.episodes": 1, "lr.variational": 0.01}
@@ -410,7 +408,8 @@ def test_the_terminal_prints_the_verdict_tally(tmp_path):
         folder.mkdir(parents=True)
         (folder / "claims.json").write_text(json.dumps([{"verdict": v} for v in verdicts]))
         (folder / STATUS).write_text(json.dumps({"notebook": name, "ok": True}))
-    assert tally(tmp_path) == "verdicts: 2 hold, 1 do not hold, 1 not enough data (4 over 2 notebooks)"
+    assert tally(tmp_path) == ("verdicts: 2 of 4 verdicts on the paper's sentences hold, 1 do not hold, 1 have not "
+                               "enough data (over 2 notebooks)")
 
 
 def test_a_finished_task_leaves_one_line_and_no_bar_for_the_closing_line_to_land_on(capsys):

@@ -28,7 +28,8 @@ import pandas as pd
 
 from . import plots
 from .config import ConfigError
-from .digest import Digests, is_digest_folder, open_results, reference_digests
+from .digest import Digests, check_signed, is_digest_folder, open_results, reference_digests
+from .errors import one_line
 from .executors import run_sweep
 from .fileio import write_json, write_text
 from .pages import INDEX, markdown_page, page_nav
@@ -92,6 +93,8 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
     if folder is None:
         return None
     digests = is_digest_folder(folder)
+    if digests:
+        check_signed(folder)  # an edited digest or claims.json is named before anything is drawn
     profile = json.loads((folder / "index.json").read_text()).get("profile", "paper") if digests else sweep.profile
     plain = load_sweep(sweep.path, profile) if sweep.path else sweep
     results = _stored(plain, folder)
@@ -100,7 +103,10 @@ def load_reference(sweep: Sweep, folder: Path | None) -> Reference | None:
                           f"(profile {profile}) is there")
     report = folder.parent / "figures" / sweep.name / "claims.json"
     if digests and report.exists():  # the report drawn from these digests
-        records = json.loads(report.read_text())
+        try:
+            records = json.loads(report.read_text())
+        except (OSError, ValueError, RecursionError) as e:
+            raise ConfigError(f"{report}: cannot be read ({one_line(e)})") from None
     else:
         records = claim_records(study_of(sweep).claims(results), profile)
     return Reference(folder, profile, results, records)
@@ -263,11 +269,8 @@ def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.Pa
     over = describe_overrides(sweep.shown_overrides)
     target = Path(out) / folder_name(sweep)
     versus = f"dashed, labelled (reference): the reference, {ref.describe()}, in the colour of the run it matches"
-    plots.set_context(sweep.profile, over if sweep.shown_overrides else "", versus)
-    try:
+    with plots.drawing(plots.FigureContext(sweep.profile, over if sweep.shown_overrides else "", versus)):
         figures = draw(study, results, ref, target)
-    finally:
-        plots.set_context(None)
     verdicts = study.claims(results)
     table = side_by_side(verdicts, sweep.profile, ref)
     title = f"{sweep.name}: profile {sweep.profile}, overrides {over}, against {ref.describe()}"

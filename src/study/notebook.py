@@ -32,7 +32,7 @@ from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
 from .config import ConfigError, field, from_dict
 from .digest import Digests, match_key, open_results
-from .draw import draw_circuits
+from .draw import OWN, draw_circuits, drawer
 from .executors import run_sweep
 from .fileio import write_json
 from .paths import params_file, resolve_dir
@@ -47,8 +47,17 @@ KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "ep
 CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
                  "(the tests' gate-by-gate reference); without `pennylane` (`pip install \"qrl-study[test]\"`) "
                  "no circuit is drawn.")
+CIRCUITS_NOTE_OWN = ("The first two layers, gate names without angles (a box per rotation, two joined dots per CZ), "
+                     "drawn by the package's own drawer `study.draw` from the gate list the simulator evolves: "
+                     "PennyLane, which draws the tests' gate-by-gate reference `study.pennylane_ref`, is not "
+                     "installed here (`pip install \"qrl-study[test]\"`).")
 CLAIMS_NOTE = ("Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the "
                "profile is too small to tell. With a reference, its numbers and verdict stand beside this run's.")
+
+
+def circuits_note() -> str:
+    """The line above the circuit drawings, naming the drawer that draws them in this process."""
+    return CIRCUITS_NOTE_OWN if drawer() == OWN else CIRCUITS_NOTE
 
 
 @dataclass(frozen=True)
@@ -106,12 +115,18 @@ class Notebook:
     reference: Any = None  # study.compare.Reference, or None
 
     def circuits(self) -> list:
-        """A drawing of each model family of the sweep (empty without PennyLane)."""
+        """A drawing of each model family of the sweep, by PennyLane or the package's own drawer (study.draw)."""
         return draw_circuits(self.sweep)
+
+    @property
+    def context(self) -> plots.FigureContext:
+        """What this notebook's figure footers name: its profile and overrides (:func:`figure_context`)."""
+        return figure_context(self.sweep)
 
     def panels(self, *names: str) -> None:
         """Draw and save the study's panels ``names`` (default: all) into the output folder."""
-        self.study.panels(self.results, self.out, list(names) or None)
+        with plots.drawing(self.context):
+            self.study.panels(self.results, self.out, list(names) or None)
 
     def claims(self):
         """Judge the paper's claims on these runs, write claims.json and run_info.json, and return the table:
@@ -124,11 +139,12 @@ class Notebook:
         """Display the whole notebook: the circuits under their heading, every figure section of the study's
         ``CAPTIONS`` (heading and narrative, then its panels and tables; a section none of whose panels has
         runs here is left out), and the claims table last."""
-        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{CIRCUITS_NOTE}")
+        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{circuits_note()}")
         self.circuits()
         _flush_figures()
         for caption in self.study.CAPTIONS:
-            drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
+            with plots.drawing(self.context):
+                drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
             if caption.panels and not drawn:  # none of its figures has runs here (a variant off this profile)
                 continue
             _markdown(caption.markdown())
@@ -193,7 +209,7 @@ def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapp
 def choice_counts(sweep: Sweep) -> str:
     """For a sweep of reruns (runs tagged ``choice``, the robustness notebook), how its run count splits:
     ``; of these, 178 are the reference's runs each variant is judged against (54 distinct) and 178 reruns
-    (168 distinct runs beyond the reference's own, the reruns the README counts)``; "" for any other sweep."""
+    (168 distinct runs beyond the reference's own, the reruns)``; "" for any other sweep."""
     keys: dict[str, list[str]] = {}
     for spec in sweep.runs:
         if "choice" in spec.tags:
@@ -203,7 +219,7 @@ def choice_counts(sweep: Sweep) -> str:
     ref, alt = keys.get("reference", []), keys["alternative"]
     return (f"; of these, {len(ref)} are the reference's runs each variant is judged against ({len(set(ref))} "
             f"distinct runs of the paper's notebooks, served from the store) and {len(alt)} reruns "
-            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns the README counts)")
+            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns)")
 
 
 def setup(name: str, profile: str = "quick", overrides: Any = None,
@@ -242,9 +258,14 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
     sweep = load_sweep(params_file(name), profile, clean)
     if sweep.note:  # where device auto put the runs, in the notebook's output
         print(sweep.note)
-    shown = sweep.shown_overrides
-    plots.set_context(profile, describe_overrides(shown) if shown else "")  # every footer names them
     return sweep
+
+
+def figure_context(sweep: Sweep, versus: str = "") -> plots.FigureContext:
+    """The footer context of ``sweep``'s figures: its profile and the overrides it shows (``versus``: what a
+    comparison draws in grey)."""
+    shown = sweep.shown_overrides
+    return plots.FigureContext(sweep.profile, describe_overrides(shown) if shown else "", versus)
 
 
 def _when(missing: list, store, workers: int | None) -> str:

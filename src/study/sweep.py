@@ -44,7 +44,7 @@ from .runs import config_class
 from .runs import kind as run_kind
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles", "variants")
-VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims")  # docs/study.md#s11
+VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims", "reread")  # docs/study.md#s11
 VARIANT_PROFILE_KEYS = ("description", "variants")
 PROFILE_KEYS = ("description", "defaults", "groups", "only")
 GROUP_KEYS = ("description", "set", "vary")
@@ -503,7 +503,7 @@ def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, An
                    for sel, extra in _mapping(v.get("where"), f"{where}: where").items()}
         if not change and not any(per_run.values()):
             raise SweepError(f"{where}: set: the variant changes nothing")
-        for key, kind in (("pool", bool), ("claims", list)):
+        for key, kind in (("pool", bool), ("claims", list), ("reread", str)):
             if key in v and not isinstance(v[key], kind):
                 raise SweepError(f"{where}: {key}: expected a {kind.__name__}, got {v[key]!r}")
         only_v = list(v.get("only") or ())
@@ -548,6 +548,15 @@ ASSIGNMENT = re.compile(r"\s+(?=[A-Za-z_][\w.]*=)")  # where one "k=v k2=v2" tex
 SET_EXAMPLE = '{"lr.variational": 0.01} or "lr.variational=0.01 dqn.batch_size=32"'
 
 
+MAX_KEY_DEPTH, MAX_VALUE_CHARS = 16, 10_000  # of one --set KEY=VALUE: deeper than any config, longer than any list
+
+
+def _clipped(text: str, limit: int = 80) -> str:
+    """``repr(text)``, cut to ``limit`` characters: an error line never echoes a huge input in full."""
+    shown = repr(text)
+    return shown if len(shown) <= limit else f"{shown[:limit]}... ({len(text)} characters)"
+
+
 def parse_assignments(texts: str | Sequence[str], what: str = "--set") -> dict[str, Any]:
     """``"a.b=3 c=[x, y]"`` (or several such texts, as repeated ``--set``) -> ``{"a.b": 3, "c": ["x", "y"]}``,
     values parsed as YAML. A text splits where whitespace precedes ``key=``, so ``SET="k=v k2=v2"`` is
@@ -558,11 +567,15 @@ def parse_assignments(texts: str | Sequence[str], what: str = "--set") -> dict[s
             key, sep, value = item.partition("=")
             key = key.strip()
             if not sep or not key or not re.fullmatch(r"[A-Za-z_][\w.]*", key):
-                raise SweepError(f"{what} {item!r}: expected KEY=VALUE, e.g. agents=3")
+                raise SweepError(f"{what} {_clipped(item)}: expected KEY=VALUE, e.g. agents=3")
+            if key.count(".") >= MAX_KEY_DEPTH or len(value) > MAX_VALUE_CHARS:
+                raise SweepError(f"{what} {_clipped(key)}: keys go at most {MAX_KEY_DEPTH} levels deep and values "
+                                 f"{MAX_VALUE_CHARS} characters long (this one: {key.count('.') + 1} levels, "
+                                 f"{len(value)} characters)")
             try:
                 out[key] = load_yaml(value) if value.strip() else ""
             except yaml.YAMLError as e:
-                raise SweepError(f"{what} {key}={value!r}: value is not valid YAML ({yaml_error(e)})") from None
+                raise SweepError(f"{what} {key}={_clipped(value)}: value is not valid YAML ({yaml_error(e)})") from None
     return out
 
 
