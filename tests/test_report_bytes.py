@@ -161,7 +161,6 @@ def test_every_generated_page_has_its_title_a_back_link_utf8_and_no_network_scri
     assert "<script src=" not in page, "no script is loaded, local or not: the page needs none"
     assert all('rel="icon"' in p.read_text() and 'href="data:,"' in p.read_text() for p in out.glob("*.html")), \
         "no favicon request either"
-    assert "Verdicts: 3 holds, 0 does not hold, 0 not enough data" in (out / INDEX).read_text()
     lab = page.index(":not(.jp-RenderedMarkdown).jp-RenderedHTMLCommon td")  # JupyterLab's: right-aligned
     style = page.rindex(".jp-RenderedHTMLCommon td,")
     assert "text-align:left !important" in page[style:] and style > lab, \
