@@ -231,14 +231,17 @@ def test_the_weight_check_names_what_is_over_budget(tmp_path, monkeypatch):
     (tmp_path / "small.html").write_bytes(b"x" * 10)
     assert pages.weight(tmp_path) == {"digests": 300, "figures": 0, "pages": 10, "notebooks": 200, "other": 0,
                                       "total": 510}
-    monkeypatch.setattr(pages, "REPORT_BYTES", 500)
+    monkeypatch.setattr(pages, "REPORT_BYTES", 100)  # the drawn part is 210 bytes; the digests are weighed apart
     monkeypatch.setattr(pages, "PAGE_BYTES", 100)
     got = pages.weight_problems(tmp_path)
-    assert len(got) == 2 and "over 0 MB (digests 0.0" in got[0] and got[1].startswith("big.ipynb: "), got
+    assert len(got) == 2 and "drawn, over 0 MB (figures 0.0" in got[0] and got[1].startswith("big.ipynb: "), got
+    monkeypatch.setattr(pages, "REPORT_BYTES", 300)
+    assert len(pages.weight_problems(tmp_path)) == 1
 
 
 def test_the_committed_reference_is_within_its_weight_budget():
-    """reports/paper at most 60 MB (a fresh clone carries it), no HTML page or executed notebook over 2 MB."""
+    """reports/paper's drawn part (figures, pages, notebooks) at most 25 MB, no HTML page or executed notebook over
+    2 MB; its digests are the data and are weighed apart."""
     from study.pages import weight_problems
 
     assert weight_problems(REFERENCE) == []

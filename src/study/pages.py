@@ -46,7 +46,10 @@ def markdown_page(title: str, text: str, nav: str) -> str:
 
 
 PAGE_BYTES = 2_000_000  # the most one page of a report (HTML or executed notebook) may weigh
-REPORT_BYTES = 60_000_000  # the most a report folder may weigh, digests included (a clone carries reports/paper)
+# The most a report folder's drawn part (figures, pages, notebooks: all but its digests) may weigh. The digests
+# are the runs' data, what every figure and verdict is drawn from; they are weighed and shown, not budgeted here
+# (the reference's 114 MB of digests are per-agent, per-step curves; docs/commands.md).
+REPORT_BYTES = 25_000_000
 
 
 class _Page(HTMLParser):
@@ -114,12 +117,13 @@ def weight(folder: Path) -> dict[str, int]:
 
 
 def weight_problems(folder: Path) -> list[str]:
-    """What is over the weight budget in a report folder, one line each: the folder over REPORT_BYTES, an HTML
-    page or executed notebook over PAGE_BYTES."""
+    """What is over the weight budget in a report folder, one line each: its drawn part (all but the digests)
+    over REPORT_BYTES, an HTML page or executed notebook over PAGE_BYTES."""
     parts = weight(folder)
-    problems = [f"{Path(folder).name}/: {parts['total'] / 1e6:.1f} MB, over {REPORT_BYTES / 1e6:.0f} MB ("
-                + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")"] \
-        if parts["total"] > REPORT_BYTES else []
+    drawn = parts["total"] - parts["digests"]
+    problems = [f"{Path(folder).name}/: {drawn / 1e6:.1f} MB drawn, over {REPORT_BYTES / 1e6:.0f} MB ("
+                + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k not in ("total", "digests")) + ")"] \
+        if drawn > REPORT_BYTES else []
     problems += [f"{p.name}: {p.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB"
                  for p in sorted([*Path(folder).glob("*.html"), *Path(folder).glob("*.ipynb")])
                  if p.stat().st_size > PAGE_BYTES]
