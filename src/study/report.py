@@ -88,7 +88,8 @@ def export(profile: str, results: str | os.PathLike = "results", folder: str | o
     The digests of other notebooks already in folder are kept; those of no notebook are removed. A run
     not in the store whose digest this folder already holds keeps it: the digest's name is the hash of
     the run's whole config, so it is that run's result, and a results store that did not survive (a new
-    machine, a fresh clone) costs nothing already exported."""
+    machine, a fresh clone) costs nothing already exported. The folder is signed as exported
+    (docs/store.md#the-reference)."""
     store = Store(resolve_dir(results))
     folder = resolve_dir(folder or Path("reports") / profile / DIGESTS)
     folder.mkdir(parents=True, exist_ok=True)
@@ -110,6 +111,7 @@ def export(profile: str, results: str | os.PathLike = "results", folder: str | o
             index["runs"][key] = {**entry, "notebooks": list(dict.fromkeys([*shared, name]))}
     write_json(folder / digest.INDEX_FILE, index, sort_keys=True, default=str)
     _prune(folder, index["runs"])
+    digest.write_manifest(folder)  # signed as exported; report signs it again with the claims it draws
     total = sum(r["bytes"] for r in index["runs"].values())
     print(f"[report] {len(index['runs'])} digests ({total / 1e6:.1f} MB) in {folder}, {kept} of them kept from "
           f"the last export; {len(index['missing'])} runs not in {results}")
