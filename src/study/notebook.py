@@ -31,8 +31,8 @@ from . import plots
 from .calibrate import fmt_seconds
 from .compare import load_reference, side_by_side, wanted
 from .config import ConfigError, field, from_dict
-from .digest import Digests, open_results
-from .draw import draw_circuits
+from .digest import Digests, match_key, open_results
+from .draw import OWN, draw_circuits, drawer
 from .executors import run_sweep
 from .fileio import write_json
 from .paths import params_file, resolve_dir
@@ -47,8 +47,17 @@ KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "ep
 CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
                  "(the tests' gate-by-gate reference); without `pennylane` (`pip install \"qrl-study[test]\"`) "
                  "no circuit is drawn.")
+CIRCUITS_NOTE_OWN = ("The first two layers, gate names without angles (a box per rotation, two joined dots per CZ), "
+                     "drawn by the package's own drawer `study.draw` from the gate list the simulator evolves: "
+                     "PennyLane, which draws the tests' gate-by-gate reference `study.pennylane_ref`, is not "
+                     "installed here (`pip install \"qrl-study[test]\"`).")
 CLAIMS_NOTE = ("Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the "
                "profile is too small to tell. With a reference, its numbers and verdict stand beside this run's.")
+
+
+def circuits_note() -> str:
+    """The line above the circuit drawings, naming the drawer that draws them in this process."""
+    return CIRCUITS_NOTE_OWN if drawer() == OWN else CIRCUITS_NOTE
 
 
 @dataclass(frozen=True)
@@ -106,12 +115,18 @@ class Notebook:
     reference: Any = None  # study.compare.Reference, or None
 
     def circuits(self) -> list:
-        """A drawing of each model family of the sweep (empty without PennyLane)."""
+        """A drawing of each model family of the sweep, by PennyLane or the package's own drawer (study.draw)."""
         return draw_circuits(self.sweep)
+
+    @property
+    def context(self) -> plots.FigureContext:
+        """What this notebook's figure footers name: its profile and overrides (:func:`figure_context`)."""
+        return figure_context(self.sweep)
 
     def panels(self, *names: str) -> None:
         """Draw and save the study's panels ``names`` (default: all) into the output folder."""
-        self.study.panels(self.results, self.out, list(names) or None)
+        with plots.drawing(self.context):
+            self.study.panels(self.results, self.out, list(names) or None)
 
     def claims(self):
         """Judge the paper's claims on these runs, write claims.json and run_info.json, and return the table:
@@ -124,11 +139,12 @@ class Notebook:
         """Display the whole notebook: the circuits under their heading, every figure section of the study's
         ``CAPTIONS`` (heading and narrative, then its panels and tables; a section none of whose panels has
         runs here is left out), and the claims table last."""
-        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{CIRCUITS_NOTE}")
+        _markdown(f"## {self.study.CIRCUITS_HEADING}\n\n{circuits_note()}")
         self.circuits()
         _flush_figures()
         for caption in self.study.CAPTIONS:
-            drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
+            with plots.drawing(self.context):
+                drawn = self.study.panels(self.results, self.out, list(caption.panels)) if caption.panels else None
             if caption.panels and not drawn:  # none of its figures has runs here (a variant off this profile)
                 continue
             _markdown(caption.markdown())
@@ -163,14 +179,47 @@ def _flush_figures() -> None:
     heading (Jupyter's inline backend would show them all at the cell's end)."""
     for number in plt.get_fignums():
         figure = plt.figure(number)
-        _display(figure)
+        _display(_saved_image(figure) or figure)
         plt.close(figure)
+
+
+SHOWN_DPI = 100  # a saved figure is shown at the size of Jupyter's inline figures (its file is sharper)
+
+
+def _saved_image(figure):
+    """The PNG :func:`study.plots.save` wrote for ``figure``, as an image whose metadata names its file (the
+    HTML export links that file, :func:`study.reproduce.export_html`); None for a figure not saved."""
+    from IPython.display import Image  # heavy (IPython): loaded only when a notebook is shown
+
+    png = getattr(figure, "saved_png", None)
+    if png is None or not Path(png).exists():
+        return None
+    data = Path(png).read_bytes()
+    width = int.from_bytes(data[16:20], "big")  # the IHDR chunk: width, then height, in pixels
+    return Image(data=data, format="png", width=round(width * SHOWN_DPI / plots.PNG_DPI),
+                 metadata={"figure": Path(png).name})
 
 
 def show(name: str, profile: str = "quick", overrides: Any = None, options: Mapping[str, Any] | None = None
          ) -> Notebook:
     """The notebook ``name`` from its three parameters: :func:`setup`, then :meth:`Notebook.show`."""
     return setup(name, profile, overrides, options).show()
+
+
+def choice_counts(sweep: Sweep) -> str:
+    """For a sweep of reruns (runs tagged ``choice``, the robustness notebook), how its run count splits:
+    ``; of these, 178 are the reference's runs each variant is judged against (54 distinct) and 178 reruns
+    (168 distinct runs beyond the reference's own, the reruns)``; "" for any other sweep."""
+    keys: dict[str, list[str]] = {}
+    for spec in sweep.runs:
+        if "choice" in spec.tags:
+            keys.setdefault(spec.tags["choice"], []).append(match_key(spec.kind, spec.config))
+    if not keys.get("alternative"):
+        return ""
+    ref, alt = keys.get("reference", []), keys["alternative"]
+    return (f"; of these, {len(ref)} are the reference's runs each variant is judged against ({len(set(ref))} "
+            f"distinct runs of the paper's notebooks, served from the store) and {len(alt)} reruns "
+            f"({len(set(alt) - set(ref))} distinct runs beyond the reference's own: the reruns)")
 
 
 def setup(name: str, profile: str = "quick", overrides: Any = None,
@@ -183,7 +232,7 @@ def setup(name: str, profile: str = "quick", overrides: Any = None,
     sweep = load(name, profile, {"device": opts.device, **config_overrides(overrides)})
     shown = sweep.shown_overrides
     print(f"{sweep.description}: {len(sweep.runs)} runs, profile {profile!r}"
-          + (f", overrides {describe_overrides(shown)}" if shown else ""))
+          + (f", overrides {describe_overrides(shown)}" if shown else "") + choice_counts(sweep))
     try:
         ref = load_reference(sweep, wanted(opts.reference, sweep))
     except ConfigError as e:
@@ -209,9 +258,14 @@ def load(name: str, profile: str, overrides: Mapping[str, Any] | None = None) ->
     sweep = load_sweep(params_file(name), profile, clean)
     if sweep.note:  # where device auto put the runs, in the notebook's output
         print(sweep.note)
-    shown = sweep.shown_overrides
-    plots.set_context(profile, describe_overrides(shown) if shown else "")  # every footer names them
     return sweep
+
+
+def figure_context(sweep: Sweep, versus: str = "") -> plots.FigureContext:
+    """The footer context of ``sweep``'s figures: its profile and the overrides it shows (``versus``: what a
+    comparison draws in grey)."""
+    shown = sweep.shown_overrides
+    return plots.FigureContext(sweep.profile, describe_overrides(shown) if shown else "", versus)
 
 
 def _when(missing: list, store, workers: int | None) -> str:

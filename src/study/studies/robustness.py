@@ -25,6 +25,7 @@ PARAMS = "params/robustness.yaml"
 BASES = {m.NAME: m for m in (scaling_ablation, target_period, entanglement, qubit_scaling, barren_plateau,
                              supervised)}
 POOLED = "pooled"  # the choice suffix of rows judged on the reference's and the rerun's agents together
+MAX_LOOKS = 2  # pooled looks (a second seed, more agents) a row may get: looking until a test passes inflates it
 
 
 def _pairs(results) -> dict[str, dict[str, list]]:
@@ -83,17 +84,31 @@ def _returns(name: str):
         own = {r.key for r in runs["reference"]}
         changed = [a for a in runs["alternative"] if a.key not in own]
         return plots.plot_runs(runs["reference"] + changed, ("returns",), skip=("pair",), window=10,
-                               envs_across=True, note=f"{name}: {_about(name)['about']}; choice: reference or "
-                                                      "alternative")
+                               envs_across=True, label=_choice_label(name),
+                               note=f"{name}: {_about(name)['about']}; solid: the reference's runs, dashed: "
+                                    f"the rerun's ({name})")
     return plot
+
+
+def _who(choice: str, name: str) -> str:
+    """``reference``, or the variant's name for its rerun (``data_seed_1``): what a legend calls a choice."""
+    return "reference" if choice == "reference" else name
+
+
+def _choice_label(name: str):
+    """A legend label that says which run it is: ``Skolik re-uploading, output scaling; agents_46, 36 agents``
+    (the reference's runs: ``; reference, 10 agents``), not the tag's ``choice = alternative``."""
+    def label(r) -> str:
+        return f"{plots.describe(r, ('pair', 'choice'))}; {_who(r.tags.get('choice'), name)}, {r.config.agents} agents"
+    return label
 
 
 def _accuracy(name: str):
     """Final validation accuracy per n of both families, the reference's data (solid) and the variant's (dashed)."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
-        curves = {choice: {s: supervised.metrics(rs, s) for s in supervised.SETTINGS
-                           if any(r.config.informative == s for r in rs)} for choice, rs in runs.items()}
+        curves = {_who(choice, name): {s: supervised.metrics(rs, s) for s in supervised.SETTINGS
+                                       if any(r.config.informative == s for r in rs)} for choice, rs in runs.items()}
         return plots.plot_supervised_choices(curves, supervised.FAMILIES, note=f"{name}: {_about(name)['about']}")
     return plot
 
@@ -102,7 +117,7 @@ def _variance(name: str):
     """Fig. 8's variance against n under both seeds, each cost with its fits."""
     def plot(results):
         runs = _pairs(results).get(name, {"reference": [], "alternative": []})
-        curves = {f"{choice}: {cost}": c for choice, rs in runs.items()
+        curves = {f"{_who(choice, name)}: {cost}": c for choice, rs in runs.items()
                   for cost, c in barren_plateau.curves(rs).items()}
         return plots.plot_variance_scaling(curves, samples=runs["reference"][0].config.agents if runs["reference"]
                                            else None)
@@ -153,9 +168,38 @@ def claims(results) -> list[Verdict]:
         # a rerun of some runs (``only``, or a variant not run in full yet) leaves to the reference the rows
         # that need the others: the reference's same runs cannot judge them either
         some = "only" in about or bool(runs["missing"])
-        out += [_against(v, reference.get(key), choice, about["study"], key)
+        out += [_against(v, reference.get(key), choice, about["study"], key, subset=some)
                 for choice, rows in judged.items() for key, v in zip(V.row_keys(rows), rows)
                 if (keep is None or v.claim in keep) and not (some and _unjudged(reference.get(key)))]
+    return stopping_rule([_reread(v) for v in out])
+
+
+def _reread(v: Verdict) -> Verdict:
+    """A variant that reads the reference's own training at another point (``reread``: the epoch variants) is no
+    independent evidence: its rows say so and stay out of the robustness counts (details.counted False)."""
+    reread = _about(v.choice.split(",")[0]).get("reread")
+    if not reread:
+        return v
+    return replace(v, headline=f"the same runs read again ({reread}), not counted: {v.headline}",
+                   details={**v.details, "counted": False, "reread": reread})
+
+
+def stopping_rule(rows: list[Verdict]) -> list[Verdict]:
+    """The one stopping rule (docs/study.md#s11): every pooled judgement of a reference row (a second seed, more
+    agents) is a look, counted in the variants file's order; a row gets MAX_LOOKS. A look past them is shown,
+    marked "not counted", and stays out of the robustness counts; details carry look and counted."""
+    seen: dict[tuple, int] = {}
+    out = []
+    for v in rows:
+        if not v.choice.endswith(f", {POOLED}"):
+            out.append(v)
+            continue
+        key = (v.details.get("study"), tuple(v.details.get("row", ())))
+        look = seen[key] = seen.get(key, 0) + 1
+        counted = look <= MAX_LOOKS
+        note = "" if counted else f"look {look} of {MAX_LOOKS} allowed, not counted: "
+        out.append(replace(v, headline=note + v.headline,
+                           details={**v.details, "look": look, "looks_allowed": MAX_LOOKS, "counted": counted}))
     return out
 
 
@@ -165,8 +209,13 @@ def _unjudged(v: Verdict | None) -> bool:
     return v is None or (v.outcome == V.UNKNOWN and v.robustness is None)
 
 
-def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = ()) -> Verdict:
-    """The alternative's verdict on one row, with the reference's beside it and whether they agree."""
+SUBSET = "on these runs only"  # a reference verdict judged on a variant's subset of the study's runs says so
+
+
+def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key: tuple = (),
+             subset: bool = False) -> Verdict:
+    """The alternative's verdict on one row, with the reference's beside it and whether they agree; ``subset``:
+    the reference's verdict is on the variant's runs only, not the reference row's, and is labelled so."""
     ref_outcome = ref.outcome if ref is not None else V.UNKNOWN
     if alt.outcome == ref_outcome:
         agreement = "undecided" if alt.outcome == V.UNKNOWN else "agrees"
@@ -174,8 +223,10 @@ def _against(alt: Verdict, ref: Verdict | None, name: str, study: str = "", key:
         agreement = "decides" if ref_outcome == V.UNKNOWN else "leaves open"
     else:
         agreement = "differs"
-    headline = f"{name}: {agreement} (reference: {ref_outcome}); {alt.headline}"
-    details = {"reference": ref_outcome, "reference_label": ref.label if ref is not None else V.UNKNOWN,
+    where = f", {SUBSET}" if subset else ""
+    headline = f"{name}: {agreement} (reference{where}: {ref_outcome}); {alt.headline}"
+    ref_label = (ref.label if ref is not None else V.UNKNOWN) + (f" ({SUBSET})" if subset else "")
+    details = {"reference": ref_outcome, "reference_label": ref_label, "subset": subset,
                "agreement": agreement, "about": _about(name.split(",")[0])["about"],
                "study": study, "row": list(key), "alternative": alt.details,
                "reference_details": ref.details if ref is not None else {}}
