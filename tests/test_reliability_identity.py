@@ -143,7 +143,7 @@ def test_another_runs_digest_in_an_entry_is_never_exported(tmp_path, capsys, rec
     assert str(b.path / "digest.npz") in capsys.readouterr().err
 
 
-def test_a_lock_that_is_a_symbolic_link_is_refused_and_its_target_kept(tmp_path):
+def test_a_lock_that_is_a_symbolic_link_is_refused_and_its_target_kept(tmp_path, capsys):
     """Failure 5: results/.locks/<kind>-<key>.lock linked to a file outside the store."""
     outside = tmp_path / "outside.txt"
     outside.write_text("precious")
@@ -155,6 +155,9 @@ def test_a_lock_that_is_a_symbolic_link_is_refused_and_its_target_kept(tmp_path)
         with store.lock(toykind.NAME, "0123456789abcdef"):
             pass
     assert outside.read_text() == "precious"
+    assert f"{lock}: a symbolic link" in _check(store.root, capsys)
+    _check(store.root, capsys, repair=True)
+    assert not os.path.lexists(lock) and outside.read_text() == "precious"
 
 
 @pytest.fixture

@@ -394,6 +394,17 @@ class Store:
             pass
         return Result(kind, key, path, config, meta, _reader(path))
 
+    def _move_aside(self, path: Path, name: str) -> Path | None:
+        """Rename ``path`` (a symbolic link itself, never its target) into <root>/.quarantine/; None if it cannot."""
+        dest = self.root / QUARANTINE / f"{name}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
+        try:
+            no_symlink(dest.parent)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            os.rename(path, dest)
+        except OSError:
+            return None
+        return dest
+
     def _quarantine(self, path: Path, kind: str, key: str, why: str) -> Path | None:
         """Move a damaged entry to <root>/.quarantine/ with one warning line."""
         if not os.path.lexists(path):  # another process moved it meanwhile
@@ -455,6 +466,10 @@ class Store:
         names more problems of them) and remove stale temp dirs; ``repair`` moves damaged entries aside and removes
         damaged derived copies. study.scheduling's check_store adds everything under .partial/."""
         report = CheckReport(temp_removed=self.clean_temp(min_age_s), repaired=repair)
+        for link in (p for p in _children(self.root / LOCKS, hidden=True) if p.is_symlink()):
+            report.damaged.append((link, "a symbolic link, never followed (the run's lock cannot be taken)"))
+            if repair and self._move_aside(link, f"lock-{link.name}") is not None:
+                report.quarantined.append(link)
         for k, p in self._entries(strays=report.ignored):
             try:
                 _, meta = verify_entry(p, k, p.name, full=True)
