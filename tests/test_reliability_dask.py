@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import toykind  # noqa: F401  (registers the toy kind in this process)
@@ -205,3 +206,41 @@ def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_fi
     text = str(e.value)
     assert str(shared / "results") in text and worker_address in text and "cannot see" in text, text
     assert "\n" not in text and list(Store(shared / "results").results()) == []
+
+
+def test_a_worker_sees_its_memory_limit_and_a_killed_worker_is_said_as_memory():
+    """The worker-side memory preflight reads the worker's --memory-limit, not only the machine's free memory; a
+    KilledWorker is reported as a worker that died, most often past that limit."""
+    from study import preflight
+    from study.executors import _killed_worker
+
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None, memory_limit="400MB") as cluster, \
+            distributed.Client(cluster) as client:
+        free = client.submit(preflight.available_memory, pure=False).result(timeout=60)
+    assert free is not None and free <= 400e6
+    assert preflight.available_memory() > 400e6  # here, outside any worker, the machine's own
+    last = SimpleNamespace(address="tcp://127.0.0.1:1")  # the scheduler's WorkerState, as far as the text reads it
+    killed = _killed_worker(distributed.KilledWorker("study-dqn-x", last, 3))
+    assert "memory limit" in str(killed) and "\n" not in str(killed)
+    other = ValueError("x")
+    assert _killed_worker(other) is other
+
+
+def test_workers_with_other_versions_are_refused_in_one_line(tmp_path, sweep_file, monkeypatch):
+    """A worker whose torch (here: the client's, pretended otherwise) differs would store other bits under the
+    same run hashes: the sweep stops before any compute, naming the worker and the versions."""
+    from study import store as store_module
+    from study.executors import run_sweep
+
+    real = store_module.environment_meta()
+    fake = {**real, "versions": {**real["versions"], "torch": "0.0.1"}}
+    monkeypatch.setattr(store_module, "environment_meta", lambda: fake)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        with pytest.raises(PreflightError) as e:
+            run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "results"),
+                      scheduler=cluster.scheduler_address, progress=False)
+    text = str(e.value)
+    assert "run other versions" in text and "torch" in text and "(here 0.0.1)" in text and "\n" not in text
+    assert list(Store(tmp_path / "results").results()) == []

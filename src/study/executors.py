@@ -452,6 +452,31 @@ def check_workers_see(client: Any, root: str | os.PathLike) -> None:
                              f"name a folder the workers share, at the same path")
 
 
+SAME_VERSIONS = ("torch", "numpy", "gymnasium", "study")  # what decides a run's bits on a worker (docs/cluster.md)
+
+
+def _versions_here() -> dict:
+    from .store import environment_meta  # the versions every stored result records
+
+    versions = environment_meta()["versions"]
+    return {k: versions.get(k) for k in SAME_VERSIONS}
+
+
+def check_workers_versions(client: Any) -> None:
+    """Every Dask worker runs the client's torch, numpy, gymnasium and qrl-study: a worker with other versions
+    would store results of other bits beside these, under the same run hashes. Refused in one line."""
+    here = _versions_here()
+    seen = client.run(_versions_here, on_error="return")
+    other = {w: v for w, v in sorted(seen.items()) if v != here}
+    if other:
+        w, v = next(iter(other.items()))
+        diff = ", ".join(f"{k} {v.get(k) if isinstance(v, dict) else '?'} (here {here[k]})" for k in SAME_VERSIONS
+                         if not isinstance(v, dict) or v.get(k) != here[k])
+        raise PreflightError(f"{len(other)} of {len(seen)} Dask workers run other versions than this client (first "
+                             f"{w}: {diff}): their results would not be this one's bits; install the same "
+                             f"environment.lock on the workers")
+
+
 @contextlib.contextmanager
 def _connected(scheduler: Any):
     """One Dask client for a whole sweep (None stays None): sizing and running share it."""
@@ -521,7 +546,7 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
                 except Exception as e:
                     if client.status != "running" or type(e).__name__ == "FutureCancelledError":
                         raise SchedulerLost(f"lost the Dask scheduler {address} mid-sweep") from None
-                    errors[t.run_id] = e
+                    errors[t.run_id] = _killed_worker(e)
                     ok = False
                 bars.finished(t.run_id, ok)
             if pending:
@@ -535,6 +560,16 @@ def _run_dask(tasks: list[Task], scheduler: Any, bars: _Bars, errors: dict) -> N
         if own:
             with contextlib.suppress(Exception):
                 client.close(timeout=dask_timeout() if lost_since is None else 1)
+
+
+def _killed_worker(e: Exception) -> Exception:
+    """Dask's KilledWorker, said as what it most often is: the worker process died while running the task, as a
+    worker's nanny kills one that passes its --memory-limit; other errors as they are."""
+    if type(e).__name__ != "KilledWorker":
+        return e
+    return SweepRunError(f"a Dask worker died while running it ({one_line(e)}); most often it passed its memory "
+                         "limit (dask worker --memory-limit: the nanny kills a worker at 95% of it): give the workers "
+                         "more memory, or lower the run's agents, buffer or qubits")
 
 
 def _lookup(specs: Sequence[RunSpec], store: Store) -> tuple[list[Result | None], list[int]]:
@@ -662,6 +697,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
             slots = workers if client is None else cluster_threads(client)  # what packs and shards divide
             if client is not None:
                 check_workers_see(client, store.root.resolve())
+                check_workers_versions(client)
             try:
                 scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
                     todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name, sweep))

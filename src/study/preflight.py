@@ -13,6 +13,7 @@ import contextlib
 import math
 import os
 import socket
+import sys
 import tempfile
 import threading
 from pathlib import Path
@@ -239,8 +240,26 @@ def available_memory(device: str = "cpu") -> float | None:
     if free is None:
         with contextlib.suppress(ValueError, OSError, AttributeError):
             free = float(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    known = [x for x in (free, _cgroup_free()) if x is not None]
+    known = [x for x in (free, _cgroup_free(), _dask_worker_free()) if x is not None]
     return min(known) if known else None
+
+
+def _dask_worker_free() -> float | None:
+    """Inside a Dask worker with a memory limit: the limit less what the worker process holds now (the nanny
+    kills a worker past it, whatever the machine has free); None elsewhere."""
+    distributed = sys.modules.get("distributed")  # a Dask worker has it loaded; nothing else needs it
+    if distributed is None:
+        return None
+    try:
+        worker = distributed.get_worker()
+    except ValueError:  # not inside a worker's task
+        return None
+    limit = getattr(getattr(worker, "memory_manager", None), "memory_limit", None)
+    if not limit:
+        return None
+    import psutil  # a dependency of distributed
+
+    return float(limit - psutil.Process().memory_info().rss)
 
 
 def memory_line(parts: dict[str, float]) -> str:
