@@ -127,3 +127,194 @@ def preprocess(env_id: str, obs: np.ndarray, family: str) -> np.ndarray:
 def features(env_id: str, obs: np.ndarray) -> np.ndarray:
     """The environment's features of observations (..., raw), the same for every family (docs/study.md#s3)."""
     return env_spec(env_id).to_features(np.asarray(obs, dtype=np.float64))
+
+
+# --------------------------------------------------------------------------- stacked environments
+
+
+class StackedEnvs:
+    """One copy of a gymnasium environment per agent, stepped as numpy arrays over the agents.
+
+    CartPole-v0 and Acrobot-v1 (with their registered time limits) are rewritten here with the
+    agents as the last axis of every state variable; each step reproduces gymnasium's bits agent by
+    agent (tests/test_envs.py, against gymnasium over thousands of steps and resets): the same
+    expressions in the same order, every state variable a contiguous array (numpy's SIMD
+    transcendentals then take the same path as on gymnasium's scalars), and where gymnasium squares
+    a numpy scalar with ``**`` (libm's pow) ``np.float_power``. Agent k's reset stream is its own
+    generator, seeded as gymnasium's ``reset(seed=...)`` seeds it.
+    """
+
+    max_steps: int  # the registered time limit
+
+    def __init__(self, seeds):
+        """Agent k's environment reset with seed ``seeds[k]``; :meth:`first_obs` gives its first observation."""
+        from gymnasium.utils import seeding
+
+        self.rngs = [seeding.np_random(int(s))[0] for s in seeds]
+        A = len(self.rngs)
+        self.state = np.zeros((4, A))  # one contiguous row per state variable
+        self.elapsed = np.zeros(A, dtype=np.int64)
+        self._first = np.stack([self.reset(k) for k in range(A)])
+
+    def __len__(self) -> int:
+        return len(self.rngs)
+
+    def first_obs(self) -> np.ndarray:
+        """The observations (A, raw) of the first resets."""
+        return self._first
+
+    def reset(self, k: int) -> np.ndarray:
+        """Reset agent k's environment from its own stream; its observation (raw,)."""
+        drawn = self._draw(self.rngs[k])
+        self.state[:, k] = drawn
+        self.elapsed[k] = 0
+        return self._obs(drawn[:, None])[0]  # in the drawn precision, as gymnasium (float32 on Acrobot)
+
+    def step(self, idx: np.ndarray, actions: np.ndarray):
+        """One step of the agents ``idx``: observations (n, raw) float32, rewards (n,), terminated, truncated."""
+        new, terms, rewards = self._dynamics(np.ascontiguousarray(self.state[:, idx]), np.asarray(actions))
+        self.state[:, idx] = new
+        self.elapsed[idx] += 1
+        return self._obs(new), rewards, terms, self.elapsed[idx] >= self.max_steps
+
+    def close(self) -> None:
+        """Nothing to release (the same call as a gymnasium environment's)."""
+
+    def _draw(self, rng: np.random.Generator) -> np.ndarray:
+        raise NotImplementedError
+
+    def _dynamics(self, s: np.ndarray, a: np.ndarray):
+        raise NotImplementedError
+
+    def _obs(self, s: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def agent_states(self) -> list[dict]:
+        """Per agent, as plain data (a checkpoint): its physics state, time-limit counter and reset stream."""
+        return [{"physics": self.state[:, k].copy(), "elapsed": int(self.elapsed[k]),
+                 "rng": self.rngs[k].bit_generator.state} for k in range(len(self))]
+
+    def load_agent_states(self, saved: list) -> None:
+        """Put :meth:`agent_states` back; an entry may also be the :func:`env_state` of a gymnasium environment of
+        this id (checkpoints written before the stacks)."""
+        if len(saved) != len(self):
+            raise ValueError(f"environment states of {len(saved)} agents, the stack has {len(self)}")
+        for k, s in enumerate(saved):
+            s = _from_gym_state(s) if isinstance(s, list) else s
+            self.state[:, k] = np.asarray(s["physics"], dtype=np.float64)
+            self.elapsed[k] = s["elapsed"]
+            self.rngs[k].bit_generator.state = s["rng"]
+
+
+def _from_gym_state(layers: list[dict]) -> dict:
+    """The physics state, time-limit counter and stream of a gymnasium environment's :func:`env_state`."""
+    values = [layer["values"] for layer in layers]
+    return {"physics": next(v["state"] for v in values if isinstance(v.get("state"), np.ndarray)),
+            "elapsed": next(int(v["_elapsed_steps"]) for v in values if "_elapsed_steps" in v),
+            "rng": next(layer["rng"] for layer in layers if layer["rng"] is not None)}
+
+
+class CartPoleStack(StackedEnvs):
+    """gymnasium's CartPole-v0 (CartPoleEnv, Euler integration, TimeLimit 200)."""
+
+    max_steps = 200
+    gravity, masscart, masspole, length, force_mag, tau = 9.8, 1.0, 0.1, 0.5, 10.0, 0.02
+    total_mass = masspole + masscart
+    polemass_length = masspole * length
+    theta_threshold_radians = 12 * 2 * math.pi / 360
+    x_threshold = 2.4
+
+    def _draw(self, rng):
+        return rng.uniform(low=-0.05, high=0.05, size=(4,))
+
+    def _obs(self, s):
+        return s.T.astype(np.float32)
+
+    def _dynamics(self, s, a):
+        x, x_dot, theta, theta_dot = s
+        force = np.where(a == 1, self.force_mag, -self.force_mag)
+        costheta = np.cos(theta)
+        sintheta = np.sin(theta)
+        temp = (force + self.polemass_length * np.square(theta_dot) * sintheta) / self.total_mass
+        thetaacc = (self.gravity * sintheta - costheta * temp) / (
+            self.length * (4.0 / 3.0 - self.masspole * np.square(costheta) / self.total_mass))
+        xacc = temp - self.polemass_length * thetaacc * costheta / self.total_mass
+        x = x + self.tau * x_dot
+        x_dot = x_dot + self.tau * xacc
+        theta = theta + self.tau * theta_dot
+        theta_dot = theta_dot + self.tau * thetaacc
+        terminated = ((x < -self.x_threshold) | (x > self.x_threshold)
+                      | (theta < -self.theta_threshold_radians) | (theta > self.theta_threshold_radians))
+        return np.stack([x, x_dot, theta, theta_dot]), terminated, np.ones(len(a))
+
+
+class AcrobotStack(StackedEnvs):
+    """gymnasium's Acrobot-v1 (AcrobotEnv, "book" dynamics, one RK4 step of dt = 0.2, TimeLimit 500)."""
+
+    max_steps = 500
+    dt = 0.2
+    m1 = m2 = l1 = 1.0
+    lc1 = lc2 = 0.5
+    I1 = I2 = 1.0
+    g = 9.8
+    MAX_VEL_1, MAX_VEL_2 = 4 * math.pi, 9 * math.pi
+    TORQUES = np.array([-1.0, 0.0, +1])
+
+    def _draw(self, rng):
+        return rng.uniform(low=-0.1, high=0.1, size=(4,)).astype(np.float32)
+
+    def _obs(self, s):
+        return np.stack([np.cos(s[0]), np.sin(s[0]), np.cos(s[1]), np.sin(s[1]), s[2], s[3]], axis=1).astype(np.float32)
+
+    def _dsdt(self, y):
+        m1, m2, l1, lc1, lc2, I1, I2, g, pi = self.m1, self.m2, self.l1, self.lc1, self.lc2, self.I1, self.I2, \
+            self.g, math.pi
+        theta1, theta2, dtheta1, dtheta2, a = y
+        sq = lambda v: np.float_power(v, 2.0)  # noqa: E731  (gymnasium's ** of a numpy scalar: libm's pow)
+        d1 = m1 * lc1**2 + m2 * (l1**2 + lc2**2 + 2 * l1 * lc2 * np.cos(theta2)) + I1 + I2
+        d2 = m2 * (lc2**2 + l1 * lc2 * np.cos(theta2)) + I2
+        phi2 = m2 * lc2 * g * np.cos(theta1 + theta2 - pi / 2.0)
+        phi1 = (
+            -m2 * l1 * lc2 * sq(dtheta2) * np.sin(theta2)
+            - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * np.sin(theta2)
+            + (m1 * lc1 + m2 * l1) * g * np.cos(theta1 - pi / 2)
+            + phi2
+        )
+        ddtheta2 = (a + d2 / d1 * phi1 - m2 * l1 * lc2 * sq(dtheta1) * np.sin(theta2) - phi2) / (
+            m2 * lc2**2 + I2 - sq(d2) / d1)
+        ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
+        return np.stack([dtheta1, dtheta2, ddtheta1, ddtheta2, np.zeros_like(a)])
+
+    def _dynamics(self, s, a):
+        y0 = np.concatenate([s, self.TORQUES[a][None]])  # (5, n): gymnasium's state augmented with the torque
+        dt = self.dt - 0  # rk4 over t = [0, dt]
+        dt2 = dt / 2.0
+        k1 = self._dsdt(y0)
+        k2 = self._dsdt(y0 + dt2 * k1)
+        k3 = self._dsdt(y0 + dt2 * k2)
+        k4 = self._dsdt(y0 + dt * k3)
+        ns = (y0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))[:4]
+        ns = np.stack([_wrap(ns[0], -math.pi, math.pi), _wrap(ns[1], -math.pi, math.pi),
+                       np.minimum(np.maximum(ns[2], -self.MAX_VEL_1), self.MAX_VEL_1),
+                       np.minimum(np.maximum(ns[3], -self.MAX_VEL_2), self.MAX_VEL_2)])
+        terminated = -np.cos(ns[0]) - np.cos(ns[1] + ns[0]) > 1.0
+        return ns, terminated, np.where(terminated, 0.0, -1.0)
+
+
+def _wrap(x: np.ndarray, m: float, M: float) -> np.ndarray:
+    """gymnasium's acrobot.wrap, element by element: subtract (then add) M - m until m <= x <= M."""
+    diff = M - m
+    while (high := x > M).any():
+        x = np.where(high, x - diff, x)
+    while (low := x < m).any():
+        x = np.where(low, x + diff, x)
+    return x
+
+
+STACKS = {"CartPole-v0": CartPoleStack, "Acrobot-v1": AcrobotStack}
+
+
+def make_stack(env_id: str, seeds) -> StackedEnvs:
+    """One environment per seed, stepped together (:class:`StackedEnvs`), agent k's reset with ``seeds[k]``."""
+    env_spec(env_id)
+    return STACKS[env_id](seeds)

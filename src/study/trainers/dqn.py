@@ -18,7 +18,7 @@ import torch
 from .. import calibrate
 from .. import checkpoint as checkpoints
 from ..config import field, require, require_device, seed_sequence
-from ..envs import env_spec, env_state, make_env, preprocess, set_env_state
+from ..envs import env_spec, make_stack, preprocess
 from ..errors import DivergedError
 from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
 from ..metrics import pool_agents
@@ -291,10 +291,10 @@ class Stack:
         self.merged = settings.target_every == 1
         self.uses_target = bool((~self.merged).any())
         self.rngs = [s[2] for s in seeds]
-        self.envs = [make_env(config.env) for _ in seeds]
-        obs = [self._features(e.reset(seed=s[1])[0]) for e, s in zip(self.envs, seeds, strict=True)]
+        self.envs = make_stack(config.env, [s[1] for s in seeds])  # every agent's environment, stepped as arrays
+        obs = self._features(self.envs.first_obs())
         self.replay = StackedReplay(self.A, self.hp.buffer_size, self.spec.features, self.model.dtype, self.device)
-        self.state = Lockstep.new(np.stack(obs), self.hp.episodes, self.hp.epsilon_start)
+        self.state = Lockstep.new(obs, self.hp.episodes, self.hp.epsilon_start)
         self.started = time.perf_counter()
 
     def _features(self, raw) -> np.ndarray:
@@ -327,12 +327,8 @@ class Stack:
         st, n = self.state, len(act)
         st.steps[act] += 1
         st.total_steps += n
-        raw, rewards = [], np.empty(n)
-        terms, truncs = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        for j, k in enumerate(act):
-            o, rewards[j], terms[j], truncs[j], _ = self.envs[k].step(int(actions[j]))
-            raw.append(o)
-        next_obs = self._features(np.stack(raw))
+        raw, rewards, terms, truncs = self.envs.step(act, actions)
+        next_obs = self._features(raw)
         # The authors' gym treated the time limit as terminal; the switch bootstraps through it.
         dones = (terms | (truncs & (not self.hp.bootstrap_truncation))).astype(np.float64)
         self.replay.add(act, self._tensor(st.obs[act]), torch.as_tensor(actions, device=self.device),
@@ -386,7 +382,7 @@ class Stack:
     def end_episodes(self, act: np.ndarray, ended: np.ndarray) -> None:
         """Record finished episodes (:meth:`Lockstep.end_episodes`), reset the environments of those that go on."""
         for k in self.state.end_episodes(act[ended], self.hp, self.spec.solve_threshold):
-            self.state.obs[k] = self._features(self.envs[k].reset()[0])
+            self.state.obs[k] = self._features(self.envs.reset(k))
 
     def seconds(self) -> float:
         """Wall time of this run so far, earlier sessions included."""
@@ -398,7 +394,7 @@ class Stack:
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
                 "replay": rb.state_dict(),
-                "rngs": [g.bit_generator.state for g in self.rngs], "envs": [env_state(e) for e in self.envs],
+                "rngs": [g.bit_generator.state for g in self.rngs], "envs": self.envs.agent_states(),
                 "state": self.state.as_dict()}
 
     def restore(self, blob: dict) -> None:
@@ -413,8 +409,7 @@ class Stack:
         self.replay.load_state_dict(blob["replay"])
         for g, s in zip(self.rngs, blob["rngs"], strict=True):
             g.bit_generator.state = s
-        for e, saved in zip(self.envs, blob["envs"], strict=True):
-            set_env_state(e, saved)
+        self.envs.load_agent_states(blob["envs"])
         self.state = Lockstep.of(blob["state"])
         self.state.seconds, self.started = blob["seconds"], time.perf_counter()
 
@@ -497,8 +492,7 @@ def _scatter(grads: dict[str, torch.Tensor], rows: torch.Tensor, like: dict[str,
 
 def stack_metrics(stack: Stack) -> Metrics:
     """The run's metrics (see :func:`execute`); closes the environments."""
-    for e in stack.envs:
-        e.close()
+    stack.envs.close()
     st = stack.state
     out: Metrics = {"returns": st.returns, "lengths": st.lengths, "epsilon": st.epsilons,
                     "solved_episode": st.solved_at, "loss": st.series["loss"].array(),
