@@ -17,22 +17,24 @@ Gamma = float | torch.Tensor
 """A discount factor: one number, or one per agent (A, 1)."""
 
 
-def td_loss(model: Model, online: Params, target: Params | None, batch: Batch, gamma: Gamma) -> torch.Tensor:
+def td_loss(model: Model, online: Params, target: Params | None, batch: Batch, gamma: Gamma,
+            layers: dict | None = None) -> torch.Tensor:
     """Per-agent MSE between y = r + gamma max_a' Q_target(s', a') (1 - done) and Q_online(s, a): (A,).
 
     batch = (s (A,B,d), a (A,B) long, r (A,B), s' (A,B,d), done (A,B) float). ``target=None``
     means the target network equals the online one (C = 1): then s and s' go through a single
     forward of 2B samples, and y is detached. Agents' losses are independent, so the gradient of
-    their sum is each agent's own gradient. ``gamma`` is a number or one value per agent (A, 1).
+    their sum is each agent's own gradient. ``gamma`` is a number or one value per agent (A, 1). ``layers``:
+    ``model.layers(online)``, computed once for several forwards (None: computed here).
     """
     s, a, r, s2, done = batch
     if target is None:
-        both = model(online, torch.cat([s, s2], dim=1))
+        both = model(online, torch.cat([s, s2], dim=1), layers)
         q_all, q_next = both[:, : s.shape[1]], both[:, s.shape[1] :].detach()
     else:
         with torch.no_grad():
             q_next = model(target, s2)
-        q_all = model(online, s)
+        q_all = model(online, s, layers)
     y = r + gamma * q_next.max(dim=-1).values * (1 - done)
     q = q_all.gather(-1, a[..., None]).squeeze(-1)
     return ((y - q) ** 2).mean(dim=-1)

@@ -135,24 +135,30 @@ class Model:
         """The family's gate layers for inputs x (A, B, d); per-agent angles broadcast as (A, 1, n)."""
         return self.family.gates(params, self._inputs(x))
 
-    def state(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    def layers(self, params: dict[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
+        """The circuit's tensors of the parameters alone (the family's layer matrices), for several forwards of the
+        same parameters (``layers`` below); None where the family shares none."""
+        return self.family.layers(params)
+
+    def state(self, params: dict[str, torch.Tensor], x: torch.Tensor, layers: dict | None = None) -> torch.Tensor:
         """Final states (A, B, 2^n): the family's fast path where it has one, else its gate list evolved."""
-        return self.family.state(params, self._inputs(x))
+        return self.family.state(params, self._inputs(x), layers)
 
     # ------------------------------------------------------------------ outputs
 
-    def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
+    def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor,
+                     layers: dict | None = None) -> torch.Tensor:
         """<O_a> for every agent, input and observable: (A, B, actions)."""
-        return self.observables.expectations(self.state(params, x))
+        return self.observables.expectations(self.state(params, x, layers))
 
     def rescale(self, params: dict[str, torch.Tensor], e: torch.Tensor) -> torch.Tensor:
         """Q = w_out * f(e), f of docs/study.md#s1-4."""
         f = (e + 1) / 2 if self.config.rescaling == "skolik" else e
         return params["w_out"][:, None, :] * f
 
-    def __call__(self, params: dict[str, torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        """Q-values (A, B, actions) of inputs x (A, B, d)."""
-        return self.rescale(params, self.expectations(params, x))
+    def __call__(self, params: dict[str, torch.Tensor], x: torch.Tensor, layers: dict | None = None) -> torch.Tensor:
+        """Q-values (A, B, actions) of inputs x (A, B, d); ``layers``: :meth:`layers` of ``params``, computed once."""
+        return self.rescale(params, self.expectations(params, x, layers))
 
 
 def build_model(config: ModelConfig | dict) -> Model:

@@ -70,8 +70,15 @@ class CircuitFamily:
         """The gate layers for inputs x (A, B, d); per-agent angles broadcast as (A, 1, n)."""
         raise NotImplementedError
 
-    def state(self, params: Params, x: torch.Tensor) -> torch.Tensor:
-        """Final states (A, B, 2^n): the reference engine, the gate list evolved by study.simulator."""
+    def layers(self, params: Params) -> dict[str, torch.Tensor] | None:
+        """The family's tensors that depend on the parameters only (the layer matrices of its fast path), each with
+        the leading agent axis, or None (the reference engine shares nothing). Every forward of the same parameters
+        may take them from one call, :meth:`state`'s ``layers`` (the DQN tick: the action forward and the update)."""
+        return None
+
+    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+        """Final states (A, B, 2^n): the reference engine, the gate list evolved by study.simulator. ``layers``:
+        :meth:`layers` of these parameters, computed once for several forwards (None: computed here)."""
         psi = sim.evolve(self.n, self.gates(params, x), self.cdtype, x.device)
         return psi.expand(*x.shape[:2], psi.shape[-1])
 

@@ -71,7 +71,17 @@ class SkolikBaseline(_Skolik):
                 layers.append(CZRing())
         return layers
 
-    def state(self, params: Params, x: torch.Tensor) -> torch.Tensor:
+    def layers(self, params: Params) -> dict[str, torch.Tensor]:
+        """RZ RY per qubit and layer (A, L, n, 2, 2); up to DENSE_MAX qubits their dense products with the CZ ring."""
+        a, b = params["theta"].unbind(-1)
+        V = _rz_ry(b, a, self.cdtype)  # (A, L, n, 2, 2)
+        if self.n > sim.DENSE_MAX:
+            return {"V": V}
+        U = sim.kron_matrices(V)
+        cz = sim.constant("cz", self.n, self.dtype, V.device) if self.config.entanglement else None
+        return {"U": U if cz is None else cz[:, None] * U}  # CZ ring after the layer: diag(cz) U
+
+    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Fast path: RX(x) on |0...0> (the only per-sample gates), then the shared layers as dense or blocked
         products (see the samples-last section of study.simulator)."""
         xt, cz = self.samples_last(x)
@@ -79,15 +89,12 @@ class SkolikBaseline(_Skolik):
         zero = torch.zeros_like(half)
         col = torch.complex(torch.stack([torch.cos(half), zero], -2), torch.stack([zero, -torch.sin(half)], -2))
         psi = sim.kron_vectors(col.to(self.cdtype).movedim(-1, 1)).transpose(-1, -2)  # RX|0> = (cos, -i sin)
-        a, b = params["theta"].unbind(-1)
-        V = _rz_ry(b, a, self.cdtype)  # (A, L, n, 2, 2)
+        layers = self.layers(params) if layers is None else layers
         if self.n <= sim.DENSE_MAX:
-            U = sim.kron_matrices(V)
-            U = U if cz is None else cz[:, None] * U  # CZ ring after the layer: diag(cz) U
-            for u in U.unbind(1):
+            for u in layers["U"].unbind(1):
                 psi = sim.apply_dense(psi, u)
             return psi.transpose(-1, -2)
-        for v in V.unbind(1):
+        for v in layers["V"].unbind(1):
             psi = sim.apply_shared(psi, v)
             psi = psi if cz is None else psi * cz[:, None]
         return psi.transpose(-1, -2)
@@ -113,25 +120,34 @@ class SkolikReuploading(_Skolik):
             layers.append(Rotation("x", enc[:, :, i]))
         return layers + self.variational(params["theta"][:, None, self.L])
 
-    def state(self, params: Params, x: torch.Tensor) -> torch.Tensor:
+    def layers(self, params: Params) -> dict[str, torch.Tensor]:
+        """V_0|0> as a state and the V_l H per qubit (above DENSE_MAX qubits), or up to DENSE_MAX qubits the state
+        H^n CZ V_0|0> (A, 2^n, 1) and the dense products H^n CZ (V_l H) (A, L-1, 2^n, 2^n) and V_L H (A, 1, ...)."""
+        n, L, cd = self.n, self.L, self.cdtype
+        col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
+        psi = sim.kron_vectors(col0)  # (A, 2^n): V_0 |0>
+        if n > sim.DENSE_MAX:
+            return {"psi": psi, "VH": VH}
+        HC = sim.constant("hcz" if self.config.entanglement else "hd", n, cd, psi.device)  # H^n diag(cz)
+        mid, last = sim.kron_matrices(VH).split([L - 1, 1], dim=1)  # (V_l H) on every qubit
+        return {"psi": torch.matmul(psi, HC.T)[..., None], "mid": torch.matmul(HC, mid), "last": last}
+
+    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Fast path with RX(e) = H RZ(e) H: between two encodings the shared part is H CZ V_l H."""
         n, L, cd = self.n, self.L, self.cdtype
         xt, cz = self.samples_last(x)
-        col0, VH = _skolik_reupload_mats(params["theta"], cd)  # (A, n, 2) and (A, L, n, 2, 2)
+        layers = self.layers(params) if layers is None else layers
         D = sim.rz_phases(self.angle(params["lam"][:, :, :, None] * xt[:, None]), cd).unbind(1)  # L x (A, 2^n, B)
-        psi = sim.kron_vectors(col0)  # (A, 2^n): V_0 |0>
+        psi = layers["psi"]
         if n <= sim.DENSE_MAX:
-            HC = sim.constant("hcz" if cz is not None else "hd", n, cd, xt.device)  # H^n diag(cz)
-            mid, last = sim.kron_matrices(VH).split([L - 1, 1], dim=1)  # (V_l H) on every qubit
-            psi = torch.matmul(psi, HC.T)[..., None]  # H^n CZ V_0|0>, (A, 2^n, 1)
-            U = list(torch.matmul(HC, mid).unbind(1)) + [last[:, 0]]
+            U = list(layers["mid"].unbind(1)) + [layers["last"][:, 0]]
             for i in range(L):
                 psi = sim.apply_dense(psi * D[i], U[i])
             return psi.transpose(-1, -2)
         H = sim.constant("h", n, self.dtype, xt.device)
         psi = psi if cz is None else psi * cz
         psi = sim.apply_shared(psi[..., None], H)
-        VH = VH.unbind(1)
+        VH = layers["VH"].unbind(1)
         for i in range(L):
             psi = sim.apply_shared(psi * D[i], VH[i])
             if i < L - 1:

@@ -66,23 +66,29 @@ class _UQC(CircuitFamily):
                 layers.append(CZRing())
         return layers
 
-    def state(self, params: Params, x: torch.Tensor) -> torch.Tensor:
+    def layers(self, params: Params) -> dict[str, torch.Tensor]:
+        """The RY layers, real: layer 0 on |0...0> (A, 2^n) and the later ones per qubit (A, L-1, n, 2, 2)."""
+        phi = params["phi"]
+        cp, sp = torch.cos(phi), torch.sin(phi)
+        R = torch.stack([cp, -sp, sp, cp], -1).reshape(*phi.shape, 2, 2)  # RY(2 phi), real: (A, L, n, 2, 2)
+        R0, Rr = R.split([1, self.L - 1], dim=1)
+        return {"col": sim.kron_columns(R0[:, 0]), "R": Rr}
+
+    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Fast path, samples last: the first-layer RZs on |0...0> are a global phase per sample; later RZs
         (with the diagonal CZ ring) are one elementwise phase, each RY layer one shared real product."""
         L, cd = self.L, self.cdtype
         xt, cz = self.samples_last(x)
         z = self.encodings_samples_last(params["w"], xt) + params["b"][..., None]  # (A, L, n, B)
-        phi = params["phi"]
-        cp, sp = torch.cos(phi), torch.sin(phi)
-        R = torch.stack([cp, -sp, sp, cp], -1).reshape(*phi.shape, 2, 2)  # RY(2 phi), real: (A, L, n, 2, 2)
-        R0, Rr = R.split([1, L - 1], dim=1)
+        layers = self.layers(params) if layers is None else layers
+        Rr = layers["R"]
         g = -z[:, 0].sum(1)  # exp(-i sum_q z_q) per sample (A, B)
         if L > 1 and self.n > max(sim.DENSE_MAX, 2):  # larger circuits: one hand-differentiated chain
-            col = sim.kron_columns(R0[:, 0])[..., None]  # RY layer 0 on |0...0>, shared: (A, 2^n, 1)
+            col = layers["col"][..., None]  # RY layer 0 on |0...0>, shared: (A, 2^n, 1)
             psi = sim.phase_chain(col, 2 * z[:, 1:], g, Rr, self.config.entanglement)
             return psi.transpose(-1, -2)
         phase = torch.complex(torch.cos(g), torch.sin(g)).to(cd)[:, None, :]
-        psi = sim.kron_columns(R0[:, 0]).to(cd)[..., None] * phase
+        psi = layers["col"].to(cd)[..., None] * phase
         if L > 1:
             D = sim.rz_phases(2 * z[:, 1:], cd)  # (A, L-1, 2^n, B)
             if cz is not None:

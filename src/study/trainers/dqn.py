@@ -20,7 +20,7 @@ from .. import checkpoint as checkpoints
 from ..config import field, require, require_device, seed_sequence
 from ..envs import env_spec, make_stack, preprocess
 from ..errors import DivergedError
-from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
+from ..gradients import grad_norms, loss_and_grads, td_loss
 from ..metrics import pool_agents
 from ..models import GROUPS, Model, ModelConfig
 from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
@@ -295,6 +295,7 @@ class Stack:
         obs = self._features(self.envs.first_obs())
         self.replay = StackedReplay(self.A, self.hp.buffer_size, self.spec.features, self.model.dtype, self.device)
         self.state = Lockstep.new(obs, self.hp.episodes, self.hp.epsilon_start)
+        self.shared: _Shared | None = None  # the online layer matrices of the running tick (act, then update)
         self.started = time.perf_counter()
 
     def _features(self, raw) -> np.ndarray:
@@ -311,16 +312,32 @@ class Stack:
         """One lockstep step of the agents ``act``: every phase, in order."""
         ended = self.step_envs(act, self.act(act))
         self.update(act)
+        self.shared = None
         self.sync_target(act)
         self.end_episodes(act, ended)
 
     def act(self, act: np.ndarray) -> np.ndarray:
         """Epsilon-greedy: every agent draws from its own stream, explore or not (docs/study.md#s4)."""
         rows = solo_padded(act)
+        model, params = self.model.rows(rows), _rows(self.online, rows, self.A)
+        self.shared = self._share(act, rows, model, params)
+        params, layers = (params, None) if self.shared is None else (self.shared.leaves, self.shared.layers)
         with torch.no_grad():
             x = self._tensor(self.state.obs[rows])[:, None, :]
-            greedy = self.model.rows(rows)(_rows(self.online, rows, self.A), x)[: len(act), 0].argmax(-1).cpu().numpy()
+            greedy = model(params, x, layers)[: len(act), 0].argmax(-1).cpu().numpy()
         return _epsilon_greedy([self.rngs[k] for k in act], self.state.eps[act], greedy, self.spec.actions)
+
+    def _share(self, act: np.ndarray, rows: np.ndarray, model: Model, params: dict) -> _Shared | None:
+        """When an agent of ``act`` updates in this tick: the online parameters of ``rows`` as autograd leaves and
+        the model's layer matrices of them, computed once for the action forward and the update (the same
+        operations on the same values as each computing its own: the same bits)."""
+        st = self.state
+        if not (st.training[act] & ((st.steps[act] + 1) % self.hp.update_every == 0)).any():
+            return None  # step_envs counts this step: update() then trains those whose counter hits update_every
+        with torch.enable_grad():
+            leaves = {k: v.detach().requires_grad_(True) for k, v in params.items()}
+            layers = model.layers(leaves)
+        return None if layers is None else _Shared(rows, leaves, layers)
 
     def step_envs(self, act: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One environment step per acting agent, stored in its replay buffer; returns which episodes ended."""
@@ -369,7 +386,16 @@ class Stack:
         target = None if merged else _rows(self.target, rows, self.A)
         gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(rows)]
         model = self.model.rows(rows)
-        loss, grads = loss_and_grads(model, _rows(self.online, rows, self.A), target, batch, gamma)
+        shared = None if self.shared is None else self.shared.at(rows)
+        if shared is None:
+            loss, grads = loss_and_grads(model, _rows(self.online, rows, self.A), target, batch, gamma)
+        else:  # through the layer matrices of act(); another group may go through them after this one
+            params, layers, pos = shared
+            loss = td_loss(model, params, target, batch, gamma, layers)
+            leaves = self.shared.leaves
+            grads = torch.autograd.grad(loss.sum(), list(leaves.values()), retain_graph=True)
+            grads = {k: g if pos is None else g[pos] for k, g in zip(leaves, grads, strict=True)}
+            loss = loss.detach()
         values = torch.stack([loss, *grad_norms(model, grads).values()])
         return {k: g[:n] for k, g in grads.items()}, values[:, :n]
 
@@ -413,6 +439,25 @@ class Stack:
         self.state = Lockstep.of(blob["state"])
         self.state.seconds, self.started = blob["seconds"], time.perf_counter()
 
+
+
+@dataclass
+class _Shared:
+    """The online parameters of the rows ``rows`` of one tick as autograd leaves, and their layer matrices."""
+
+    rows: np.ndarray
+    leaves: dict[str, torch.Tensor]
+    layers: dict[str, torch.Tensor]
+
+    def at(self, rows: np.ndarray) -> tuple[dict, dict, torch.Tensor | None] | None:
+        """Parameters, layer matrices and their positions among ``self.rows`` (None: all, in order) of ``rows``;
+        None where a lone agent among several is computed twice over (its two rows would add their gradients)."""
+        if len(rows) == len(self.rows) and (rows == self.rows).all():
+            return self.leaves, self.layers, None
+        if len(rows) == 2 and rows[0] == rows[1]:
+            return None
+        pos = torch.as_tensor(np.searchsorted(self.rows, rows), device=next(iter(self.leaves.values())).device)
+        return {k: v[pos] for k, v in self.leaves.items()}, {k: v[pos] for k, v in self.layers.items()}, pos
 
 
 def _per_agent(value, device, dtype=torch.float64, column: bool = False):
