@@ -3,7 +3,8 @@
 One agent-step = epsilon-greedy action + environment step + store + the update when scheduled
 (docs/study.md#s4). study trains the Fig. 3 configurations (from params/scaling_ablation.yaml):
 one configuration of A = 10 agents in lockstep, and the packed Fig. 3 CartPole sweep (the four
-re-uploading scaling variants as one stack of 40 agents, study.trainers.packing). PennyLane runs the same
+re-uploading scaling variants as one stack of 40 agents, study.trainers.packing; and with 20 agents
+each, a stack of 80, as a larger sweep packs). PennyLane runs the same
 loop for one agent with default.qubit (torch, backprop), which is what independent PennyLane
 agents cost per agent, however many there are. Both loops start from scratch, so the episodes
 are the short early ones of training, where updates dominate.
@@ -43,18 +44,20 @@ def study_rate(env: str, agents: int = 10) -> float:
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0)
 
 
-def fig3_cartpole_pack(episodes: int) -> packing.PackConfig:
-    """The Fig. 3 CartPole sweep's re-uploading configurations (input/output scaling on/off) as one pack."""
+def fig3_cartpole_pack(episodes: int, agents: int | None = None) -> packing.PackConfig:
+    """The Fig. 3 CartPole sweep's re-uploading configurations (input/output scaling on/off) as one pack, with
+    ``agents`` agents each (None: the sweep's 10)."""
     sweep = load_sweep(project_root() / FIG3_PARAMS, "paper")
-    members = [replace(r.config, dqn=replace(r.config.dqn, episodes=episodes)) for r in sweep.runs
-               if r.config.env == "CartPole-v0" and r.config.model.family == "skolik_reuploading"]
+    members = [replace(r.config, dqn=replace(r.config.dqn, episodes=episodes), agents=agents or r.config.agents)
+               for r in sweep.runs if r.config.env == "CartPole-v0" and r.config.model.family == "skolik_reuploading"]
     return packing.PackConfig(tuple(members))
 
 
-def packed_rate(episodes: int = EPISODES["CartPole-v0"]) -> tuple[float, int]:
-    """Agent-steps per second of the packed Fig. 3 CartPole sweep, and its number of agents."""
-    pack = fig3_cartpole_pack(episodes)
-    packing.execute(fig3_cartpole_pack(1))  # warm-up at the same stack size
+def packed_rate(episodes: int = EPISODES["CartPole-v0"], agents: int | None = None) -> tuple[float, int]:
+    """Agent-steps per second of the packed Fig. 3 CartPole sweep (``agents`` per configuration), and its number
+    of agents."""
+    pack = fig3_cartpole_pack(episodes, agents)
+    packing.execute(fig3_cartpole_pack(1, agents))  # warm-up at the same stack size
     t0 = time.perf_counter()
     m = packing.execute(pack)
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0), pack.agents
@@ -113,20 +116,22 @@ def run(repeats: int = 3) -> dict:
     """Medians over ``repeats`` interleaved measurements of each side (the machine's speed drifts)."""
     rows = []
     for env in EPISODES:
-        ours_runs, theirs_runs, packed_runs = [], [], []
+        ours_runs, theirs_runs, packed_runs = [], [], {10: [], 20: []}
         for _ in range(repeats):
             ours_runs.append(study_rate(env))
             theirs_runs.append(pennylane_rate(env, PENNYLANE_STEPS[env]))
             if env == "CartPole-v0":
-                packed_runs.append(packed_rate()[0])
+                for per_member, runs in packed_runs.items():
+                    runs.append(packed_rate(agents=per_member)[0])
         ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
         rows.append(
             dict(env=env, agents=10, study_agent_steps_per_s=round(ours, 1),
                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))
         )
-        if packed_runs:
-            packed = float(np.median(packed_runs))
-            rows.append(dict(env=f"{env} Fig. 3 sweep packed", agents=fig3_cartpole_pack(1).agents,
-                             study_agent_steps_per_s=round(packed, 1), pennylane_agent_steps_per_s=round(theirs, 2),
-                             speedup=round(packed / theirs, 1)))
+        for per_member, runs in packed_runs.items():
+            if runs:
+                packed = float(np.median(runs))
+                rows.append(dict(env=f"{env} Fig. 3 sweep packed", agents=fig3_cartpole_pack(1, per_member).agents,
+                                 study_agent_steps_per_s=round(packed, 1),
+                                 pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(packed / theirs, 1)))
     return {"unit": "agent-steps per second (action + env step + store + scheduled update)", "rows": rows}
