@@ -18,9 +18,9 @@ import torch
 from .. import calibrate
 from .. import checkpoint as checkpoints
 from ..config import field, require, require_device, seed_sequence
-from ..envs import env_spec, env_state, make_env, preprocess, set_env_state
+from ..envs import env_spec, make_stack, preprocess
 from ..errors import DivergedError
-from ..gradients import grad_norms, loss_and_grads, td_loss  # noqa: F401  (td_loss: part of this module's API)
+from ..gradients import grad_norms, loss_and_grads, td_loss
 from ..metrics import pool_agents
 from ..models import GROUPS, Model, ModelConfig
 from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
@@ -291,10 +291,11 @@ class Stack:
         self.merged = settings.target_every == 1
         self.uses_target = bool((~self.merged).any())
         self.rngs = [s[2] for s in seeds]
-        self.envs = [make_env(config.env) for _ in seeds]
-        obs = [self._features(e.reset(seed=s[1])[0]) for e, s in zip(self.envs, seeds, strict=True)]
+        self.envs = make_stack(config.env, [s[1] for s in seeds])  # every agent's environment, stepped as arrays
+        obs = self._features(self.envs.first_obs())
         self.replay = StackedReplay(self.A, self.hp.buffer_size, self.spec.features, self.model.dtype, self.device)
-        self.state = Lockstep.new(np.stack(obs), self.hp.episodes, self.hp.epsilon_start)
+        self.state = Lockstep.new(obs, self.hp.episodes, self.hp.epsilon_start)
+        self.shared: _Shared | None = None  # the online layer matrices of the running tick (act, then update)
         self.started = time.perf_counter()
 
     def _features(self, raw) -> np.ndarray:
@@ -311,28 +312,40 @@ class Stack:
         """One lockstep step of the agents ``act``: every phase, in order."""
         ended = self.step_envs(act, self.act(act))
         self.update(act)
+        self.shared = None
         self.sync_target(act)
         self.end_episodes(act, ended)
 
     def act(self, act: np.ndarray) -> np.ndarray:
         """Epsilon-greedy: every agent draws from its own stream, explore or not (docs/study.md#s4)."""
         rows = solo_padded(act)
+        model, params = self.model.rows(rows), _rows(self.online, rows, self.A)
+        self.shared = self._share(act, rows, model, params)
+        params, layers = (params, None) if self.shared is None else (self.shared.leaves, self.shared.layers)
         with torch.no_grad():
             x = self._tensor(self.state.obs[rows])[:, None, :]
-            greedy = self.model.rows(rows)(_rows(self.online, rows, self.A), x)[: len(act), 0].argmax(-1).cpu().numpy()
+            greedy = model(params, x, layers)[: len(act), 0].argmax(-1).cpu().numpy()
         return _epsilon_greedy([self.rngs[k] for k in act], self.state.eps[act], greedy, self.spec.actions)
+
+    def _share(self, act: np.ndarray, rows: np.ndarray, model: Model, params: dict) -> _Shared | None:
+        """When an agent of ``act`` updates in this tick: the online parameters of ``rows`` as autograd leaves and
+        the model's layer matrices of them, computed once for the action forward and the update (the same
+        operations on the same values as each computing its own: the same bits)."""
+        st = self.state
+        if not (st.training[act] & ((st.steps[act] + 1) % self.hp.update_every == 0)).any():
+            return None  # step_envs counts this step: update() then trains those whose counter hits update_every
+        with torch.enable_grad():
+            leaves = {k: v.detach().requires_grad_(True) for k, v in params.items()}
+            layers = model.layers(leaves)
+        return None if layers is None else _Shared(rows, leaves, layers)
 
     def step_envs(self, act: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """One environment step per acting agent, stored in its replay buffer; returns which episodes ended."""
         st, n = self.state, len(act)
         st.steps[act] += 1
         st.total_steps += n
-        raw, rewards = [], np.empty(n)
-        terms, truncs = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
-        for j, k in enumerate(act):
-            o, rewards[j], terms[j], truncs[j], _ = self.envs[k].step(int(actions[j]))
-            raw.append(o)
-        next_obs = self._features(np.stack(raw))
+        raw, rewards, terms, truncs = self.envs.step(act, actions)
+        next_obs = self._features(raw)
         # The authors' gym treated the time limit as terminal; the switch bootstraps through it.
         dones = (terms | (truncs & (not self.hp.bootstrap_truncation))).astype(np.float64)
         self.replay.add(act, self._tensor(st.obs[act]), torch.as_tensor(actions, device=self.device),
@@ -373,7 +386,16 @@ class Stack:
         target = None if merged else _rows(self.target, rows, self.A)
         gamma = self.gamma if np.ndim(self.settings.gamma) == 0 else self.gamma[torch.as_tensor(rows)]
         model = self.model.rows(rows)
-        loss, grads = loss_and_grads(model, _rows(self.online, rows, self.A), target, batch, gamma)
+        shared = None if self.shared is None else self.shared.at(rows)
+        if shared is None:
+            loss, grads = loss_and_grads(model, _rows(self.online, rows, self.A), target, batch, gamma)
+        else:  # through the layer matrices of act(); another group may go through them after this one
+            params, layers, pos = shared
+            loss = td_loss(model, params, target, batch, gamma, layers)
+            leaves = self.shared.leaves
+            grads = torch.autograd.grad(loss.sum(), list(leaves.values()), retain_graph=True)
+            grads = {k: g if pos is None else g[pos] for k, g in zip(leaves, grads, strict=True)}
+            loss = loss.detach()
         values = torch.stack([loss, *grad_norms(model, grads).values()])
         return {k: g[:n] for k, g in grads.items()}, values[:, :n]
 
@@ -386,7 +408,7 @@ class Stack:
     def end_episodes(self, act: np.ndarray, ended: np.ndarray) -> None:
         """Record finished episodes (:meth:`Lockstep.end_episodes`), reset the environments of those that go on."""
         for k in self.state.end_episodes(act[ended], self.hp, self.spec.solve_threshold):
-            self.state.obs[k] = self._features(self.envs[k].reset()[0])
+            self.state.obs[k] = self._features(self.envs.reset(k))
 
     def seconds(self) -> float:
         """Wall time of this run so far, earlier sessions included."""
@@ -398,7 +420,7 @@ class Stack:
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
                 "replay": rb.state_dict(),
-                "rngs": [g.bit_generator.state for g in self.rngs], "envs": [env_state(e) for e in self.envs],
+                "rngs": [g.bit_generator.state for g in self.rngs], "envs": self.envs.agent_states(),
                 "state": self.state.as_dict()}
 
     def restore(self, blob: dict) -> None:
@@ -413,11 +435,29 @@ class Stack:
         self.replay.load_state_dict(blob["replay"])
         for g, s in zip(self.rngs, blob["rngs"], strict=True):
             g.bit_generator.state = s
-        for e, saved in zip(self.envs, blob["envs"], strict=True):
-            set_env_state(e, saved)
+        self.envs.load_agent_states(blob["envs"])
         self.state = Lockstep.of(blob["state"])
         self.state.seconds, self.started = blob["seconds"], time.perf_counter()
 
+
+
+@dataclass
+class _Shared:
+    """The online parameters of the rows ``rows`` of one tick as autograd leaves, and their layer matrices."""
+
+    rows: np.ndarray
+    leaves: dict[str, torch.Tensor]
+    layers: dict[str, torch.Tensor]
+
+    def at(self, rows: np.ndarray) -> tuple[dict, dict, torch.Tensor | None] | None:
+        """Parameters, layer matrices and their positions among ``self.rows`` (None: all, in order) of ``rows``;
+        None where a lone agent among several is computed twice over (its two rows would add their gradients)."""
+        if len(rows) == len(self.rows) and (rows == self.rows).all():
+            return self.leaves, self.layers, None
+        if len(rows) == 2 and rows[0] == rows[1]:
+            return None
+        pos = torch.as_tensor(np.searchsorted(self.rows, rows), device=next(iter(self.leaves.values())).device)
+        return {k: v[pos] for k, v in self.leaves.items()}, {k: v[pos] for k, v in self.layers.items()}, pos
 
 
 def _per_agent(value, device, dtype=torch.float64, column: bool = False):
@@ -497,8 +537,7 @@ def _scatter(grads: dict[str, torch.Tensor], rows: torch.Tensor, like: dict[str,
 
 def stack_metrics(stack: Stack) -> Metrics:
     """The run's metrics (see :func:`execute`); closes the environments."""
-    for e in stack.envs:
-        e.close()
+    stack.envs.close()
     st = stack.state
     out: Metrics = {"returns": st.returns, "lengths": st.lengths, "epsilon": st.epsilons,
                     "solved_episode": st.solved_at, "loss": st.series["loss"].array(),
