@@ -15,6 +15,16 @@ variants:
     about: "a second master seed (seed 1), everything else equal"
     set: {seed: 1}
     pool: true
+  encoding_atan_ablation:
+    study: scaling_ablation
+    about: "the authors' later encoding atan(lambda s) on CartPole-v0 instead of lambda s (docs/study.md#s1-2)"
+    set: {model.encoding: atan}
+    only: [group=CartPole-v0]
+  encoding_atan:
+    study: target_period
+    about: "the authors' later encoding atan(lambda s) on CartPole-v0 instead of lambda s (docs/study.md#s1-2)"
+    set: {model.encoding: atan}
+    only: [group=CartPole-v0]
   seed_1_plateau:
     study: barren_plateau
     about: "a second master seed (seed 1): another 1000 parameter sets per n"

@@ -11,7 +11,8 @@ groups:
     set:
       env: CartPole-v0
       dqn: {episodes: 1000, batch_size: 16, update_every: 1, target_every: 1, buffer_size: 10000}
-      model: {observables: [Z0Z1, Z2Z3], rescaling: skolik}
+      # the encoding angle lambda * arctan(obs) of the code that made the CartPole figures (docs/study.md#s10-provenance)
+      model: {observables: [Z0Z1, Z2Z3], rescaling: skolik, encoding: linear}
     vary: &ablation
       model.family: [skolik_baseline, skolik_reuploading]
       model.input_scaling: [true, false]

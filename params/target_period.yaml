@@ -11,7 +11,9 @@ groups:
     set:
       env: CartPole-v0
       dqn: {episodes: 300, batch_size: 16, update_every: 1, buffer_size: 10000}
-      model: {observables: [Z0Z1, Z2Z3], rescaling: skolik}
+      # lambda * arctan(obs), as the C = 1 line's code; for C > 1 the authors' history cannot settle the encoding,
+      # and the figure varies C alone (docs/study.md#s10-provenance)
+      model: {observables: [Z0Z1, Z2Z3], rescaling: skolik, encoding: linear}
     vary:
       dqn.target_every: [1, 500, 1000, 2500]
   Acrobot-v1:

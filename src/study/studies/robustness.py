@@ -37,11 +37,12 @@ def _pairs(results) -> dict[str, dict[str, list]]:
         out.setdefault(r.tags["pair"], {"reference": [], "alternative": []})[r.tags["choice"]].append(r)
     pairs = {}
     for name, runs in out.items():
-        rerun = {_same_run(a): a.key for a in runs["alternative"]}
-        reference = [r for r in runs["reference"] if _same_run(r) in rerun]  # like with like while reruns are missing
-        if any(rerun[_same_run(r)] != r.key for r in reference):  # not only runs the variant leaves as they are
+        same = functools.partial(_same_run, name=name)
+        rerun = {same(a): a.key for a in runs["alternative"]}
+        reference = [r for r in runs["reference"] if same(r) in rerun]  # like with like while reruns are missing
+        if any(rerun[same(r)] != r.key for r in reference):  # not only runs the variant leaves as they are
             pairs[name] = {"reference": reference, "alternative": runs["alternative"],
-                           "missing": [r for r in runs["reference"] if _same_run(r) not in rerun]}
+                           "missing": [r for r in runs["reference"] if same(r) not in rerun]}
     return pairs
 
 
@@ -55,18 +56,21 @@ def _about(name: str) -> dict:
     return _variants().get(name, {"study": "", "about": name})
 
 
-def _same_run(r) -> tuple:
-    """What a reference run and its rerun share: the group and the study's own tags."""
-    return r.group, tuple((k, v) for k, v in r.tags.items() if k not in ("pair", "choice"))
+def _same_run(r, name: str = "") -> tuple:
+    """What a reference run and its rerun share: the group and the study's own tags, less the tag of an axis the
+    variant ``name`` sets for every run (data_seed_1 replaces supervised's data_seed axis by one value)."""
+    replaced = {key.split(".")[-1] for key in (_about(name).get("set") or {})} if name else set()
+    return r.group, tuple((k, v) for k, v in r.tags.items() if k not in ("pair", "choice", *replaced))
 
 
 def pooled(runs: dict[str, list]) -> list[Result]:
     """Each reference run with its rerun's agents added (a second seed, more agents): one larger sample of
     independent agents, judged as the study judges any run (docs/study.md#s11)."""
-    rerun = {_same_run(a): a for a in runs["alternative"]}
+    name = next((r.tags["pair"] for r in runs["reference"]), "")
+    rerun = {_same_run(a, name): a for a in runs["alternative"]}
     out = []
     for r in runs["reference"]:
-        a = rerun.get(_same_run(r))
+        a = rerun.get(_same_run(r, name))
         if a is None:
             continue
         config = replace(r.config, agents=r.config.agents + a.config.agents)
@@ -129,7 +133,8 @@ UQC_C = ("C500_100", "C1000", "C2500", "C5000")  # Tables 4 and 5's other target
 UQC_PERIODS = tuple(f"uqc_{c}" for c in UQC_C)
 VARIANT_OF = {  # panel -> its variant; the figure each kind of study draws (the variants file names the study)
     f"robust_{name}_{figure}": name
-    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "truncation", "agents_23", "agents_74",
+    for figure, names in (("returns", ("seed_1", "seed_1_ablation", "encoding_atan", "encoding_atan_ablation",
+                                       "truncation", "agents_23", "agents_74",
                                        "agents_46", "agents_39",
                                        "observables", *UQC_PERIODS, *(f"entanglement_{c}" for c in UQC_C),
                                        "seed_1_entanglement")),
@@ -288,6 +293,14 @@ CAPTIONS = (
             Another 1000 parameter sets per n: the variance of the first-step gradient norm and both fits, per cost
             and seed. Claim 8 survives the seed where the global cost's variance still falls exponentially and the
             local one's more slowly.
+            """),
+    Caption("The authors' later encoding: scaling_ablation (Fig. 3) and target_period (Fig. 5), CartPole-v0",
+            ("robust_encoding_atan_ablation_returns", "robust_encoding_atan_returns"),
+            look="""
+            The CartPole-v0 Skolik models with the encoding angle of the code that made the paper's CartPole figures,
+            lambda * arctan(s) (solid, the reference), and with the authors' later atan(lambda * arctan(s)) (dashed),
+            which bounds the angle to +-pi/2 and so keeps input scaling from raising the encoding's frequency. Every
+            CartPole Skolik verdict of claims 1 to 6 is judged under both.
             """),
     Caption("Time-limit truncation bootstrapped: scaling_ablation (Fig. 3), CartPole-v0",
             ("robust_truncation_returns",),
