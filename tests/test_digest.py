@@ -170,6 +170,13 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
     index = json.loads(export("smoke", tmp_path / "new-store", folder, ["barren_plateau"]).read_text())
     assert len(index["runs"]) == len(sweep.runs) and not any(m.startswith("barren_plateau") for m in index["missing"])
     assert {p.name: p.read_bytes() for p in folder.glob("*.npz")} == before
+    # A digest another notebook listed is still this run's: a run that moves between notebooks keeps it.
+    entries = json.loads((folder / "index.json").read_text())
+    for entry in entries["runs"].values():
+        entry["notebooks"] = ["supervised"]
+    (folder / "index.json").write_text(json.dumps(entries))
+    index = json.loads(export("smoke", tmp_path / "new-store", folder, ["barren_plateau"]).read_text())
+    assert len(index["runs"]) == len(sweep.runs) and {p.name: p.read_bytes() for p in folder.glob("*.npz")} == before
     served, info = digest.Digests(reports / "smoke" / "digests").serve(sweep)
     assert info["computed"] == 0 and info["cached"] == len(sweep.runs) == len(served)
     summary = report("smoke", reports=reports, notebooks=["barren_plateau"], progress=False)

@@ -102,8 +102,10 @@ def export(profile: str, results: str | os.PathLike = "results", folder: str | o
             result, old = _stored(store, spec), previous.get("runs", {}).get(key, {})
             if result is not None:
                 entry = export_run(folder, spec, result)
-            elif name in old.get("notebooks", []) and (folder / f"{key}.npz").exists():
-                entry, kept = {k: v for k, v in old.items() if k != "notebooks"}, kept + 1
+            elif (folder / f"{key}.npz").exists():  # its digest is this run's, whichever notebook listed it
+                entry = {k: v for k, v in old.items() if k != "notebooks"} or {
+                    "label": spec.label, "bytes": (folder / f"{key}.npz").stat().st_size}
+                kept += 1
             else:
                 index["missing"].append(f"{name}: {spec.label}")
                 continue
