@@ -394,26 +394,28 @@ class Store:
             pass
         return Result(kind, key, path, config, meta, _reader(path))
 
-    def _move_aside(self, path: Path, name: str) -> Path | None:
-        """Rename ``path`` (a symbolic link itself, never its target) into <root>/.quarantine/; None if it cannot."""
+    def _aside(self, path: Path, name: str) -> Path:
+        """Rename ``path`` (a symbolic link itself, never its target) into <root>/.quarantine/<name>-<time>-<tag>;
+        OSError where it cannot."""
         dest = self.root / QUARANTINE / f"{name}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
+        no_symlink(dest.parent)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        os.rename(path, dest)
+        return dest
+
+    def _move_aside(self, path: Path, name: str) -> Path | None:
+        """:meth:`_aside`, or None where it cannot."""
         try:
-            no_symlink(dest.parent)
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            os.rename(path, dest)
+            return self._aside(path, name)
         except OSError:
             return None
-        return dest
 
     def _quarantine(self, path: Path, kind: str, key: str, why: str) -> Path | None:
         """Move a damaged entry to <root>/.quarantine/ with one warning line."""
         if not os.path.lexists(path):  # another process moved it meanwhile
             return None
-        dest = self.root / QUARANTINE / f"{kind}-{key}-{time.strftime('%Y%m%dT%H%M%S')}-{secrets.token_hex(2)}"
         try:
-            no_symlink(dest.parent)
-            dest.parent.mkdir(parents=True, exist_ok=True)
-            os.rename(path, dest)
+            dest = self._aside(path, f"{kind}-{key}")
         except FileNotFoundError:
             return None
         except OSError as e:  # a read-only store: left in place, never served; the healthy entries still are
