@@ -296,8 +296,10 @@ def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[st
                   random_returns: dict | None) -> list[Verdict]:
     """Each pair (a, b): the difference of mean return over all episodes under the noise rule, against
     what the paper expects of it (a AHEAD of b, or NOT_AHEAD: the paper's stated exception). A pair
-    agrees when a is ahead beyond the noise (AHEAD) or not ahead beyond it (NOT_AHEAD), contradicts when
-    the reverse holds beyond the noise, and is level otherwise. ``every``: holds when every pair agrees,
+    agrees when a is ahead beyond the noise (AHEAD), or, for the exception, an absence, when a's lead lies
+    below the equivalence margin beyond the noise (non-inferiority of b, verdict.not_below); it contradicts
+    when a trails beyond the noise (AHEAD) or leads by more than the margin beyond it (NOT_AHEAD); otherwise
+    it is level. ``every``: holds when every pair agrees,
     against when one contradicts; else ("most") holds when more than MAJORITY of them agree, against
     when at least 1 - MAJORITY contradict. A pair neither of whose runs is shown better than random play
     (claim 1's rule, :func:`at_random`) compares two failures to learn: its own "not enough data" row."""
@@ -316,8 +318,10 @@ def compare_pairs(part: V.Part, env: str, compared: list[tuple], expect: list[st
     ses = np.stack([np.hypot(sa, sb) for (_, sa), (_, sb) in stats])
     side = V.beyond(diffs, ses)
     exp_ahead = np.array([e == AHEAD for _, e in informative])[:, None]
-    agree = np.where(exp_ahead, side > 0, side <= 0)
-    contra = np.where(exp_ahead, side < 0, side > 0)
+    # the stated exception is an absence ("this is not the case"): by non-superiority within the margin
+    not_ahead = V.not_below(-diffs, ses, margin(env, random_returns))
+    agree = np.where(exp_ahead, side > 0, not_ahead > 0)
+    contra = np.where(exp_ahead, side < 0, not_ahead < 0)
     if every:
         holds, fails = agree.all(0), contra.any(0)
     else:
