@@ -8,11 +8,11 @@ from study.config import from_dict
 from study.identity import config_hash
 from study.trainers.dqn import DQNRunConfig
 
-WRITTEN_OUT = {  # what validate.py used to spell out: the stored learning check keeps its hash
+WRITTEN_OUT = {  # the learning check's configuration spelled out: params/ give the same hash
     "env": "CartPole-v0", "agents": 10, "seed": 0,
     "dqn": {"episodes": 300, "batch_size": 16, "update_every": 1, "target_every": 1, "buffer_size": 10000},
     "model": {"family": "skolik_reuploading", "n_qubits": 4, "n_layers": 5, "observables": ["Z0Z1", "Z2Z3"],
-              "rescaling": "skolik", "input_scaling": True, "output_scaling": True},
+              "rescaling": "skolik", "input_scaling": True, "output_scaling": True, "encoding": "linear"},
 }
 
 

@@ -26,7 +26,7 @@ from study.sweep import RunSpec
 from study.trainers.dqn import train
 
 REFERENCE = os.path.join(os.path.dirname(__file__), "..", "reports", "paper")
-REF_KEY = "af2597bfd0b8dd09"  # target_period's sample run (study.verify.SAMPLE)
+REF_KEY = "aadf06a6f00c31ae"  # target_period's sample run (study.verify.SAMPLE)
 
 
 def _toy(store: Store, seed: int, digest_too: bool = False):

@@ -613,7 +613,8 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
         stored = _stored_runs(tasks, store)
         failed = [label for label, _ in errs if not stored.get(label, False)]
         runs, kept = len(stored), sum(stored.values())
-        others = " (the others are stored)" if kept == runs - len(failed) else f" ({kept} of {runs} are stored)"
+        others = ("" if kept == 0 else " (the others are stored)") if kept == runs - len(failed) else \
+            f" ({kept} of {runs} are stored)"
         lines = [f"  {label}: {msg}" + (" (stored nonetheless)" if stored.get(label) else "") for label, msg in errs]
         raise SweepRunError(f"{len(failed)} of {runs} runs failed{others}; rerun to complete the sweep "
                             f"once the cause below is fixed:\n" + "\n".join(lines)) from cause

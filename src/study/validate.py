@@ -21,7 +21,7 @@ from .verify import first_difference, same_machine
 FIG3_PARAMS = "params/scaling_ablation.yaml"  # the Fig. 3 configurations, relative to the project root
 CHECK_EPISODES = 300
 # The same configuration is target_period's C = 1 reference run: its committed digest is what a check matches.
-REFERENCE_KEY, REFERENCE_DIR = "af2597bfd0b8dd09", "reports/paper/digests"
+REFERENCE_KEY, REFERENCE_DIR = "aadf06a6f00c31ae", "reports/paper/digests"
 
 
 def fig3_config(env: str = "CartPole-v0", episodes: int | None = None, agents: int | None = None) -> DQNRunConfig:

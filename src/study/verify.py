@@ -39,8 +39,8 @@ ALPHA = 0.01  # a statistical comparison fails below this p-value
 COMPARED_VERSIONS = ("torch", "numpy", "gymnasium")
 # One run per notebook and run kind, as the reference laid them out (reports/paper/run_info.md).
 SAMPLE = (
-    ("target_period", "af2597bfd0b8dd09"),  # dqn, trained in a pack with C = 500, 1000, 2500
-    ("scaling_ablation", "7551b097dcaeda61"),  # dqn, in a pack with other trainable groups
+    ("target_period", "aadf06a6f00c31ae"),  # dqn, trained in a pack with C = 500, 1000, 2500
+    ("scaling_ablation", "5a7da27506b55e30"),  # dqn, in a pack with other trainable groups
     ("entanglement", "a84946f75610b441"),  # dqn, in a pack with the CZ ring on and off
     ("qubit_scaling", "6817398f1b081b62"),  # dqn, trained as agent shards
     ("barren_plateau", "4e4143a14f3c7147"),  # barren_plateau
