@@ -184,11 +184,9 @@ def _curve_summary(c: np.ndarray, steps: np.ndarray, windows: dict | None = None
     rising when cut or falling from its start); ``late_slope``: the least-squares slope over the second half;
     and the mean over each window name -> (first step, end step) as "mean@name" (NaN where the curve
     does not reach the window's end)."""
-    T = c.shape[1]
-    head, edge = max(1, T // V.START_SHARE), max(1, round(V.EDGE_SHARE * T))
-    at = c.argmax(1)
+    head, at = max(1, c.shape[1] // V.START_SHARE), c.argmax(1)
     out = {"start": c[:, :head].mean(1), "peak": c.max(1), "peak_step": steps[at],
-           "interior": (at >= edge) & (at < T - edge), "end": c[:, -1], "median": np.median(c, axis=1),
+           "interior": _interior(at, c.shape[1]), "end": c[:, -1], "median": np.median(c, axis=1),
            "late_slope": _late_slope(c, steps)}
     for name, (a, b) in (windows or {}).items():
         cols = (steps >= a) & (steps < b)
@@ -196,6 +194,12 @@ def _curve_summary(c: np.ndarray, steps: np.ndarray, windows: dict | None = None
         reach = cols.any() and steps[-1] + step >= b
         out[f"mean@{name}"] = c[:, cols].mean(1) if reach else np.full(len(c), np.nan)
     return out
+
+
+def _interior(at: np.ndarray, length: int) -> np.ndarray:
+    """Whether a curve's maximum at index ``at`` is a peak: outside its first and last EDGE_SHARE."""
+    edge = max(1, round(V.EDGE_SHARE * length))
+    return (at >= edge) & (at < length - edge)
 
 
 def _late_slope(c: np.ndarray, steps: np.ndarray) -> np.ndarray:
@@ -266,7 +270,7 @@ def _loss_peaks(r, rs: Resampler, window: int) -> tuple[np.ndarray, bool]:
         peaks = [np.array([np.nanmax(observed)])]
         for i in range(0, len(w), CHUNK):
             peaks.append(np.nanmax(rolling_mean(V.wmean(w[i:i + CHUNK], x), win) + offset, axis=1))
-    interior = bool(_curve_summary(observed[None], np.arange(len(observed)))["interior"][0])
+    interior = bool(_interior(np.argmax(observed), len(observed)))
     return np.concatenate(peaks), interior
 
 

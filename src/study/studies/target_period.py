@@ -7,6 +7,7 @@ import numpy as np
 
 from .. import plots
 from .. import verdict as V
+from ..metrics import loss_curve, steps_before_first_stop
 from ..verdict import Resampler, Verdict
 from . import _rl
 from ._panels import Caption, draw
@@ -113,8 +114,6 @@ def _trend(part: V.Part, env: str, cs: list[int], values: np.ndarray, what: str,
 def _spread_after_peak(r) -> float:
     """How unstable the loss is once past its peak: the coefficient of variation (std / mean) of the per-step
     mean loss over agents from the peak of its rolling mean to the end of the gradients' window."""
-    from ..metrics import loss_curve, steps_before_first_stop
-
     end = steps_before_first_stop(r.metrics)
     smooth, raw = loss_curve(r.metrics)[:end], loss_curve(r.metrics, window=1)[:end]
     tail = raw[int(np.nanargmax(smooth)):]
@@ -128,15 +127,13 @@ def _stability(part: V.Part, env: str, cs: list[int], peaks: np.ndarray, runs, e
     row = _trend(part, env, cs, peaks, "loss peak", edges)
     spread = [_spread_after_peak(r) for r in runs]
     rho, side = V.rank_trend(cs, np.array(spread))
-    code = {V.HOLDS: 0, V.FAILS: 1, V.UNKNOWN: 2}[row.outcome]
-    if side > 0:
-        code = 1  # the loss grows less stable with C beyond the noise
     headline = row.headline + f"; spread after the peak (std / mean) Spearman {rho:+.2f}: " + ", ".join(
         f"C={c}: {v:.2f}" for c, v in zip(cs, spread))
-    return dataclasses.replace(row, outcome=V.OUTCOMES[code], headline=headline,
-                               details={**row.details, "spread_after_peak": spread, "rho_spread": rho},
-                               robustness=row.robustness if code == {V.HOLDS: 0, V.FAILS: 1, V.UNKNOWN: 2}[
-                                   row.outcome] else None)
+    details = {**row.details, "spread_after_peak": spread, "rho_spread": rho}
+    if side > 0:  # the loss grows less stable with C beyond the noise: against, whatever the peaks say
+        robustness = row.robustness if row.outcome == V.FAILS else None
+        return dataclasses.replace(row, outcome=V.FAILS, robustness=robustness, headline=headline, details=details)
+    return dataclasses.replace(row, headline=headline, details=details)
 
 
 def _gradient_peaks(part: V.Part, env: str, cs: list[int], runs) -> Verdict:
