@@ -47,7 +47,8 @@ def test_a_stored_run_has_a_digest_next_to_its_metrics(stored):
         assert (r.path / digest.DIGEST_FILE).exists() and (r.path / "metrics.npz").exists()
         d = digest.of_result(r)
         assert int(d["step_stride"]) == digest.STEP_STRIDE and int(d["digest_version"]) == digest.DIGEST_VERSION
-        assert set(r.metrics) <= set(d)  # the same keys, plus the over-agents block statistics
+        kept = set(r.metrics) - set(digest.UNREAD)  # the keys figures and claims read, plus block statistics
+        assert kept <= set(d) and not set(digest.UNREAD) & set(d) and "loss.agent_var" not in d
         for key in ("returns", "lengths", "epsilon", "solved_episode"):
             np.testing.assert_array_equal(d[key], r.metrics[key])  # episode data in full
         assert d["grad_norm_total"].dtype == np.float32
@@ -59,12 +60,11 @@ def test_digest_curves_equal_full_data_curves(stored):
         full, small = r.metrics, digest.of_result(r)
         assert M.steps_before_first_stop(full) == M.steps_before_first_stop(small) >= 300
         np.testing.assert_array_equal(M.training_steps(full), M.training_steps(small))
-        for key in ("grad_norm_total", "grad_norm_variational", "grad_norm_output_scaling"):
-            for cut in (True, False):
-                for a, b in zip(M.gradient_stats(full, before_solve=cut, key=key),
-                                M.gradient_stats(small, before_solve=cut, key=key), strict=True):
-                    assert len(a) == len(b) > 0
-                    np.testing.assert_allclose(b, a, rtol=1e-5)
+        for cut in (True, False):
+            for a, b in zip(M.gradient_stats(full, before_solve=cut), M.gradient_stats(small, before_solve=cut),
+                            strict=True):
+                assert len(a) == len(b) > 0
+                np.testing.assert_allclose(b, a, rtol=1e-5)
         np.testing.assert_allclose(M.loss_curve(small), M.loss_curve(full), rtol=1e-5)
         (x, s), (y, t) = M.agent_series(full, "loss"), M.agent_series(small, "loss")
         assert s == t == M.RESOLUTION == digest.STEP_STRIDE
@@ -118,6 +118,45 @@ def test_digest_size_and_version(stored, tmp_path):
         digest.load(tmp_path / "bad.npz")
     with pytest.raises(digest.DigestError, match="already a digest"):
         digest.make(d)
+
+
+def test_digest_files_keep_every_bit_and_the_same_arrays_give_the_same_bytes(stored, tmp_path):
+    d = digest.make(stored[0].metrics)
+    d["a_scalar"], d["empty"] = np.array(0.25), np.zeros((0, 3), np.float32)
+    digest.save(tmp_path / "a.npz", d)
+    digest.save(tmp_path / "b.npz", d)
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+    back = digest.load(tmp_path / "a.npz")
+    assert set(back) == set(d)
+    for k, v in d.items():
+        assert back[k].dtype == v.dtype and back[k].shape == v.shape, k
+        assert np.array_equal(back[k], v, equal_nan=v.dtype.kind == "f"), k
+
+
+def test_a_version_1_digest_is_read_as_its_version_2_subset(stored, tmp_path):
+    """Version 1 kept every per-step series and both block statistics of each; reading one gives version 2."""
+    r = stored[0]
+    v2 = digest.make(r.metrics)
+    v1 = dict(v2, digest_version=np.array(1))
+    for key in ("loss", *digest.UNREAD):  # what version 1 also held
+        x = np.asarray(r.metrics[key], dtype=float)
+        v1.setdefault(key, M.block_mean(x, digest.STEP_STRIDE).astype(np.float32))
+        mean, var = (M.block_mean(v, digest.STEP_STRIDE).astype(np.float32) for v in M.over_agents(x))
+        v1.setdefault(f"{key}.agent_mean", mean)
+        v1.setdefault(f"{key}.agent_var", var)
+    with open(tmp_path / "v1.npz", "wb") as f:
+        np.savez_compressed(f, **v1)  # version 1's writer
+    got = digest.load(tmp_path / "v1.npz")
+    assert set(got) == set(v2)
+    assert all(np.array_equal(got[k], v2[k], equal_nan=v2[k].dtype.kind == "f") for k in v2)
+
+
+def test_a_digest_missing_a_statistic_it_needs_is_refused(stored, tmp_path):
+    d = digest.make(stored[0].metrics)
+    del d["grad_norm_total.agent_var"]
+    digest.save(tmp_path / "d.npz", d)
+    with pytest.raises(digest.DigestError, match="grad_norm_total.agent_var is missing"):
+        digest.load(tmp_path / "d.npz")
 
 
 def test_stored_digest_of_another_version_is_made_again_from_the_metrics(stored, tmp_path):

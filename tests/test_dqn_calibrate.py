@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from study import calibrate, envs
+from study import digest as digest_file
 from study.config import from_dict
 from study.paths import project_root
 from study.trainers import dqn
@@ -60,7 +61,7 @@ def test_episode_fraction_is_what_the_reference_runs_measured():
         if digest.get("kind") != "dqn":
             continue
         cfg = digest["config"]
-        steps = np.load(path.with_suffix(".npz"))["agent_steps"].max()
+        steps = digest_file.load(path.with_suffix(".npz"))["agent_steps"].max()
         share = float(steps / (cfg["dqn"]["episodes"] * envs.env_spec(cfg["env"]).max_steps))
         stack = (cfg["env"], digest["meta"].get("packed_in", digest["key"]))
         stacks[stack] = max(stacks.get(stack, 0.0), share)

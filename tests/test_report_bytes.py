@@ -161,10 +161,11 @@ def test_every_generated_page_has_its_title_a_back_link_utf8_and_no_network_scri
     assert "<script src=" not in page, "no script is loaded, local or not: the page needs none"
     assert all('rel="icon"' in p.read_text() and 'href="data:,"' in p.read_text() for p in out.glob("*.html")), \
         "no favicon request either"
-    lab = page.index(":not(.jp-RenderedMarkdown).jp-RenderedHTMLCommon td")  # JupyterLab's: right-aligned
-    style = page.rindex(".jp-RenderedHTMLCommon td,")
+    sheet = (out / "notebook.css").read_text()
+    assert ":not(.jp-RenderedMarkdown).jp-RenderedHTMLCommon td" in sheet  # JupyterLab's: right-aligned
+    lab, style = page.index('href="notebook.css"'), page.rindex(".jp-RenderedHTMLCommon td,")
     assert "text-align:left !important" in page[style:] and style > lab, \
-        "claims tables left-aligned: the page's rule comes after JupyterLab's right alignment and wins"
+        "claims tables left-aligned: the page's rule comes after JupyterLab's style sheet and wins"
 
 
 def test_the_page_shows_every_parameter_the_call_uses(twice):
@@ -216,6 +217,25 @@ def test_a_page_with_a_cdn_script_no_title_or_back_link_is_named(tmp_path):
     assert len(got) == 4 and all(g.startswith("x.html: ") for g in got), got
 
 
+def test_a_page_linking_a_missing_style_sheet_is_named(tmp_path):
+    page = ('<html><head><meta charset="utf-8"><title>x</title><link rel="stylesheet" href="notebook.css"></head>'
+            '<body><a href="index.html">index</a></body></html>')
+    (tmp_path / "x.html").write_text(page)
+    assert page_problems(tmp_path) == ["x.html: links notebook.css, which is not in " + tmp_path.name + "/"]
+    (tmp_path / "notebook.css").write_text("body{}")
+    assert page_problems(tmp_path) == []
+
+
+def test_notebook_pages_share_one_style_sheet():
+    """Every notebook page links notebook.css instead of carrying the lab style sheet (a quarter MB) itself."""
+    pages_ = [p for p in REFERENCE.glob("*.html") if p.with_suffix(".ipynb").exists()]
+    assert len(pages_) >= 7 and (REFERENCE / "notebook.css").stat().st_size > 100_000
+    for page in pages_:
+        text = page.read_text(encoding="utf-8")
+        assert '<link rel="stylesheet" href="notebook.css">' in text, page.name
+        assert ":not(.jp-RenderedMarkdown).jp-RenderedHTMLCommon td" not in text, page.name  # not a second copy
+
+
 def test_the_committed_reference_pages_link_up_offline():
     """Every page of reports/paper: charset, title, back link, no network script, at most 2 MB."""
     assert page_problems(REFERENCE) == []
@@ -231,17 +251,16 @@ def test_the_weight_check_names_what_is_over_budget(tmp_path, monkeypatch):
     (tmp_path / "small.html").write_bytes(b"x" * 10)
     assert pages.weight(tmp_path) == {"digests": 300, "figures": 0, "pages": 10, "notebooks": 200, "other": 0,
                                       "total": 510}
-    monkeypatch.setattr(pages, "REPORT_BYTES", 100)  # the drawn part is 210 bytes; the digests are weighed apart
+    monkeypatch.setattr(pages, "REPORT_BYTES", 500)  # the whole folder, digests included, is 510 bytes
     monkeypatch.setattr(pages, "PAGE_BYTES", 100)
     got = pages.weight_problems(tmp_path)
-    assert len(got) == 2 and "drawn, over 0 MB (figures 0.0" in got[0] and got[1].startswith("big.ipynb: "), got
-    monkeypatch.setattr(pages, "REPORT_BYTES", 300)
+    assert len(got) == 2 and "0.0 MB, over 0 MB (digests 0.0" in got[0] and got[1].startswith("big.ipynb: "), got
+    monkeypatch.setattr(pages, "REPORT_BYTES", 510)
     assert len(pages.weight_problems(tmp_path)) == 1
 
 
 def test_the_committed_reference_is_within_its_weight_budget():
-    """reports/paper's drawn part (figures, pages, notebooks) at most 25 MB, no HTML page or executed notebook over
-    2 MB; its digests are the data and are weighed apart."""
+    """reports/paper at most 60 MB, digests included, and no HTML page or executed notebook over 2 MB."""
     from study.pages import weight_problems
 
     assert weight_problems(REFERENCE) == []

@@ -172,11 +172,12 @@ def _full_metrics(rng, agents: int, steps: int, stops) -> dict:
     """Full DQN-like metrics: each agent's loss a curve of its own plus step noise, NaN after its stop."""
     level = rng.gamma(2.0, 1.0, (agents, 1)) * np.linspace(1, 3, steps)
     loss = level * (1 + 0.05 * rng.normal(size=(agents, steps)))
+    norm = level * (1 + 0.05 * rng.normal(size=(agents, steps)))
     clock = np.tile(np.arange(steps, dtype=float), (agents, 1))
     for k, stop in enumerate(stops):
-        loss[k, stop:], clock[k, stop:] = np.nan, np.nan
+        loss[k, stop:], norm[k, stop:], clock[k, stop:] = np.nan, np.nan, np.nan
     return {"returns": rng.normal(0, 1, (agents, 7)), "train_env_step": clock, "loss": loss,
-            "wall_seconds": np.array(2.0)}
+            "grad_norm_total": norm, "wall_seconds": np.array(2.0)}
 
 
 @pytest.mark.parametrize("stops_a, stops_b, edges", [
@@ -197,7 +198,7 @@ def test_pooled_digests_give_the_digest_of_the_pooled_run(stops_a, stops_b, edge
     for key in ("returns", "loss", "train_steps"):
         np.testing.assert_allclose(pooled[key], whole[key], rtol=1e-6)
     mean_err = np.abs(pooled["loss.agent_mean"] / whole["loss.agent_mean"] - 1)
-    var_err = np.abs(pooled["loss.agent_var"] / whole["loss.agent_var"] - 1)
+    var_err = np.abs(pooled["grad_norm_total.agent_var"] / whole["grad_norm_total.agent_var"] - 1)
     assert np.nanmax(mean_err) < (1e-5 if edges else 0.2) and np.nanmedian(mean_err) < 1e-5
     assert np.nanmedian(var_err) < 0.01 and np.nanmax(var_err) < (0.05 if edges else 0.5)
     assert float(pooled["wall_seconds"]) == 4.0 and int(pooled["step_stride"]) == int(whole["step_stride"])

@@ -1,24 +1,30 @@
 """Digests: a compact, versioned copy of a finished run, enough to redraw its figures and claims.
 
-A digest is a metrics dict with the same keys as the run's full metrics. Episode data (returns,
-lengths, epsilon, solve episode) is kept in full. Every per-training-step series (loss, gradient
-norms, ``train_env_step``) becomes its per-agent means over blocks of ``step_stride`` = 20 steps
-(float32), plus the per-block means of the per-step mean and variance over agents
-(``<key>.agent_mean`` / ``.agent_var``); ``train_steps`` keeps each agent's number of training
-steps. Those are exactly what :mod:`study.metrics` computes its per-step curves from, so a digest
-and the full metrics give the same figures and verdicts (docs/study.md#s5). Runs without per-step
-series (barren plateau, supervised) are small: their digest is their full metrics.
+A digest is a metrics dict holding what figures and claims read (docs/study.md#s5). Episode data
+(returns, lengths, epsilon, solve episode) is kept in full. The per-training-step series that are read,
+``loss`` and ``grad_norm_total`` (:data:`SERIES`), plus ``train_env_step`` that indexes them, become
+their per-agent means over blocks of ``step_stride`` = 20 steps (float32), plus the per-block means of
+the per-step mean and variance over agents (``<key>.agent_mean`` / ``.agent_var``); ``train_steps``
+keeps each agent's number of training steps. Those are exactly what :mod:`study.metrics` computes its
+per-step curves from, so a digest and the full metrics give the same figures and verdicts. The
+per-parameter-group gradient norms and the loss's variance over agents, which no figure or claim reads,
+stay in the full metrics only.
+Runs without per-step series (barren plateau, supervised) are small: their digest is their full metrics.
+Digests are zip files of .npy arrays compressed with LZMA, float arrays as byte planes, with fixed member
+dates so that the same arrays give the same bytes; :func:`load` reads them.
 
 Whoever stores a finished run (:func:`store_run`) writes ``digest.npz`` next to its ``metrics.npz``;
 :mod:`study.report` exports the digests of a profile's runs into ``reports/<profile>/digests/``, and
 :class:`Digests` serves a sweep's runs from such a folder. :func:`open_results` tells the two kinds of
-results folder apart, once, for every caller.
+results folder apart, once, for every caller. A version-1 digest (every per-step series) is read as its
+version-2 subset.
 """
 from __future__ import annotations
 
 import dataclasses
 import hashlib
 import json
+import lzma
 import os
 import sys
 import zipfile
@@ -31,12 +37,17 @@ import numpy as np
 from .errors import one_line
 from .fileio import atomic_path
 from .identity import config_hash, resolve_config
-from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
+from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, training_steps
 from .paths import project_root, shown_path
 from .results import Result
 from .store import METRICS_FILE, Store, record_derived
 
-DIGEST_VERSION = 1  # bump when the layout changes; readers refuse other versions
+DIGEST_VERSION = 2  # bump when the layout changes; readers refuse versions not in READABLE
+READABLE = (1, 2)  # version 1 held every per-step series; it is read as its version-2 subset
+# the per-step series figures and claims read, each with the over-agents block statistics read of it: the loss's
+# mean curve (Fig. 5, claim 6), the gradient norm's mean and variance curves (Figs. 4, 6, 7, 9; docs/study.md#s5)
+SERIES = {"loss": ("agent_mean",), "grad_norm_total": ("agent_mean", "agent_var")}
+UNREAD = ("grad_norm_variational", "grad_norm_input_scaling", "grad_norm_output_scaling")  # full metrics only
 STEP_STRIDE = RESOLUTION  # the resolution of metrics' per-step statistics: digest and full data agree
 DIGEST_FILE, INDEX_FILE, MANIFEST_FILE = "digest.npz", "index.json", "manifest.json"
 MANIFEST_VERSION = 1
@@ -54,26 +65,50 @@ def make(metrics: Mapping[str, Any], stride: int = STEP_STRIDE) -> dict[str, np.
     """The digest of one run's full metrics."""
     if metrics.get("step_stride", 1) != 1:
         raise DigestError("these metrics are already a digest")
-    keys = per_step_keys(metrics) if stride > 1 else []
-    out = {k: np.asarray(v) for k, v in metrics.items() if k not in keys}
+    keys = [k for k in (STEP_INDEX, *SERIES) if k in metrics] if stride > 1 and STEP_INDEX in metrics else []
+    out = {k: np.asarray(v) for k, v in metrics.items() if k not in keys and not (keys and k in UNREAD)}
     if keys:
         out[TRAIN_STEPS] = training_steps(metrics)
         for key in keys:
             x = np.asarray(metrics[key], dtype=float)
             out[key] = block_mean(x, stride).astype(np.float32)
             if key != STEP_INDEX:
-                mean, var = (block_mean(v, stride) for v in over_agents(x))
-                out[f"{key}.agent_mean"], out[f"{key}.agent_var"] = mean.astype(np.float32), var.astype(np.float32)
+                stats = dict(zip(("agent_mean", "agent_var"), over_agents(x)))
+                for stat in SERIES[key]:
+                    out[f"{key}.{stat}"] = block_mean(stats[stat], stride).astype(np.float32)
     out["step_stride"] = np.array(stride if keys else 1)
     out["digest_version"] = np.array(DIGEST_VERSION)
     return out
 
 
+SHUFFLED = "~"  # member "<name>~<dtype>": a float array stored as its byte planes (see save)
+
+
 def save(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """Compressed npz, written atomically."""
-    with atomic_path(path) as tmp:
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
+    """An npz compressed with LZMA, written atomically, its members dated 1980-01-01 so that the same arrays
+    give the same bytes. Float arrays are stored as their byte planes (``<name>~<dtype>``, shape (itemsize,
+    *shape)): the slowly varying high bytes then compress together. On the reference's float32 series the two
+    take a fifth off numpy's deflate; :func:`load` undoes the planes."""
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_LZMA) as zf:
+        for name, value in arrays.items():
+            a = np.asanyarray(value)
+            if a.dtype.kind == "f" and a.size:
+                a = a.astype(a.dtype.newbyteorder("<"), copy=False)
+                name, a = f"{name}{SHUFFLED}{a.dtype.name}", a.reshape(-1).view(np.uint8).reshape(-1, a.itemsize).T
+                a = a.reshape((a.shape[0], *np.shape(value)))
+            member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            member.compress_type = zipfile.ZIP_LZMA
+            with zf.open(member, "w") as f:
+                np.lib.format.write_array(f, a if a.flags.c_contiguous else a.copy(), allow_pickle=False)
+
+
+def _unshuffled(name: str, planes: np.ndarray) -> tuple[str, np.ndarray]:
+    """(name, array) of a member written by save: byte planes back into the float array they came from."""
+    if SHUFFLED not in name:
+        return name, planes
+    name, dtype = name.split(SHUFFLED)
+    values = np.ascontiguousarray(planes.reshape(planes.shape[0], -1).T).view(np.dtype(dtype).newbyteorder("<"))
+    return name, values.reshape(planes.shape[1:]).astype(np.dtype(dtype), copy=False)
 
 
 def write(run_dir: str | os.PathLike, metrics: Mapping[str, Any], meta: Mapping | None = None) -> Path:
@@ -87,15 +122,50 @@ def load(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """The arrays of one digest file; refuses another format version, and one that cannot be read names its file."""
     try:
         with np.load(path, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+            arrays = dict(_unshuffled(k, z[k]) for k in z.files)
     except FileNotFoundError:
         raise
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as e:
+    except (OSError, ValueError, EOFError, TypeError, zipfile.BadZipFile, zlib.error, lzma.LZMAError) as e:
         raise DigestError(f"{path}: cannot be read ({one_line(e)})") from None
     version = int(arrays.get("digest_version", -1))
-    if version != DIGEST_VERSION:
-        raise DigestError(f"{path}: digest format version {version}; this package reads version {DIGEST_VERSION}")
+    if version not in READABLE:
+        raise DigestError(f"{path}: digest format version {version}; this package reads versions "
+                          f"{', '.join(map(str, READABLE))}")
+    if version == 1:
+        arrays = _subset_of_v1(arrays)
+    why = layout_problem(arrays)
+    if why:
+        raise DigestError(f"{path}: {why}")
     return arrays
+
+
+def _subset_of_v1(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A version-1 digest as version 2: the per-step series and statistics no figure or claim reads are dropped."""
+    def read(name: str) -> bool:
+        series, _, stat = name.partition(".")
+        return series not in UNREAD and not (stat and series in SERIES and stat not in SERIES[series])
+    out = {k: v for k, v in arrays.items() if read(k)}
+    out["digest_version"] = np.array(DIGEST_VERSION)
+    return out
+
+
+def layout_problem(arrays: Mapping[str, np.ndarray]) -> str | None:
+    """Why a digest's arrays do not fit its layout (a series without its block statistics, or shapes that do
+    not agree), one phrase; None when they fit."""
+    if int(np.asarray(arrays.get("step_stride", 1))) == 1:
+        return None
+    if STEP_INDEX not in arrays or TRAIN_STEPS not in arrays:
+        return f"a strided digest without {STEP_INDEX!r} and {TRAIN_STEPS!r}"
+    agents, blocks = np.shape(arrays[STEP_INDEX])
+    for key in (k for k in SERIES if k in arrays):
+        if np.shape(arrays[key]) != (agents, blocks):
+            return f"{key} is not of {agents} agents by {blocks} blocks like {STEP_INDEX}"
+        for stat in SERIES[key]:
+            if np.shape(arrays.get(f"{key}.{stat}")) != (blocks,):
+                return f"{key}.{stat} is missing or not of {blocks} blocks"
+    if np.shape(arrays[TRAIN_STEPS]) != (agents,):
+        return f"{TRAIN_STEPS} is not one value per agent ({agents})"
+    return None
 
 
 def _same(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
@@ -184,9 +254,9 @@ class Digests:
             raise DigestError(f"{path.with_suffix('.json')}: cannot be read ({one_line(e)})") from None
         if not isinstance(info, dict):
             raise DigestError(f"{path.with_suffix('.json')}: not a mapping")
-        if info.get("digest_version") != DIGEST_VERSION:
+        if info.get("digest_version") not in READABLE:
             raise DigestError(f"{path.with_suffix('.json')}: digest format version {info.get('digest_version')}; "
-                              f"this package reads version {DIGEST_VERSION}")
+                              f"this package reads versions {', '.join(map(str, READABLE))}")
         if info.get("kind") != spec.kind or _sidecar(self.root, path.stem)[0] != spec.kind:
             raise DigestError(f"{path.with_suffix('.json')}: a digest of kind {info.get('kind')!r}, the run is "
                               f"{spec.kind!r}")

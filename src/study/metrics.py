@@ -193,7 +193,9 @@ def pool_agents(parts: Sequence[Mapping]) -> dict:
     for name in parts[0]:
         if name.endswith(".agent_mean"):
             key = name.removesuffix(".agent_mean")
-            out[name], out[f"{key}.agent_var"] = _pooled_moments(parts, key)
+            out[name], var = _pooled_moments(parts, key)
+            if f"{key}.agent_var" in parts[0]:
+                out[f"{key}.agent_var"] = var
     return out
 
 
@@ -201,8 +203,9 @@ def _pooled_moments(parts: Sequence[Mapping], key: str) -> tuple[np.ndarray, np.
     """Per block, the mean and variance over the agents of every part, from each part's (law of total variance)."""
     width = max(np.shape(p[f"{key}.agent_mean"])[0] for p in parts)
     agents, first, second = np.zeros(width), np.zeros(width), np.zeros(width)
-    for p in parts:
-        m, v = (np.asarray(p[f"{key}.agent_{s}"], dtype=float) for s in ("mean", "var"))
+    for p in parts:  # a digest without the variance of a series (docs/study.md#s5) pools its mean alone
+        m = np.asarray(p[f"{key}.agent_mean"], dtype=float)
+        v = np.asarray(p.get(f"{key}.agent_var", np.zeros_like(m)), dtype=float)
         n = np.sum(~np.isnan(np.asarray(p[key], dtype=float)), axis=0)[: len(m)]  # agents with data per block
         pad = (0, width - len(m))
         m, v, n = np.pad(m, pad), np.pad(v, pad), np.pad(n.astype(float), pad)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 INDEX = "index.html"  # per report folder: links the summary, every report and every figure
 NO_ICON = '<link rel="icon" href="data:,">'  # no favicon request: offline, a page asks the network for nothing
+NOTEBOOK_CSS = "notebook.css"  # per report folder: the lab style sheet every notebook page links (one copy)
 SUMMARY = "summary.md"  # per report folder: every notebook's figures and claims
 SUMMARY_HTML = "summary.html"  # the same, rendered for a browser (UTF-8)
 
@@ -46,10 +47,9 @@ def markdown_page(title: str, text: str, nav: str) -> str:
 
 
 PAGE_BYTES = 2_000_000  # the most one page of a report (HTML or executed notebook) may weigh
-# The most a report folder's drawn part (figures, pages, notebooks: all but its digests) may weigh. The digests
-# are the runs' data, what every figure and verdict is drawn from; they are weighed and shown, not budgeted here
-# (the reference's 114 MB of digests are per-agent, per-step curves; docs/commands.md).
-REPORT_BYTES = 25_000_000
+# The most a report folder may weigh, digests included: reports/paper is 57 MB, of it 44 MB of digests, the
+# per-agent curves every figure and verdict is drawn from (docs/commands.md#weight).
+REPORT_BYTES = 60_000_000
 
 
 class _Page(HTMLParser):
@@ -98,6 +98,10 @@ def page_problems(folder: Path) -> list[str]:
         remote = [s for s in parsed.scripts if "//" in s.split("?")[0] or s.startswith(("http:", "https:"))]
         if remote:
             problems.append(f"{page.name}: loads from the network: {', '.join(remote)}")
+        absent = [s for s in parsed.scripts if s not in remote and not s.startswith("data:")
+                  and not (page.parent / s.split("?")[0]).is_file()]
+        if absent:
+            problems.append(f"{page.name}: links {', '.join(absent)}, which is not in {Path(folder).name}/")
         if page.stat().st_size > PAGE_BYTES:
             problems.append(f"{page.name}: {page.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB")
     return problems
@@ -117,13 +121,12 @@ def weight(folder: Path) -> dict[str, int]:
 
 
 def weight_problems(folder: Path) -> list[str]:
-    """What is over the weight budget in a report folder, one line each: its drawn part (all but the digests)
-    over REPORT_BYTES, an HTML page or executed notebook over PAGE_BYTES."""
+    """What is over the weight budget in a report folder, one line each: the folder over REPORT_BYTES (with its
+    parts), an HTML page or executed notebook over PAGE_BYTES."""
     parts = weight(folder)
-    drawn = parts["total"] - parts["digests"]
-    problems = [f"{Path(folder).name}/: {drawn / 1e6:.1f} MB drawn, over {REPORT_BYTES / 1e6:.0f} MB ("
-                + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k not in ("total", "digests")) + ")"] \
-        if drawn > REPORT_BYTES else []
+    problems = [f"{Path(folder).name}/: {parts['total'] / 1e6:.1f} MB, over {REPORT_BYTES / 1e6:.0f} MB ("
+                + ", ".join(f"{k} {v / 1e6:.1f}" for k, v in parts.items() if k != "total") + ")"] \
+        if parts["total"] > REPORT_BYTES else []
     problems += [f"{p.name}: {p.stat().st_size / 1e6:.1f} MB, over {PAGE_BYTES / 1e6:.0f} MB"
                  for p in sorted([*Path(folder).glob("*.html"), *Path(folder).glob("*.ipynb")])
                  if p.stat().st_size > PAGE_BYTES]

@@ -369,17 +369,17 @@ def palette_png(fig: plt.Figure, dpi: int = PNG_DPI, colours: int = PNG_COLOURS)
     return out.getvalue()
 
 
-def save(fig: plt.Figure, folder: str | Path, name: str) -> list[Path]:
-    """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and .pdf (written, then renamed
-    into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a notebook names that
-    file and its HTML export links it instead of embedding a second copy.
+def save(fig: plt.Figure, folder: str | Path, name: str, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and, in ``formats``, .pdf (each
+    written, then renamed into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a
+    notebook names that file and its HTML export links it instead of embedding a second copy.
 
     No creation date or other time in either file: the same figure gives the same bytes
     (docs/study.md#s5-same-bytes)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for ext in ("png", "pdf"):
+    for ext in ("png", *(f for f in formats if f != "png")):
         final = folder / f"{name}.{ext}"
         with atomic_path(final) as tmp:
             if ext == "png":

@@ -21,6 +21,7 @@ from __future__ import annotations
 import html
 import json
 import logging
+import re
 import time
 from collections import Counter
 from pathlib import Path
@@ -35,6 +36,7 @@ from .fileio import write_text
 from .pages import (
     INDEX,
     NO_ICON,
+    NOTEBOOK_CSS,
     PAGE_STYLE,
     SUMMARY,
     SUMMARY_HTML,
@@ -163,11 +165,16 @@ def _joined_streams(outputs: list) -> list:
 
 
 # The lab template without its network scripts: require.js (widgets), MathJax (no page has TeX) and mermaid (no
-# page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index.
+# page has a diagram) come from a CDN, so offline each is a console error; a bar links back to the index. The
+# lab style sheet (a quarter of a megabyte, the same on every page) is cut out between two markers, written
+# once as notebook.css beside the pages, and linked (:func:`_shared_css`).
+CSS_MARKERS = ("<!--qrl-css-begin-->", "<!--qrl-css-end-->")
 PAGE_TEMPLATE = """{%- extends 'index.html.j2' -%}
 {%- block html_head_js_requirejs -%}{%- endblock html_head_js_requirejs -%}
 {%- block html_head_js_mathjax -%}{%- endblock html_head_js_mathjax -%}
 {%- block html_head_js_mermaidjs -%}{%- endblock html_head_js_mermaidjs -%}
+{%- block notebook_css -%}{{ resources.qrl_css_begin }}{{ super() }}{{ resources.qrl_css_end }}
+{%- endblock notebook_css -%}
 {%- block html_head_css -%}{{ resources.qrl_icon }}<style type="text/css">{{ resources.qrl_style }}</style>
 {%- endblock html_head_css -%}
 {%- block body_header -%}{{ super() }}
@@ -207,11 +214,24 @@ def export_html(notebook: Path) -> Path:
     nb = nbformat.read(str(notebook), as_version=4)
     _linked_figures(nb, notebook)
     resources = {"metadata": {"name": f"{notebook.stem}: qrl-study report"}, "qrl_style": PAGE_STYLE,
-                 "qrl_icon": NO_ICON, "qrl_nav": page_nav(notebook.stem)}
+                 "qrl_icon": NO_ICON, "qrl_nav": page_nav(notebook.stem), "qrl_css_begin": CSS_MARKERS[0],
+                 "qrl_css_end": CSS_MARKERS[1]}
     page, _ = exporter.from_notebook_node(nb, resources=resources)
     path = notebook.with_suffix(".html")
-    write_text(path, page)  # atomic: an interrupted export leaves the previous HTML
+    write_text(path, _shared_css(page, notebook.parent))  # atomic: an interrupted export leaves the previous HTML
     return path
+
+
+def _shared_css(page: str, folder: Path) -> str:
+    """The page with its lab style sheet (between CSS_MARKERS) replaced by a link to ``folder``/notebook.css,
+    which is written with that style sheet where it differs."""
+    head, rest = page.split(CSS_MARKERS[0], 1)
+    styles, tail = rest.split(CSS_MARKERS[1], 1)
+    css = "\n".join(re.findall(r"<style[^>]*>(.*?)</style>", styles, flags=re.S)).strip() + "\n"
+    sheet = folder / NOTEBOOK_CSS
+    if not sheet.is_file() or sheet.read_text(encoding="utf-8") != css:
+        write_text(sheet, css)
+    return f'{head}<link rel="stylesheet" href="{NOTEBOOK_CSS}">{tail}'
 
 
 def stderr_outputs(notebook: Path) -> list[str]:

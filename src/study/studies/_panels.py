@@ -32,12 +32,14 @@ class Caption:
         return "\n\n".join(parts)
 
 
-def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None) -> list[Path]:
-    """Draw and save (PNG and PDF, via study.plots.save) the panels ``names`` (default: all); paths written."""
+def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None,
+         formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
+    """Draw and save (PNG, and PDF in ``formats``, via study.plots.save) the panels ``names`` (default: all);
+    paths written."""
     unknown = [n for n in names or () if n not in panels]
     if unknown:
         raise ValueError(f"panel {unknown[0]!r}: unknown; choose from {', '.join(panels)}")
     saved: list[Path] = []
     for name in names or panels:
-        saved += plots.save(panels[name](results), out, name)
+        saved += plots.save(panels[name](results), out, name, formats)
     return saved

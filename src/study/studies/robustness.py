@@ -147,10 +147,12 @@ PANELS = {panel: FIGURES[panel.rsplit("_", 1)[-1]](name) for panel, name in VARI
 
 
 def panels(results, out, names=None):
-    """Save one figure per variant present (of ``names``, default all); returns the files written."""
+    """Save one figure per variant present (of ``names``, default all); returns the files written. PNG only:
+    these are the robustness page's diagnostics, not the paper's figures, and their PDFs would be a twelfth of
+    the reference's weight (docs/commands.md#weight)."""
     present = _pairs(results)
     names = [n for n in names or PANELS if n not in PANELS or VARIANT_OF[n] in present]
-    return draw(PANELS, results, out, names) if names else []
+    return draw(PANELS, results, out, names, formats=("png",)) if names else []
 
 
 def claims(results) -> list[Verdict]:
