@@ -36,10 +36,11 @@ def test_killed_run_resumes_to_the_same_metrics(tmp_path, env):
         with pytest.raises(Killed):
             train(c, checkpoint=DiesAfter(path, n))
         assert path.is_file()
-    resumed = checkpoint.Checkpoint(path, interval_s=1e9)
-    out = train(c, checkpoint=resumed)
+    resumed, shown = checkpoint.Checkpoint(path, interval_s=1e9), []
+    out = train(c, checkpoint=resumed, progress=lambda done, total, **postfix: shown.append(postfix))
     assert_same_metrics(whole, out)
     assert out["wall_seconds"] > 0
+    assert shown and all(p.get("resumed_at_episode", -1) >= 0 for p in shown), "the bar says it resumed"
 
 
 def test_executor_checkpoint_lives_in_the_store_and_goes_when_the_run_is_done(tmp_path, monkeypatch):

@@ -474,10 +474,11 @@ def _rows(params: dict[str, torch.Tensor], idx: np.ndarray, agents: int) -> dict
 
 
 class Reporter:
-    """Progress of a stack (episodes done, recent mean return, speed), at most every half second and at the end."""
+    """Progress of a stack (episodes done, recent mean return, speed, and the episodes done at the checkpoint it
+    resumed from, if any), at most every half second and at the end."""
 
     def __init__(self, progress: Progress | None):
-        self.progress, self.last = progress, 0.0
+        self.progress, self.last, self.resumed_at = progress, 0.0, None
 
     def __call__(self, stack: Stack) -> None:
         st, hp, now = stack.state, stack.hp, time.perf_counter()
@@ -489,7 +490,8 @@ class Reporter:
         self.progress(int(st.episode.sum()), stack.A * hp.episodes,
                       mean_return=float(np.mean(np.concatenate(recent))) if recent else float("nan"),
                       agent_steps_per_s=st.total_steps / (stack.seconds() or 1e-9),
-                      solved=int((st.solved_at >= 0).sum()))
+                      solved=int((st.solved_at >= 0).sum()),
+                      **({} if self.resumed_at is None else {"resumed_at_episode": self.resumed_at}))
 
 
 def every_agent(idx: np.ndarray, agents: int) -> bool:
@@ -556,8 +558,8 @@ def train(config: DQNRunConfig, progress: Progress | None = None, checkpoint=Non
     """
     stack, report = Stack(config, settings), Reporter(progress)
     saver = checkpoint if checkpoint is not None else checkpoints.current()
-    if saver is not None:
-        saver.resume(stack)
+    if saver is not None and saver.resume(stack):
+        report.resumed_at = int(stack.state.episode.sum())  # the bar says the run went on from a checkpoint
     while len(act := stack.active()):
         stack.tick(act)
         report(stack)
