@@ -13,7 +13,7 @@ import time
 import traceback
 from pathlib import Path
 
-from study.fileio import write_json
+from study.base.fileio import write_json
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results.json"  # the committed record (--record)

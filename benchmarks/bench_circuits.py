@@ -21,10 +21,10 @@ from typing import Callable
 
 import torch
 
-from study.config import to_dict
-from study.gradients import loss_and_grads
-from study.models import build_model
-from study.optim import StackedAMSGrad
+from study.base.config import to_dict
+from study.numerics.gradients import loss_and_grads
+from study.numerics.models import build_model
+from study.numerics.optim import StackedAMSGrad
 from study.validate import fig3_config
 
 GAMMA = 0.99

@@ -19,11 +19,11 @@ from dataclasses import replace
 import numpy as np
 import torch
 
-from study.envs import env_spec, make_env, preprocess
-from study.models import build_model
-from study.paths import project_root
+from study.base.paths import project_root
+from study.numerics.envs import env_spec, make_env, preprocess
+from study.numerics.models import build_model
 from study.pennylane_ref import qnode
-from study.sweep import load_sweep
+from study.pipeline.sweep import load_sweep
 from study.trainers import packing
 from study.trainers.dqn import DQNRunConfig, train
 from study.validate import FIG3_PARAMS, fig3_config

@@ -13,8 +13,8 @@ from dataclasses import replace
 
 import torch
 
-from study.paths import project_root
-from study.sweep import load_sweep
+from study.base.paths import project_root
+from study.pipeline.sweep import load_sweep
 from study.trainers.dqn import train
 
 from .bench_circuits import ACROBOT12, CARTPOLE, median_ms, study_case

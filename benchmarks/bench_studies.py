@@ -24,7 +24,7 @@ import time
 import numpy as np
 import torch
 
-from study.models import Model
+from study.numerics.models import Model
 from study.trainers import barren_plateau as bp
 from study.trainers import supervised as sv
 from study.trainers.dqn import grad_norms

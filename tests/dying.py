@@ -2,7 +2,7 @@
 killed midway would leave the run (the checkpoint tests import it)."""
 from __future__ import annotations
 
-from study import checkpoint
+from study.records import checkpoint
 
 
 class Killed(Exception):

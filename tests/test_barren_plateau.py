@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from study import pennylane_ref as oracle
-from study.config import ConfigError, from_dict
-from study.envs import make_env
-from study.models import Model
-from study.simulator import Observables, Rotation, evolve
+from study.base.config import ConfigError, from_dict
+from study.numerics.envs import make_env
+from study.numerics.models import Model
+from study.numerics.simulator import Observables, Rotation, evolve
 from study.trainers import barren_plateau as bp
 
 

@@ -9,12 +9,12 @@ import pytest
 import torch
 from test_models import input_dim, random_params
 
-from study import circuits, envs
-from study.circuits import CircuitFamily
-from study.config import from_dict
-from study.models import build_model
-from study.optim import StackedAMSGrad
-from study.simulator import Rotation
+from study.base.config import from_dict
+from study.numerics import circuits, envs
+from study.numerics.circuits import CircuitFamily
+from study.numerics.models import build_model
+from study.numerics.optim import StackedAMSGrad
+from study.numerics.simulator import Rotation
 from study.trainers.dqn import DQNRunConfig, train
 
 FAST = [name for name in circuits.names() if circuits.has_fast_path(circuits.get(name))]
@@ -117,7 +117,7 @@ def test_toy_family_runs_dqn(toy):
 
 @pytest.mark.parametrize("family,n", [("uqc_full", 2), ("uqc_full", 4), ("uqc_partial", 4)])
 def test_per_agent_entanglement_equals_each_agent_alone(family, n):
-    from study.models import Model, ModelConfig
+    from study.numerics.models import Model, ModelConfig
 
     torch.manual_seed(0)
     cfg = ModelConfig(family=family, n_qubits=n, n_layers=3, input_dim=4, observables=("Z0",),
@@ -138,7 +138,7 @@ def test_per_agent_entanglement_equals_each_agent_alone(family, n):
 
 
 def test_per_agent_entanglement_is_refused_where_the_fast_path_cannot_switch_it():
-    from study.models import Model, ModelConfig
+    from study.numerics.models import Model, ModelConfig
 
     with pytest.raises(ValueError, match="entanglement per agent"):
         Model(ModelConfig(family="skolik_baseline"), entangled=[True, False])

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from test_verdict import fake_key
 
-from study import verdict as V
-from study.config import from_dict, to_dict
+from study.base.config import from_dict, to_dict
+from study.judging import verdict as V
+from study.judging.verdict import FAILS, HOLDS, UNKNOWN
 from study.studies import _rl, entanglement, qubit_scaling, scaling_ablation, target_period
 from study.trainers.dqn import DQNRunConfig
-from study.verdict import FAILS, HOLDS, UNKNOWN
 
 RANDOM = {"CartPole-v0": 22.0, "Acrobot-v1": -490.0}
 CART, ACRO = "CartPole-v0", "Acrobot-v1"

@@ -280,7 +280,7 @@ def test_sigterm_is_handled_like_ctrl_c(tmp_path, sweep_file):
 
 def test_failing_notebook_cell_is_one_line_naming_notebook_and_cell():
     papermill = pytest.importorskip("papermill")
-    from study.errors import notebook_failure, one_line
+    from study.base.errors import notebook_failure, one_line
 
     e = papermill.exceptions.PapermillExecutionError(
         cell_index=5, exec_count=4, source="x = 1 / 0", ename="ZeroDivisionError",

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from study.cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, main
-from study.verdict import OUTCOMES
+from study.judging.verdict import OUTCOMES
 
 SMOKE = ("barren_plateau", "supervised", "target_period")
 SMALLER = {"target_period": ["--set", "agents=1", "--set", "dqn.episodes=1"]}  # the RL smoke, cut to seconds

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 import torch
 
-from study import devices
-from study.runs import kind
-from study.sweep import load_sweep
+from study.pipeline.sweep import load_sweep
+from study.records import devices
+from study.records.kinds import kind
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA on this machine")
 PARAMS = Path(__file__).resolve().parents[1] / "params"

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import pytest
 
-from study import devices
-from study.identity import config_hash
-from study.sweep import load_sweep
+from study.pipeline.sweep import load_sweep
+from study.records import devices
+from study.records.identity import config_hash
 from study.trainers import dqn
 
 PARAMS = Path(__file__).resolve().parents[1] / "params"

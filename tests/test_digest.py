@@ -1,5 +1,5 @@
-"""Digests (study.digest) give the same curves and verdicts as the full metrics; whoever stores a run writes them; a
-sweep is served from an exported digest folder; `report` redraws a notebook from digests without training."""
+"""Digests (study.records.digest) give the same curves and verdicts as the full metrics; whoever stores a run writes
+them; a sweep is served from an exported digest folder; `report` redraws a notebook from digests without training."""
 from __future__ import annotations
 
 import io
@@ -11,10 +11,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from study import digest
-from study import metrics as M
-from study.models import ModelConfig
-from study.store import Store
+from study.numerics.models import ModelConfig
+from study.records import digest
+from study.records import metrics as M
+from study.records.store import Store
 from study.trainers.dqn import DQNConfig, DQNRunConfig, execute
 
 RANDOM = {"CartPole-v0": 22.0}  # random-policy return, fixed so that the test plays no extra episodes
@@ -147,8 +147,8 @@ def test_runs_without_per_step_series_keep_their_full_metrics():
 
 
 def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys):
-    from study.executors import run_sweep
     from study.notebook import load
+    from study.pipeline.executors import run_sweep
     from study.report import export, report
 
     results, reports = tmp_path / "results", tmp_path / "reports"
@@ -200,8 +200,8 @@ def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys
 
 
 def test_missing_digests_name_the_folder_from_the_checkout_whatever_the_cwd(monkeypatch):
-    from study.paths import project_root
-    from study.sweep import load_sweep
+    from study.base.paths import project_root
+    from study.pipeline.sweep import load_sweep
 
     root = project_root()
     monkeypatch.chdir(root / "notebooks")  # where Jupyter runs the notebooks

@@ -65,7 +65,7 @@ def test_every_relative_link_of_the_readme_the_docs_and_the_reference_resolves()
 def test_one_tally_everywhere():
     """README (first screen and counts), summary.md, index.html and the terminal print the one tally of the
     committed reference (claims_table.tally: the paper's rows, the extension apart, robustness never added)."""
-    from study.claims_table import tally
+    from study.judging.claims_table import tally
     from study.reproduce import tally as terminal
 
     paper = ROOT / "reports" / "paper"

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from study import envs, metrics
-from study.config import ConfigError, from_dict
+from study.base.config import ConfigError, from_dict
+from study.numerics import envs
+from study.records import metrics
 from study.trainers import dqn
 from study.trainers.dqn import DQNRunConfig, StackedReplay, train
 

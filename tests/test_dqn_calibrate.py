@@ -7,9 +7,10 @@ import pickle
 import numpy as np
 import pytest
 
-from study import calibrate, envs
-from study.config import from_dict
-from study.paths import project_root
+from study.base import calibrate
+from study.base.config import from_dict
+from study.base.paths import project_root
+from study.numerics import envs
 from study.trainers import dqn
 
 

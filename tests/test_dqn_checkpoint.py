@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from dying import DiesAfter, Killed  # the tests folder is on sys.path (conftest.py)
 
-from study import checkpoint
-from study.config import from_dict
-from study.store import Store
+from study.base.config import from_dict
+from study.records import checkpoint
+from study.records.store import Store
 from study.trainers.dqn import DQNRunConfig, train
 
 
@@ -66,8 +66,8 @@ def test_executor_checkpoint_lives_in_the_store_and_goes_when_the_run_is_done(tm
 
 def test_a_resumed_run_says_so_in_its_meta(tmp_path):
     """Its meta's start and wall time are the last process's part only, so the meta marks it as resumed."""
-    from study.executors import Task, run_task
-    from study.runs import KINDS
+    from study.pipeline.executors import Task, run_task
+    from study.records.kinds import KINDS
 
     c = cfg(agents=1, dqn={"episodes": 3})
     task = lambda root: Task(0, "dqn", KINDS["dqn"], c, str(root), "one agent", 1, "local")  # noqa: E731

@@ -4,7 +4,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from study.config import ConfigError, from_dict
+from study.base.config import ConfigError, from_dict
 from study.trainers import barren_plateau, dqn, supervised
 
 pytestmark = pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.config import ConfigError, from_dict
+from study.base.config import ConfigError, from_dict
 from study.trainers import packing
 from study.trainers.dqn import DQNRunConfig, train
 
@@ -53,13 +53,13 @@ def test_structure_key_ignores_per_agent_settings_only():
 
 
 def test_pack_config_round_trips_through_the_store(tmp_path):
-    from study.config import to_dict
-    from study.store import Store
+    from study.base.config import to_dict
+    from study.records.store import Store
 
     pack = packing.PackConfig(members()[:2])
     assert from_dict(packing.PackConfig, to_dict(pack)) == pack
     store = Store(tmp_path)
-    from study.runs import DQN_ARRAYS
+    from study.records.kinds import DQN_ARRAYS
 
     r = store.put("dqn_pack", pack, {name: np.zeros(2) for name in DQN_ARRAYS})
     assert store.get("dqn_pack", to_dict(pack)).key == r.key

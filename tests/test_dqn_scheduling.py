@@ -7,11 +7,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from study import scheduling
-from study.config import from_dict
-from study.executors import run_sweep
-from study.store import Store
-from study.sweep import RunSpec
+from study.base.config import from_dict
+from study.pipeline import scheduling
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import RunSpec
+from study.records.store import Store
 from study.trainers.dqn import DQN_SHARD, DQNRunConfig, train
 
 MODEL = {"n_layers": 2, "precision": "complex128"}
@@ -166,7 +166,7 @@ def test_dask_runs_shards_like_one_process(tmp_path, force_shards):
 
 def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from study import executors
+    from study.pipeline import executors
 
     seen, opened, plan_run = [], [], scheduling.run
     monkeypatch.setattr(scheduling, "run", lambda specs, store, workers, compute: (

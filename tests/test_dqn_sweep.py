@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.executors import run_sweep
-from study.paths import project_root
-from study.store import Store
-from study.sweep import load_sweep
+from study.base.paths import project_root
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import load_sweep
+from study.records.store import Store
 
 
 @pytest.fixture(scope="module")

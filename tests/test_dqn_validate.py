@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 
 from study import validate
-from study.config import from_dict
-from study.identity import config_hash
+from study.base.config import from_dict
+from study.records.identity import config_hash
 from study.trainers.dqn import DQNRunConfig
 
 WRITTEN_OUT = {  # the learning check's configuration spelled out: params/ give the same hash
@@ -32,7 +32,7 @@ def test_learning_report_blocks_and_solves():
 def test_the_docs_quote_the_reference_digest():
     """The numbers docs/performance.md gives for `make validate` are the committed digest's, not a copy that can
     drift."""
-    from study.paths import project_root
+    from study.base.paths import project_root
 
     page = (project_root() / "docs" / "performance.md").read_text()
     block = page.split("<!-- validate-reference -->\n```\n", 1)[1].split("\n```\n<!-- /validate-reference -->")[0]
@@ -40,8 +40,8 @@ def test_the_docs_quote_the_reference_digest():
 
 
 def test_compare_with_reference_names_the_first_differing_episode():
-    from study import digest
-    from study.paths import project_root
+    from study.base.paths import project_root
+    from study.records import digest
 
     ref = digest.load(project_root() / validate.REFERENCE_DIR / f"{validate.REFERENCE_KEY}.npz")["returns"]
     assert validate.compare_with_reference(ref.copy()).endswith(": yes")

@@ -1,4 +1,4 @@
-"""The stacked environments (study.envs.StackedEnvs) against gymnasium: the same bits, agent by agent.
+"""The stacked environments (study.numerics.envs.StackedEnvs) against gymnasium: the same bits, agent by agent.
 
 Each check steps a random subset of the agents with random actions, as the trainer's lockstep does once agents
 finish, resets an agent as soon as its episode ends, and compares observations (bit for bit, float32),
@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from study.checkpoint import read_file, write_file
-from study.envs import STACKS, env_state, make_env, make_stack, set_env_state
+from study.numerics.envs import STACKS, env_state, make_env, make_stack, set_env_state
+from study.records.checkpoint import read_file, write_file
 
 
 def play(env_id: str, seeds: list[int], steps: int, seed: int = 0, gyms=None, stack=None) -> tuple[int, int]:

@@ -8,11 +8,11 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
 
-from study import executors
-from study import store as store_mod
-from study.executors import SweepRunError, run_sweep
-from study.store import Store
-from study.sweep import load_sweep
+from study.pipeline import executors
+from study.pipeline.executors import SweepRunError, run_sweep
+from study.pipeline.sweep import load_sweep
+from study.records import store as store_mod
+from study.records.store import Store
 
 TESTS = str(Path(__file__).resolve().parent)  # handed to subprocesses for toykind
 
@@ -177,7 +177,7 @@ def test_serial_failure_is_one_line_per_run_and_keeps_the_other_runs(sweep, tmp_
 def test_diverged_run_fails_in_one_line_and_is_not_stored(sweep, tmp_path, monkeypatch):
     import pickle
 
-    from study.errors import DivergedError
+    from study.base.errors import DivergedError
 
     def diverges(config, progress=None):
         raise DivergedError(7, "agent 0: loss nan, gradient norm nan")
@@ -192,8 +192,8 @@ def test_diverged_run_fails_in_one_line_and_is_not_stored(sweep, tmp_path, monke
 
 
 def test_real_dqn_run_that_diverges_stops_on_the_pool(tmp_path):
-    from study.config import from_dict
-    from study.sweep import RunSpec
+    from study.base.config import from_dict
+    from study.pipeline.sweep import RunSpec
     from study.trainers.dqn import DQNRunConfig
 
     huge = {"variational": 1e39, "input_scaling": 1e39, "output_scaling": 1e39}  # float32 parameters overflow
@@ -205,7 +205,7 @@ def test_real_dqn_run_that_diverges_stops_on_the_pool(tmp_path):
 
 @pytest.mark.parametrize("root", ["/proc/study-results", "/proc/self/status/results"])
 def test_unwritable_results_folder_fails_before_any_compute(sweep, root, monkeypatch):
-    from study.preflight import PreflightError
+    from study.records.preflight import PreflightError
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     with pytest.raises(PreflightError, match=f"results folder '{root}' is not writable"):
@@ -221,7 +221,7 @@ def _no_compute(config, progress=None):
                                           ("http://localhost:8786", "unknown scheme 'http'"),
                                           ("tcp://127.0.0.1:1", "cannot reach 127.0.0.1:1")])
 def test_bad_scheduler_fails_before_any_compute(sweep, tmp_path, monkeypatch, address, why):
-    from study.preflight import PreflightError
+    from study.records.preflight import PreflightError
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     with pytest.raises(PreflightError, match=why):
@@ -229,7 +229,7 @@ def test_bad_scheduler_fails_before_any_compute(sweep, tmp_path, monkeypatch, ad
 
 
 def test_run_too_big_for_memory_fails_before_any_compute(sweep, tmp_path, monkeypatch):
-    from study.preflight import PreflightError
+    from study.records.preflight import PreflightError
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     monkeypatch.setattr(toykind, "memory_bytes", lambda c: {"state vectors": 2.0**43, "replay buffer": 2.0**20},
@@ -243,8 +243,8 @@ _CONCURRENT = r"""
 import sys, time
 sys.path.insert(0, sys.argv[2])
 import toykind
-from study.executors import run_sweep
-from study.sweep import load_sweep
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import load_sweep
 
 real = toykind.execute
 
@@ -278,8 +278,8 @@ _PARENT = r"""
 import os, sys
 sys.path.insert(0, sys.argv[2])
 import toykind
-from study.executors import run_sweep
-from study.sweep import load_sweep
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import load_sweep
 
 print(os.getpid(), flush=True)
 run_sweep(load_sweep(sys.argv[3], "paper"), sys.argv[1], workers=1, progress=True)
@@ -345,9 +345,9 @@ def test_dask_failing_run_is_one_line(sweep, cluster, tmp_path):
 
 
 def test_dask_worker_checks_its_own_memory_before_computing(sweep, tmp_path, monkeypatch):
-    from study.executors import Task, run_task
-    from study.preflight import PreflightError
-    from study.runs import KINDS
+    from study.pipeline.executors import Task, run_task
+    from study.records.kinds import KINDS
+    from study.records.preflight import PreflightError
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     monkeypatch.setattr(toykind, "memory_bytes", lambda c: {"state vectors": 2.0**60}, raising=False)
@@ -358,8 +358,8 @@ def test_dask_worker_checks_its_own_memory_before_computing(sweep, tmp_path, mon
 
 
 def test_memory_estimates_of_the_real_kinds():
-    from study.config import from_dict
-    from study.preflight import memory_estimate
+    from study.base.config import from_dict
+    from study.records.preflight import memory_estimate
     from study.trainers.barren_plateau import BarrenPlateauConfig
     from study.trainers.dqn import DQNRunConfig
     from study.trainers.packing import PackConfig

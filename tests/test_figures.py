@@ -15,7 +15,7 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from study import plots  # noqa: E402
+from study.figures import plots  # noqa: E402
 from study.notebook import load  # noqa: E402
 from study.studies import study  # noqa: E402
 
@@ -33,7 +33,7 @@ EPISODES, STRIDE = 30, 20
 
 
 def _dqn_metrics(rng, agents: int, steps: int) -> dict:
-    """A digest (study.digest's layout: per-step series as 20-step block means) of ``steps`` training steps."""
+    """A digest (study.records.digest's layout: per-step series as 20-step block means) of ``steps`` training steps."""
     blocks = steps // STRIDE
     out = {"returns": rng.normal(50, 10, (agents, EPISODES)), "step_stride": np.array(STRIDE),
            "train_steps": np.full(agents, steps), "train_env_step": np.tile(np.arange(blocks) * STRIDE, (agents, 1))}

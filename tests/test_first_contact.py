@@ -15,11 +15,14 @@ import nbformat
 import numpy as np
 import pytest
 
-from study import digest, notebook, paths, plots
+from study import notebook
+from study.base import paths
 from study.cli import main
+from study.figures import plots
+from study.pipeline.sweep import SweepError, load_sweep
+from study.records import digest
+from study.records.kinds import DQN_ARRAYS
 from study.reproduce import reproduce, summary_markdown
-from study.runs import DQN_ARRAYS
-from study.sweep import SweepError, load_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE_DQN = {name: np.zeros((2, 3)) for name in DQN_ARRAYS}  # a stored dqn run holds every one of these arrays
@@ -135,7 +138,7 @@ def test_overriding_a_key_an_axis_sets_is_an_error():
 
 
 def test_ls_lists_stored_and_missing_runs_with_labels(tmp_path, capsys):
-    from study.store import Store
+    from study.records.store import Store
 
     sweep = load_sweep(ROOT / "params" / "target_period.yaml", "smoke")
     store = Store(tmp_path / "results")
@@ -258,7 +261,7 @@ def test_no_process_prints_the_cartpole_v0_warning():
     """gymnasium's out-of-date notice for CartPole-v0 comes once per process, sweep workers included, where it
     split the progress bars: the package's environments never print it, whatever imported gymnasium first."""
     code = ("import warnings; warnings.simplefilter('default'); import gymnasium\n"
-            "from study.envs import make_env; make_env('CartPole-v0').reset(seed=0)\n"
+            "from study.numerics.envs import make_env; make_env('CartPole-v0').reset(seed=0)\n"
             "from multiprocessing import get_context\n"
             "with get_context('spawn').Pool(1) as pool: pool.map(make_env, ['CartPole-v0'])")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
@@ -339,7 +342,7 @@ def test_a_sweep_stopped_with_ctrl_c_leaves_the_previous_report(tmp_path, monkey
 
 
 def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys, monkeypatch):
-    from study.store import Store
+    from study.records.store import Store
 
     sweep = notebook.load("target_period", "paper")
     monkeypatch.setattr(notebook, "forecast", lambda specs, store, workers: (7200.0, 8))
@@ -349,7 +352,7 @@ def test_paper_profile_warns_with_the_estimate_before_computing(tmp_path, capsys
 
 
 def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
-    from study.store import Store
+    from study.records.store import Store
 
     sweep = notebook.load("target_period", "smoke")
     notebook._warn_before_compute(sweep, list(sweep.runs), Store(tmp_path), workers=1)
@@ -361,7 +364,7 @@ def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
     sweep = notebook.load("target_period", "smoke")
     with pytest.raises(LookupError, match="none of the 8 runs of target_period"):
         notebook.run(sweep, tmp_path / "results", stored_only=True)
-    from study.store import Store
+    from study.records.store import Store
 
     first = sweep.runs[0]
     Store(tmp_path / "results").put(first.kind, first.config, FAKE_DQN, {})

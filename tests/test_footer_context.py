@@ -8,7 +8,8 @@ from types import SimpleNamespace as NS
 import matplotlib.pyplot as plt
 import numpy as np
 
-from study import notebook, plots
+from study import notebook
+from study.figures import plots
 from study.studies._panels import draw
 
 

@@ -5,12 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from study import checkpoint, scheduling
-from study.executors import interrupted_note
-from study.fileio import write_json
-from study.runs import kind as run_kind
-from study.store import Store
-from study.sweep import load_sweep
+from study.base.fileio import write_json
+from study.pipeline import scheduling
+from study.pipeline.executors import interrupted_note
+from study.pipeline.sweep import load_sweep
+from study.records import checkpoint
+from study.records.kinds import kind as run_kind
+from study.records.store import Store
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -11,11 +11,12 @@ from pathlib import Path
 import matplotlib
 import pytest
 
-from study import compare, notebook, plots
+from study import compare, notebook
+from study.base.config import ConfigError
 from study.cli import EXIT_OK, EXIT_USAGE, main
-from study.config import ConfigError
+from study.figures import plots
 from study.pages import page_problems
-from study.sweep import SweepError, command, load_sweep, parse_assignments
+from study.pipeline.sweep import SweepError, command, load_sweep, parse_assignments
 
 matplotlib.use("Agg")
 ROOT = Path(__file__).resolve().parents[1]
@@ -413,7 +414,7 @@ def test_the_terminal_prints_the_verdict_tally(tmp_path):
 
 
 def test_a_finished_task_leaves_one_line_and_no_bar_for_the_closing_line_to_land_on(capsys):
-    from study.executors import _Bars
+    from study.pipeline.executors import _Bars
 
     bars = _Bars(True, {0: "CartPole-v0 C=1", 1: "CartPole-v0 C=500"}, 2, "target_period")
     for rid in (0, 1):

@@ -9,10 +9,10 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from study.checkpoint import Checkpoint
-from study.executors import run_sweep
-from study.store import Store
-from study.sweep import RunSpec, load_sweep
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import RunSpec, load_sweep
+from study.records.checkpoint import Checkpoint
+from study.records.store import Store
 from study.trainers import packing
 from study.trainers.dqn import train
 from study.validate import fig3_config
@@ -24,7 +24,7 @@ EPISODES = 200
 def paper_config(notebook: str, first_agent: int = 0, agents: int = 2, **want):
     """Agents first_agent.. of the paper-profile run of params/<notebook>.yaml whose model has the settings
     ``want``, cut to EPISODES episodes (agents chosen among the reference's shortest first 200 episodes)."""
-    from study.paths import project_root
+    from study.base.paths import project_root
 
     runs = [r.config for r in load_sweep(project_root() / "params" / f"{notebook}.yaml", "paper").runs
             if r.config.env == "CartPole-v0" and all(getattr(r.config.model, k) == v for k, v in want.items())]

@@ -1,4 +1,5 @@
-"""study.models against the PennyLane oracle (docs/study.md#s1), config errors, StackedAMSGrad (docs/study.md#s2)."""
+"""study.numerics.models against the PennyLane oracle (docs/study.md#s1), config errors,
+StackedAMSGrad (docs/study.md#s2)."""
 from __future__ import annotations
 
 import math
@@ -6,11 +7,11 @@ import math
 import pytest
 import torch
 
-from study import circuits
 from study import pennylane_ref as oracle
-from study.config import ConfigError, from_dict
-from study.models import ModelConfig, build_model
-from study.optim import StackedAMSGrad
+from study.base.config import ConfigError, from_dict
+from study.numerics import circuits
+from study.numerics.models import ModelConfig, build_model
+from study.numerics.optim import StackedAMSGrad
 
 
 def observables_for(n: int) -> list[str]:
@@ -257,8 +258,8 @@ def test_stacked_amsgrad_equals_torch_adam_amsgrad_per_agent():
 
 
 def gate_list_state(model, params, x):
-    """The state of Model.circuit's plain gate list, run through study.simulator.evolve."""
-    from study.simulator import evolve
+    """The state of Model.circuit's plain gate list, run through study.numerics.simulator.evolve."""
+    from study.numerics.simulator import evolve
 
     return evolve(model.n, model.circuit(params, x), model.cdtype)
 
@@ -285,7 +286,7 @@ def test_model_state_equals_gate_list(family, n, ent):
 @pytest.mark.parametrize("family", ["skolik_baseline", "skolik_reuploading", "uqc_full"])
 def test_blocked_paths_match_pennylane(monkeypatch, family, dense_max, block):
     """Every way of applying the shared products (dense, first/middle/last blocks, real views) is exact."""
-    import study.simulator as sim
+    import study.numerics.simulator as sim
 
     monkeypatch.setattr(sim, "DENSE_MAX", dense_max)
     monkeypatch.setattr(sim, "AGENT_BLOCK", block)
@@ -332,8 +333,8 @@ def test_linear_encoding_matches_pennylane(family):
 def test_encoding_keeps_the_keys_of_runs_made_before_it():
     """``encoding: atan`` (the default) is left out of a run's identity, so committed digests keep their keys;
     ``linear`` is a new run; a UQC family refuses ``linear`` in one line."""
-    from study.config import to_dict
-    from study.identity import config_hash
+    from study.base.config import to_dict
+    from study.records.identity import config_hash
     from study.trainers.dqn import DQNRunConfig
 
     plain = {"model": {"family": "skolik_reuploading"}}

@@ -9,10 +9,10 @@ import pytest
 from test_claims import ACRO, CART, RANDOM, flat, hump, run
 from test_verdict import bp_run, fake_key
 
-from study import verdict as V
+from study.judging import verdict as V
+from study.judging.verdict import FAILS, HOLDS, UNKNOWN
 from study.studies import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 from study.trainers.supervised import SupervisedConfig
-from study.verdict import FAILS, HOLDS, UNKNOWN
 
 
 def main(verdicts, claim=None, env=None):

@@ -1,11 +1,11 @@
 """The README's claims table and counts are generated from the committed reports/paper claims.json files
-(study.claims_table); the committed README must equal that rendering."""
+(study.judging.claims_table); the committed README must equal that rendering."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from study.claims_table import MARKERS, readme_blocks, render_readme
+from study.judging.claims_table import MARKERS, readme_blocks, render_readme
 from study.reproduce import notebook_names
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from study.config import from_dict
+from study.base.config import from_dict
 from study.trainers.dqn import DQNRunConfig, train
 from study.trainers.reference_dqn import Replay, train_agent
 

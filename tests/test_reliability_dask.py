@@ -20,9 +20,9 @@ import pytest
 import toykind  # noqa: F401  (registers the toy kind in this process)
 import yaml
 
-from study.preflight import PreflightError
-from study.store import Store
-from study.sweep import load_sweep
+from study.pipeline.sweep import load_sweep
+from study.records.preflight import PreflightError
+from study.records.store import Store
 
 distributed = pytest.importorskip("distributed")
 
@@ -98,7 +98,7 @@ def test_an_endpoint_that_is_not_a_scheduler_is_one_line_within_the_timeout(tmp_
 
 def test_the_handshake_is_bounded_by_the_stated_timeout(silent_listener, tmp_path, sweep_file, monkeypatch):
     monkeypatch.setenv("STUDY_DASK_TIMEOUT", "1.5")
-    from study.executors import run_sweep
+    from study.pipeline.executors import run_sweep
 
     outcome: list[BaseException | None] = []
 
@@ -183,7 +183,7 @@ def _private_mounts() -> bool:
 
 @pytest.mark.skipif(not _private_mounts(), reason="needs unshare -rm (a worker with its own view of the disk)")
 def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_file):
-    from study.executors import run_sweep
+    from study.pipeline.executors import run_sweep
 
     shared = tmp_path / "shared"
     (shared / "results").mkdir(parents=True)
@@ -211,8 +211,8 @@ def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_fi
 def test_a_worker_sees_its_memory_limit_and_a_killed_worker_is_said_as_memory():
     """The worker-side memory preflight reads the worker's --memory-limit, not only the machine's free memory; a
     KilledWorker is reported as a worker that died, most often past that limit."""
-    from study import preflight
-    from study.executors import _killed_worker
+    from study.pipeline.executors import _killed_worker
+    from study.records import preflight
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None, memory_limit="400MB") as cluster, \
@@ -230,8 +230,8 @@ def test_a_worker_sees_its_memory_limit_and_a_killed_worker_is_said_as_memory():
 def test_workers_with_other_versions_are_refused_in_one_line(tmp_path, sweep_file, monkeypatch):
     """A worker whose torch (here: the client's, pretended otherwise) differs would store other bits under the
     same run hashes: the sweep stops before any compute, naming the worker and the versions."""
-    from study import store as store_module
-    from study.executors import run_sweep
+    from study.pipeline.executors import run_sweep
+    from study.records import store as store_module
 
     real = store_module.environment_meta()
     fake = {**real, "versions": {**real["versions"], "torch": "0.0.1"}}

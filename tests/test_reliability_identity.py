@@ -15,14 +15,16 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 from test_reliability_partial import dqn_cfg, killed_checkpoint, warnings
 
-from study import checkpoint, digest, scheduling, verify
-from study import store as store_mod
+from study import verify
+from study.base.config import to_dict
 from study.cli import main
-from study.config import to_dict
-from study.digest import store_run
-from study.preflight import PreflightError
-from study.store import Store, StoreError
-from study.sweep import RunSpec
+from study.pipeline import scheduling
+from study.pipeline.sweep import RunSpec
+from study.records import checkpoint, digest
+from study.records import store as store_mod
+from study.records.digest import store_run
+from study.records.preflight import PreflightError
+from study.records.store import Store, StoreError
 from study.trainers.dqn import train
 
 REFERENCE = os.path.join(os.path.dirname(__file__), "..", "reports", "paper")
@@ -298,7 +300,7 @@ def test_a_meta_json_of_the_wrong_shape_is_quarantined_by_name_and_the_others_se
 
 
 def test_a_folder_that_should_be_a_directory_is_caught_before_any_compute(tmp_path):
-    from study.preflight import check_folders
+    from study.records.preflight import check_folders
 
     (tmp_path / toykind.NAME).write_text("a file where the runs go")
     with pytest.raises(PreflightError, match=f"{tmp_path / toykind.NAME}: not a folder"):
@@ -340,7 +342,7 @@ def test_orphaned_partial_files_are_named_and_removed_by_repair(tmp_path, capsys
 
 @pytest.mark.parametrize("value", ["offf", "0"])
 def test_a_misspelt_study_schedule_is_one_line(monkeypatch, value):
-    from study.config import ConfigError
+    from study.base.config import ConfigError
 
     monkeypatch.setenv("STUDY_SCHEDULE", value)
     with pytest.raises(ConfigError, match=f"STUDY_SCHEDULE={value!r}: expected on or off"):
@@ -357,8 +359,8 @@ def test_an_empty_results_folder_is_refused(capsys):
 
 def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, monkeypatch, capsys):
     """The closing line counts what this sweep computed, not what it waited for and loaded."""
-    from study import executors
-    from study.executors import run_sweep
+    from study.pipeline import executors
+    from study.pipeline.executors import run_sweep
 
     specs = [RunSpec(toykind.NAME, "g", {"seed": s}, toykind.ToyConfig(seed=s)) for s in (1, 2)]
     store = Store(tmp_path)
@@ -376,7 +378,7 @@ def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, m
 
 @pytest.mark.parametrize("text", ["a." * 5000 + "b=1", "seed=" + "9" * 120 * 1024], ids=["deep key", "huge value"])
 def test_a_deep_or_huge_set_is_one_short_line(text):
-    from study.sweep import SweepError, parse_assignments
+    from study.pipeline.sweep import SweepError, parse_assignments
 
     with pytest.raises(SweepError) as e:
         parse_assignments(text)

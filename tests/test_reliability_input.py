@@ -12,9 +12,9 @@ import toykind  # noqa: F401  (registers the toy kind in this process)
 import yaml
 
 from study.cli import main
-from study.executors import run_sweep
-from study.store import Store
-from study.sweep import SweepError, load_sweep
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import SweepError, load_sweep
+from study.records.store import Store
 
 TESTS = Path(__file__).resolve().parent
 BOOT = "import sys, toykind; from study.cli import main; sys.exit(main(sys.argv[1:]))"
@@ -44,7 +44,7 @@ def test_bad_checkpoint_seconds_is_one_line_before_compute(tmp_path, sweep_file,
 
 
 def test_good_checkpoint_seconds_is_used(tmp_path, sweep_file, monkeypatch):
-    from study import checkpoint
+    from study.records import checkpoint
 
     p = cli(["run", sweep_file, "--workers", "0", "--no-progress"], tmp_path, STUDY_CHECKPOINT_SECONDS="2.5")
     assert p.returncode == 0, p.stderr
@@ -106,7 +106,7 @@ def test_a_key_twice_in_a_set_value_is_refused(tmp_path, sweep_file, capsys):
 def test_merge_keys_may_still_be_overridden():
     root = Path(__file__).resolve().parent.parent / "params"
     text = "base: &b {a: 1, b: 2}\nrun:\n  <<: *b\n  b: 3\n"
-    from study.sweep import load_yaml
+    from study.pipeline.sweep import load_yaml
 
     assert load_yaml(text)["run"] == {"a": 1, "b": 3}
     assert len(load_sweep(root / "entanglement.yaml", "paper").runs) > 1  # merges, then overrides

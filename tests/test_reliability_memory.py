@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 
-from study import preflight
-from study.config import from_dict
-from study.preflight import PreflightError, available_memory, check_runs, fmt_bytes, memory_estimate
-from study.sweep import RunSpec
+from study.base.config import from_dict
+from study.pipeline.sweep import RunSpec
+from study.records import preflight
+from study.records.preflight import PreflightError, available_memory, check_runs, fmt_bytes, memory_estimate
 from study.trainers.dqn import DQNRunConfig
 
 MiB, GiB = 1 << 20, 1 << 30
@@ -176,7 +176,7 @@ def test_a_yaml_alias_bomb_is_one_line(tmp_path):
 
 
 def test_a_huge_yaml_file_is_refused_unread(tmp_path):
-    from study.sweep import SweepError, load_sweep
+    from study.pipeline.sweep import SweepError, load_sweep
 
     big = tmp_path / "huge.yaml"
     with open(big, "w") as f:
@@ -187,7 +187,7 @@ def test_a_huge_yaml_file_is_refused_unread(tmp_path):
 
 
 def test_the_real_sweep_files_still_load_with_their_aliases():
-    from study.sweep import load_sweep
+    from study.pipeline.sweep import load_sweep
 
     root = Path(__file__).resolve().parent.parent / "params"
     for name in ("entanglement", "scaling_ablation"):  # both use anchors, aliases and merge keys

@@ -11,11 +11,12 @@ import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
 from dying import DiesAfter, Killed
 
-from study import checkpoint, scheduling
-from study.config import from_dict
-from study.executors import SweepRunError, run_sweep
-from study.store import Store
-from study.sweep import RunSpec, load_sweep
+from study.base.config import from_dict
+from study.pipeline import scheduling
+from study.pipeline.executors import SweepRunError, run_sweep
+from study.pipeline.sweep import RunSpec, load_sweep
+from study.records import checkpoint
+from study.records.store import Store
 from study.trainers import packing
 from study.trainers.dqn import DQNRunConfig, train
 

@@ -13,15 +13,16 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 from dying import DiesAfter, Killed
 
-from study import checkpoint, scheduling
-from study import store as store_mod
+from study.base.config import from_dict, to_dict
 from study.cli import main
-from study.config import from_dict, to_dict
-from study.digest import store_run
-from study.executors import Task, run_task
-from study.runs import KINDS
-from study.store import Store
-from study.sweep import RunSpec
+from study.pipeline import scheduling
+from study.pipeline.executors import Task, run_task
+from study.pipeline.sweep import RunSpec
+from study.records import checkpoint
+from study.records import store as store_mod
+from study.records.digest import store_run
+from study.records.kinds import KINDS
+from study.records.store import Store
 from study.trainers.dqn import DQNRunConfig, train
 
 
@@ -152,7 +153,7 @@ def _toy_metrics():
 
 def _damage_digest(entry):
     """Garble the compressed bytes of digest.npz, leaving its zip directory readable."""
-    from study import digest
+    from study.records import digest
 
     f = entry / digest.DIGEST_FILE
     data = bytearray(f.read_bytes())
@@ -209,7 +210,7 @@ def test_a_stray_file_in_a_kind_folder_is_not_damage(tmp_path, capsys):
 
 
 def _fake_dqn_metrics():
-    from study.runs import DQN_ARRAYS
+    from study.records.kinds import DQN_ARRAYS
 
     return {name: np.zeros((1, 2)) for name in DQN_ARRAYS}
 
@@ -232,7 +233,7 @@ def test_an_entry_without_an_array_its_kind_must_have_is_damaged(tmp_path, capsy
 
 
 def test_damaged_digest_in_an_entry_is_named_once_and_made_again(tmp_path, capsys):
-    from study import digest
+    from study.records import digest
 
     store = Store(tmp_path)
     r = store_run(store, toykind.NAME, toykind.ToyConfig(), _toy_metrics())
@@ -248,7 +249,8 @@ def test_damaged_digest_in_an_entry_is_named_once_and_made_again(tmp_path, capsy
 
 
 def test_damaged_exported_digest_names_its_file(tmp_path):
-    from study import digest, report
+    from study import report
+    from study.records import digest
 
     store = Store(tmp_path / "results")
     r = store.put(toykind.NAME, toykind.ToyConfig(), _toy_metrics())
@@ -315,8 +317,8 @@ def test_a_sweep_waiting_on_a_lock_says_who_holds_it(tmp_path, capsys):
 def test_a_read_only_store_with_a_damaged_entry_still_serves_the_healthy_ones(tmp_path, capsys, monkeypatch):
     import yaml
 
-    from study.executors import run_sweep
-    from study.sweep import load_sweep
+    from study.pipeline.executors import run_sweep
+    from study.pipeline.sweep import load_sweep
 
     sweep_file = tmp_path / "toy_sweep.yaml"
     sweep_file.write_text(yaml.safe_dump({"kind": toykind.NAME, "groups": {"g": {"vary": {"seed": [0, 1]}}},

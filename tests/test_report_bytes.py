@@ -14,9 +14,9 @@ from pathlib import Path
 
 import pytest
 
-from study import digest
 from study.notebook import fixed_precision
 from study.pages import SUMMARY_HTML, page_problems
+from study.records import digest
 from study.report import report
 from study.reproduce import INDEX, RUN_TIMES
 
@@ -255,7 +255,8 @@ def test_a_saved_figure_is_shown_light_and_names_its_file(tmp_path):
     from IPython.core.formatters import DisplayFormatter
     from PIL import Image
 
-    from study import notebook, plots
+    from study import notebook
+    from study.figures import plots
 
     fig = plt.figure(figsize=(6, 3))
     plt.plot([1, 2, 3])

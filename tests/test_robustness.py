@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import yaml
 
-from study import claims_table
-from study import verdict as V
-from study.paths import params_file
+from study.base.paths import params_file
+from study.judging import claims_table
+from study.judging import verdict as V
+from study.pipeline.sweep import SweepError, load_sweep
 from study.studies import robustness
-from study.sweep import SweepError, load_sweep
 
 
 def test_the_variants_expand_into_tagged_reference_and_alternative_runs():
@@ -186,8 +186,8 @@ def _full_metrics(rng, agents: int, steps: int, stops) -> dict:
 def test_pooled_digests_give_the_digest_of_the_pooled_run(stops_a, stops_b, edges):
     """Episode data and per-agent blocks pool exactly; the mean over agents per block too where every agent
     has the whole block; the variance over agents misses only the within-block spread of the runs' means."""
-    from study import digest
-    from study.metrics import pool_agents
+    from study.records import digest
+    from study.records.metrics import pool_agents
 
     rng = np.random.default_rng(3)
     a, b = _full_metrics(rng, 3, 400, stops_a), _full_metrics(rng, 2, 400, stops_b)

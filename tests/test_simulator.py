@@ -1,4 +1,5 @@
-"""study.simulator: analytic cases, observables, norm, precision and the parameter-shift rule (docs/study.md#s1)."""
+"""study.numerics.simulator: analytic cases, observables, norm, precision and the
+parameter-shift rule (docs/study.md#s1)."""
 from __future__ import annotations
 
 import math
@@ -7,8 +8,8 @@ from functools import reduce
 import pytest
 import torch
 
-from study.models import build_model
-from study.simulator import (
+from study.numerics.models import build_model
+from study.numerics.simulator import (
     CZRing,
     Observables,
     Rotation,
@@ -281,7 +282,7 @@ def test_parameter_shift_chained_to_parameters_equals_autograd(cfg):
 
 
 def test_rz_phases_equal_rz_rotations_and_gradcheck():
-    from study.simulator import rz_phases
+    from study.numerics.simulator import rz_phases
 
     gen = torch.Generator().manual_seed(8)
     angles = torch.rand((2, 3, 4), generator=gen, dtype=torch.float64) * 6  # (A, n, B)
@@ -296,7 +297,7 @@ def test_rz_phases_equal_rz_rotations_and_gradcheck():
 @pytest.mark.parametrize("n", [2, 5, 9])
 @pytest.mark.parametrize("real", [True, False])
 def test_apply_shared_equals_apply_product(n, real, monkeypatch):
-    import study.simulator as sim
+    import study.numerics.simulator as sim
 
     gen = torch.Generator().manual_seed(n)
     a = torch.rand((2, n, 2), generator=gen, dtype=torch.float64) * 6
@@ -315,7 +316,7 @@ def test_apply_shared_equals_apply_product(n, real, monkeypatch):
 
 def _chain_reference(x0, angles, phase0, mats, ring):
     """phase_chain with dense matrices: x <- kron(mats_l) (D_l * x), D_l = exp(-i/2 sum_q a_q Z_q) (CZ ring)."""
-    import study.simulator as sim
+    import study.numerics.simulator as sim
 
     n = angles.shape[-2]
     z = sim.constant("z", n, torch.float64, "cpu")
@@ -333,7 +334,7 @@ def _chain_reference(x0, angles, phase0, mats, ring):
 def test_phase_chain_equals_dense_layers_in_slices(n, ring, x0_real, monkeypatch):
     """The hand-differentiated chain (half-register factors, CZ signs across the halves, agent slices, conj
     backward) equals dense matrices, values and gradients."""
-    import study.simulator as sim
+    import study.numerics.simulator as sim
 
     monkeypatch.setattr(sim, "CHAIN_BYTES", 1)  # one agent per slice
     monkeypatch.setattr(sim, "AGENT_BLOCK", 3)

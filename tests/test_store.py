@@ -11,9 +11,9 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 from toykind import ToyConfig, ToyEnv, ToyModel
 
-from study.config import to_dict
-from study.identity import config_hash
-from study.store import Store, StoreError
+from study.base.config import to_dict
+from study.records.identity import config_hash
+from study.records.store import Store, StoreError
 
 KIND = toykind.NAME
 
@@ -115,7 +115,7 @@ _KILLED_WRITER = r"""
 import os, sys
 sys.path.insert(0, sys.argv[2])
 import numpy as np, toykind
-from study import store as st
+from study.records import store as st
 
 def savez(f, **arrays):
     f.write(b"PK\x03\x04 half an archive")
@@ -144,7 +144,7 @@ def test_writer_killed_mid_write_leaves_only_a_temp_dir(tmp_path):
 
 
 def test_failed_write_removes_its_temp_dir(tmp_path, monkeypatch):
-    from study import store as st
+    from study.records import store as st
 
     def broken(*a, **k):
         raise OSError("disk full")
@@ -217,8 +217,8 @@ def test_damaged_entry_is_moved_aside_with_one_warning_and_recomputed(tmp_path, 
 
 
 def test_unreadable_digest_is_removed_with_one_warning_and_the_run_still_served(tmp_path, capsys):
-    from study import digest
-    from study import store as store_mod
+    from study.records import digest
+    from study.records import store as store_mod
 
     store = Store(tmp_path)
     r = store.put(KIND, ToyConfig(), _metrics())
@@ -332,7 +332,7 @@ def test_lock_is_per_key_and_a_filesystem_without_locks_goes_on_unlocked(tmp_pat
     import errno
     import threading
 
-    from study import store as st
+    from study.records import store as st
 
     store = Store(tmp_path)
     order = []

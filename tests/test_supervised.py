@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from study.config import ConfigError, from_dict
-from study.models import Model
-from study.optim import LearningRates, StackedAMSGrad, param_learning_rates
+from study.base.config import ConfigError, from_dict
+from study.numerics.models import Model
+from study.numerics.optim import LearningRates, StackedAMSGrad, param_learning_rates
 from study.trainers import supervised as sv
 
 
@@ -173,7 +173,7 @@ def test_committed_supervised_digests_keep_their_config_hash():
     import json
     from pathlib import Path
 
-    from study.store import config_hash
+    from study.records.store import config_hash
 
     folder = Path(__file__).resolve().parents[1] / "reports" / "paper" / "digests"
     infos = [json.loads(p.read_text()) for p in folder.glob("*.json") if p.name != "index.json"]

@@ -5,8 +5,8 @@ import pytest
 import toykind  # noqa: F401  (registers the toy run kind; the tests folder is on sys.path, conftest.py)
 import yaml
 
-from study.config import ConfigError
-from study.sweep import SweepError, load_sweep, sweep_profiles
+from study.base.config import ConfigError
+from study.pipeline.sweep import SweepError, load_sweep, sweep_profiles
 
 BASE = {
     "kind": "toy",

@@ -1,4 +1,4 @@
-"""study.verdict (outcomes, tables, bootstrap, statistics) and claims 8 and 10 on synthetic data."""
+"""study.judging.verdict (outcomes, tables, bootstrap, statistics) and claims 8 and 10 on synthetic data."""
 from __future__ import annotations
 
 import itertools
@@ -7,11 +7,11 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from study import verdict as V
+from study.judging import verdict as V
+from study.judging.verdict import FAILS, HOLDS, UNKNOWN, Verdict
 from study.studies import barren_plateau as bps
 from study.studies import supervised as svs
 from study.trainers.supervised import SupervisedConfig
-from study.verdict import FAILS, HOLDS, UNKNOWN, Verdict
 
 _KEYS = itertools.count()
 

@@ -9,12 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from study import cli, digest, verify
-from study.executors import run_sweep
-from study.paths import project_root
+from study import cli, verify
+from study.base.paths import project_root
+from study.pipeline.executors import run_sweep
+from study.pipeline.sweep import RunSpec
+from study.records import digest
+from study.records.store import Store
 from study.report import export_run
-from study.store import Store
-from study.sweep import RunSpec
 from study.trainers.barren_plateau import BarrenPlateauConfig
 from study.trainers.supervised import SupervisedConfig
 from study.validate import fig3_config

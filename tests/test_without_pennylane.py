@@ -31,7 +31,7 @@ def blocked(tmp_path_factory) -> dict:
 def reports(tmp_path_factory) -> Path:
     """A reports folder whose paper/digests hold the committed digests of the barren_plateau notebook, signed as
     the committed reference is."""
-    from study import digest
+    from study.records import digest
 
     base = tmp_path_factory.mktemp("reports")
     digests, reference = base / "paper" / "digests", ROOT / "reports" / "paper" / "digests"
@@ -62,7 +62,8 @@ def test_help_loads_no_command_module(blocked):
     code = ("import sys, study.cli; study.cli.build_parser(); "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('study', 'torch', 'matplotlib', 'scipy')))")
     loaded = subprocess.run([sys.executable, "-c", code], env=blocked, capture_output=True, text=True, check=True)
-    assert json.loads(loaded.stdout.replace("'", '"')) == ["study", "study.cli", "study.config", "study.paths"]
+    loaded = json.loads(loaded.stdout.replace("'", '"'))
+    assert loaded == ["study", "study.base", "study.base.config", "study.base.paths", "study.cli"]
 
 
 def test_every_command_help_answers(blocked):
@@ -86,18 +87,18 @@ def test_claims_from_the_reference_digests(blocked, reports):
 
 
 def test_circuits_are_drawn_by_the_own_drawer(blocked):
-    code = ("from study import draw, notebook\nfrom study.sweep import load_sweep\n"
+    code = ("from study import notebook\nfrom study.figures import draw\nfrom study.pipeline.sweep import load_sweep\n"
             "print(draw.drawer(), notebook.circuits_note() == notebook.CIRCUITS_NOTE_OWN)\n"
             "print(len(draw.draw_circuits(load_sweep('params/entanglement.yaml', 'smoke'))))")
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=blocked, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["study.draw", "True", "5"]
+    assert done.stdout.split() == ["study.figures.draw", "True", "5"]
 
 
 def test_own_drawer_draws_the_gate_list():
-    from study.draw import _text, gate_columns
-    from study.models import ModelConfig
+    from study.figures.draw import _text, gate_columns
+    from study.numerics.models import ModelConfig
 
     config = ModelConfig(family="skolik_reuploading", n_qubits=3, n_layers=1, input_dim=3,
                          observables=("Z0", "Z1"))
@@ -114,7 +115,7 @@ def test_report_of_one_notebook(blocked, reports, tmp_path):
     done = study(["report", "--reports", reports, "--notebook", "barren_plateau"], blocked, cwd=tmp_path, timeout=600)
     assert done.returncode == 0, done.stderr + done.stdout
     out = reports / "paper"
-    assert "drawn by the package's own drawer `study.draw`" in (out / "barren_plateau.ipynb").read_text()
+    assert "drawn by the package's own drawer `study.figures.draw`" in (out / "barren_plateau.ipynb").read_text()
     figures = {p.name for p in (out / "figures" / "barren_plateau").iterdir()}
     assert {"fig8_first_step_variance.png", "fig8_first_step_variance.pdf", "claims.json"} <= figures
     assert (out / "barren_plateau.html").exists() and "barren_plateau" in (out / "summary.md").read_text()

@@ -18,9 +18,9 @@ from typing import Literal
 
 import numpy as np
 
-from study import runs
-from study.config import field, require
-from study.runs import RunKind
+from study.base.config import field, require
+from study.records import kinds
+from study.records.kinds import RunKind
 
 NAME = "toy"
 CRASH_ENV = "STUDY_TOY_CRASH_FILE"
@@ -149,8 +149,8 @@ KIND = ToyKind()
 
 
 def register() -> None:
-    """Add the toy kind to study.runs.KINDS (executors carry it to their workers)."""
-    runs.register(NAME, "toykind:KIND")
+    """Add the toy kind to study.records.kinds.KINDS (executors carry it to their workers)."""
+    kinds.register(NAME, "toykind:KIND")
 
 
 register()

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from .config import ConfigError
-from .paths import params_file, project_root, work_root
+from .base.config import ConfigError
+from .base.paths import params_file, project_root, work_root
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -83,7 +83,7 @@ def set_argument(p: argparse.ArgumentParser) -> None:
 
 def folder(path: str | os.PathLike) -> str:
     """A folder named on the command line, taken from the current directory like every CLI path (a notebook
-    takes relative folders from the checkout root instead: study.paths.resolve_dir)."""
+    takes relative folders from the checkout root instead: study.base.paths.resolve_dir)."""
     return os.path.abspath(os.path.expanduser(path))
 
 
@@ -112,7 +112,7 @@ def executor_arguments(p: argparse.ArgumentParser) -> None:
 def parse_overrides(items: list[str], device: str | None = None) -> dict[str, Any]:
     """``["a.b=3", "c=[x, y] d=1"]`` -> ``{"a.b": 3, "c": ["x", "y"], "d": 1}`` (values parsed as YAML; one
     ``--set`` may hold several assignments, as make's ``SET="k=v k2=v2"`` passes them)."""
-    from .sweep import SweepError, parse_assignments
+    from .pipeline.sweep import SweepError, parse_assignments
     try:
         out = parse_assignments(items)
     except SweepError as e:
@@ -127,7 +127,7 @@ def parse_overrides(items: list[str], device: str | None = None) -> dict[str, An
 
 
 def load_sweep_from_args(args: argparse.Namespace):
-    from .sweep import load_sweep
+    from .pipeline.sweep import load_sweep
     sweep = load_sweep(args.sweep, args.profile, parse_overrides(args.overrides, args.device), args.only)
     if sweep.note:
         print(sweep.note, file=sys.stderr)
@@ -146,10 +146,10 @@ def _plan_arguments(p: argparse.ArgumentParser) -> None:
 
 @subcommand("plan", "print the runs of a sweep, their work and estimated wall time", _plan_arguments)
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .calibrate import conditions, fmt_seconds
-    from .preflight import available_memory
-    from .runs import kind as run_kind
-    from .store import Store
+    from .base.calibrate import conditions, fmt_seconds
+    from .records.kinds import kind as run_kind
+    from .records.preflight import available_memory
+    from .records.store import Store
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers {args.workers}: must be 1 or more")
     sweep = load_sweep_from_args(args)
@@ -200,9 +200,9 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
-    """Makespan of the missing runs as study.scheduling will run them (packs, shards), with its band."""
-    from .calibrate import fmt_seconds
-    from .scheduling import forecast
+    """Makespan of the missing runs as study.pipeline.scheduling will run them (packs, shards), with its band."""
+    from .base.calibrate import fmt_seconds
+    from .pipeline.scheduling import forecast
     span, tasks = forecast([s for s in sweep.runs if not store.contains(s.kind, s.config)], store, workers)
     return (f"{fmt_seconds(span)} (band {fmt_seconds(span.low)} to {fmt_seconds(span.high)}) for the {n_missing} "
             f"runs not in {results} as {tasks} tasks (packed and sharded) on {min(workers, tasks)} local workers")
@@ -210,9 +210,9 @@ def _planned(sweep, store, workers: int, results: str, n_missing: int) -> str:
 
 def _plan_row(spec, store, work_fn, est_fn, failures: list[str], free: float | None):
     """(row of the plan table, estimated seconds, work with agents, cached) of one run."""
-    from .calibrate import fmt_seconds
-    from .errors import one_line
-    from .preflight import fmt_bytes, memory_estimate
+    from .base.calibrate import fmt_seconds
+    from .base.errors import one_line
+    from .records.preflight import fmt_bytes, memory_estimate
     work = dict(work_fn(spec.config)) if work_fn else {}
     memory = sum(memory_estimate(spec.kind, spec.config).values()) or None
     est = None
@@ -257,8 +257,8 @@ def reference_argument(p: argparse.ArgumentParser) -> None:
 @subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
 def cmd_run(args: argparse.Namespace) -> int:
     from .compare import print_claims
-    from .executors import run_sweep
-    from .store import Store
+    from .pipeline.executors import run_sweep
+    from .records.store import Store
     if args.workers is not None and args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
     sweep = load_sweep_from_args(args)
@@ -326,7 +326,7 @@ def _sign_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("sign", "write the manifest of a digest folder (each digest's sha256, config hash and kind, and the "
             "sha256 of its claims.json files) that report, claims, compare and verify check", _sign_arguments)
 def cmd_sign(args: argparse.Namespace) -> int:
-    from . import digest
+    from .records import digest
     reference = folder(args.reference)
     if not digest.is_digest_folder(reference):
         raise UsageError(f"{args.reference}: not a digest folder (no index.json)")
@@ -350,8 +350,8 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("reproduce", "execute every notebook headless into reports/<profile>/ with summary.md",
             _reproduce_arguments)
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .pipeline.sweep import sweep_profiles
     from .reproduce import failed, notebook_names, reproduce, statuses
-    from .sweep import sweep_profiles
     known = notebook_names()
     for name in args.notebook or []:
         if name not in known:
@@ -377,8 +377,8 @@ def _ls_arguments(p: argparse.ArgumentParser) -> None:
 
 def _ls_sweep(sweep, store) -> int:
     """Print one sweep's runs, stored or missing, label next to hash; returns how many are missing."""
-    from .calibrate import fmt_seconds
-    from .sweep import command
+    from .base.calibrate import fmt_seconds
+    from .pipeline.sweep import command
     print(f"{sweep.name}, profile {sweep.profile}: {sweep.description}".rstrip(": "))
     missing = 0
     for spec in sweep.runs:
@@ -404,8 +404,8 @@ def _ls_sweep(sweep, store) -> int:
 
 @subcommand("ls", "list what the results store holds and lacks per sweep (labels next to hashes)", _ls_arguments)
 def cmd_ls(args: argparse.Namespace) -> int:
-    from .store import Store
-    from .sweep import load_sweep, sweep_profiles
+    from .pipeline.sweep import load_sweep, sweep_profiles
+    from .records.store import Store
     files = args.sweep or sorted(str(p) for p in (project_root() / "params").glob("*.yaml"))
     store = Store(folder(args.results))
     empty = "" if store.root.is_dir() else " (no such folder: nothing is stored there yet)"
@@ -430,8 +430,8 @@ def _store_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("store", "verify the results store (checksums, configs) and remove stale temporary folders",
             _store_arguments)
 def cmd_store(args: argparse.Namespace) -> int:
-    from .scheduling import check_store
-    from .store import Store
+    from .pipeline.scheduling import check_store
+    from .records.store import Store
     if not os.path.isdir(args.results):
         raise UsageError(f"--results {args.results}: no results store there (not a folder)")
     found = check_store(Store(args.results), repair=args.repair)
@@ -450,13 +450,13 @@ def _claims_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("claims", "print a study's verdict table from stored results or digests (nothing is trained)",
             _claims_arguments)
 def cmd_claims(args: argparse.Namespace) -> int:
-    from .claims_table import robustness_tally
-    from .claims_table import tally as claims_tally
     from .compare import load_reference, side_by_side, study_of, wanted
+    from .judging.claims_table import robustness_tally
+    from .judging.claims_table import tally as claims_tally
+    from .judging.verdict import records as claim_records
+    from .judging.verdict import verdict_table
     from .notebook import run
-    from .sweep import command
-    from .verdict import records as claim_records
-    from .verdict import verdict_table
+    from .pipeline.sweep import command
     sweep = load_sweep_from_args(args)
     study = study_of(sweep)
     reference = load_reference(sweep, wanted(folder(args.reference), sweep)) if args.reference else None
@@ -602,9 +602,9 @@ def main(argv: list[str] | None = None) -> int:
 
 def _describe(e: Exception) -> tuple[int, str]:
     """(exit status, message) of an error: usage errors exit 2, failed runs list one line each."""
-    from .errors import one_line
+    from .base.errors import one_line
 
-    executors = sys.modules.get("study.executors")  # not loaded: the error cannot be one of its SweepRunErrors
+    executors = sys.modules.get("study.pipeline.executors")  # not loaded: the error cannot be one of its SweepRunErrors
     if isinstance(e, ConfigError):
         return EXIT_USAGE, f"error: {one_line(e)}"
     if executors is not None and isinstance(e, executors.SweepRunError):

@@ -1,7 +1,7 @@
 """A run next to the reference: the claims with both verdicts side by side, and ``study compare``'s figures.
 
 The reference is a folder of runs of the same sweep file, by default the committed
-``reports/paper/digests`` (:func:`study.digest.reference_digests`): its runs are the
+``reports/paper/digests`` (:func:`study.records.digest.reference_digests`): its runs are the
 sweep's own configurations without the overrides, under the profile a digest folder
 names, or for a results store under the run's own profile. Its verdicts come from
 the report drawn from those digests (``<profile>/figures/<notebook>/claims.json``) when
@@ -26,19 +26,19 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from . import plots
-from .config import ConfigError
-from .digest import Digests, check_signed, is_digest_folder, open_results, reference_digests
-from .errors import one_line
-from .executors import run_sweep
-from .fileio import write_json, write_text
+from .base.config import ConfigError
+from .base.errors import one_line
+from .base.fileio import write_json, write_text
+from .base.paths import resolve_dir, shown_path
+from .figures import plots
+from .judging.verdict import VerdictTable, settings_note
+from .judging.verdict import records as claim_records
 from .pages import INDEX, markdown_page, page_nav
-from .paths import resolve_dir, shown_path
-from .store import Store
+from .pipeline.executors import run_sweep
+from .pipeline.sweep import Sweep, describe_overrides, load_sweep
+from .records.digest import Digests, check_signed, is_digest_folder, open_results, reference_digests
+from .records.store import Store
 from .studies import STUDIES
-from .sweep import Sweep, describe_overrides, load_sweep
-from .verdict import VerdictTable, settings_note
-from .verdict import records as claim_records
 
 REFERENCE_DASHES = (0, (4, 2))  # every reference curve, whatever the line style of the run it matches
 REFERENCE_LINE = {"linestyle": REFERENCE_DASHES, "linewidth": 1.0, "alpha": 0.85, "zorder": 1.5}
@@ -71,7 +71,7 @@ def study_of(sweep: Sweep):
 def wanted(reference: Any, sweep: Sweep) -> Path | None:
     """The folder ``reference`` names: None picks the committed reference digests whenever the sweep's profile
     differs from theirs or an override is set; False or "" picks none. A relative folder is taken from the
-    checkout root (:func:`study.paths.resolve_dir`); one that is not a folder fails in one line."""
+    checkout root (:func:`study.base.paths.resolve_dir`); one that is not a folder fails in one line."""
     if reference is False or reference == "":
         return None
     if reference is None:

@@ -27,19 +27,19 @@ from typing import Any, Mapping
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import plots
-from .calibrate import fmt_seconds
+from .base.calibrate import fmt_seconds
+from .base.config import ConfigError, field, from_dict
+from .base.fileio import write_json
+from .base.paths import params_file, resolve_dir
 from .compare import load_reference, side_by_side, wanted
-from .config import ConfigError, field, from_dict
-from .digest import Digests, match_key, open_results
-from .draw import OWN, draw_circuits, drawer
-from .executors import run_sweep
-from .fileio import write_json
-from .paths import params_file, resolve_dir
-from .scheduling import forecast
+from .figures import plots
+from .figures.draw import OWN, draw_circuits, drawer
+from .judging.verdict import Verdict, records, verdict_table
+from .pipeline.executors import run_sweep
+from .pipeline.scheduling import forecast
+from .pipeline.sweep import Sweep, check_overrides, command, describe_overrides, load_sweep
+from .records.digest import Digests, match_key, open_results
 from .studies import study
-from .sweep import Sweep, check_overrides, command, describe_overrides, load_sweep
-from .verdict import Verdict, records, verdict_table
 
 KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "epochs": "epochs", "seed": "seed"}
 """Short names a notebook's ``overrides`` takes for the study's knobs, and the config keys they set."""
@@ -47,7 +47,7 @@ KNOBS = {"agents": "agents", "episodes": "dqn.episodes", "models": "models", "ep
 CIRCUITS_NOTE = ("The first two layers, gate names without angles, drawn by PennyLane from `study.pennylane_ref` "
                  "(the tests' gate-by-gate reference); without `pennylane` the package's own drawer draws them.")
 CIRCUITS_NOTE_OWN = ("The first two layers, gate names without angles (a box per rotation, two joined dots per CZ), "
-                     "drawn by the package's own drawer `study.draw` from the gate list the simulator evolves: "
+                     "drawn by the package's own drawer `study.figures.draw` from the gate list the simulator evolves: "
                      "PennyLane, which draws the tests' gate-by-gate reference `study.pennylane_ref`, is not "
                      "installed here (`pip install \"qrl-study[test]\"`).")
 CLAIMS_NOTE = ("Each verdict is computed from the runs above (docs/study.md#s9-judging); `not enough data` means the "
@@ -115,7 +115,8 @@ class Notebook:
     reference: Any = None  # study.compare.Reference, or None
 
     def circuits(self) -> list:
-        """A drawing of each model family of the sweep, by PennyLane or the package's own drawer (study.draw)."""
+        """A drawing of each model family of the sweep, by PennyLane or the package's own drawer
+        (study.figures.draw)."""
         return draw_circuits(self.sweep)
 
     @property
@@ -189,7 +190,7 @@ SHOWN_COLOURS = 64  # the notebook's copy: a light palette PNG (the saved file a
 
 def _shown_image(figure):
     """``figure`` as the notebook shows it: a palette PNG at Jupyter's inline size (``SHOWN_DPI``, a third of
-    the inline backend's RGBA bytes). For a figure :func:`study.plots.save` wrote, its metadata names that
+    the inline backend's RGBA bytes). For a figure :func:`study.figures.plots.save` wrote, its metadata names that
     file, which the HTML export links at the same width instead (sharper, :func:`study.reproduce.export_html`)."""
     from IPython.display import Image  # 0.2 s (IPython), not in study claims: only when a notebook is shown
 
@@ -269,7 +270,7 @@ def figure_context(sweep: Sweep, versus: str = "") -> plots.FigureContext:
 
 
 def _when(missing: list, store, workers: int | None) -> str:
-    """'about 2 h 0 min on 2 local workers' for the missing runs as study.scheduling runs them (packs,
+    """'about 2 h 0 min on 2 local workers' for the missing runs as study.pipeline.scheduling runs them (packs,
     shards), or 'time unknown' when no estimate can be made."""
     try:
         span, tasks = forecast(missing, store, workers)
@@ -334,7 +335,7 @@ def _stored(sweep: Sweep, store, missing: list):
 
 
 def output_folder(figures_dir: str | os.PathLike, notebook: str) -> Path:
-    """<figures_dir>/<notebook>/, created (a relative figures_dir is taken from :func:`study.paths.work_root`)."""
+    """<figures_dir>/<notebook>/, created (a relative figures_dir is taken from :func:`study.base.paths.work_root`)."""
     folder = resolve_dir(figures_dir) / notebook
     folder.mkdir(parents=True, exist_ok=True)
     return folder

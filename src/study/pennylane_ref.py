@@ -2,7 +2,7 @@
 
 The independent oracle of the tests and the peer of the benchmarks; nothing
 else in study imports it (PennyLane is a test/benchmark dependency). Only the
-parameter names and layout of study.circuits are shared; each circuit family has
+parameter names and layout of study.numerics.circuits are shared; each circuit family has
 one entry in ``GATES``. Every angle may carry
 leading broadcast dimensions (PennyLane parameter broadcasting), so one call
 can evaluate a batch of inputs; with tensors that require grad, PennyLane's
@@ -87,7 +87,7 @@ def _uqc(partial: bool, encoding: str, n: int, L: int, entanglement: bool, p: Ma
             cz_ring(n)
 
 
-# One entry per circuit family of study.circuits: gates(encoding, n, L, entanglement, params, inputs).
+# One entry per circuit family of study.numerics.circuits: gates(encoding, n, L, entanglement, params, inputs).
 GATES: dict[str, Callable[..., None]] = {
     "skolik_baseline": _skolik_baseline,
     "skolik_reuploading": _skolik_reuploading,

@@ -1,10 +1,10 @@
 """`study report`: every figure, claims table, HTML export and summary.md redrawn from digests.
 
 ``reports/<profile>/digests/`` is the committed reference: one ``<key>.npz`` digest
-(:mod:`study.digest`) and one ``<key>.json`` (kind, resolved config, meta) per run, and an
+(:mod:`study.records.digest`) and one ``<key>.json`` (kind, resolved config, meta) per run, and an
 ``index.json``. :func:`export` fills it from a results store; :func:`report` executes the
 notebooks with that folder as their ``results_dir``, and :func:`study.notebook.run` then serves
-every run from its digest (:class:`study.digest.Digests`): no store and no training needed.
+every run from its digest (:class:`study.records.digest.Digests`): no store and no training needed.
 """
 from __future__ import annotations
 
@@ -15,14 +15,14 @@ import time
 from pathlib import Path
 from typing import Any
 
-from . import digest
-from .claims_table import update_readme
-from .config import ConfigError, to_dict
-from .fileio import write_json
+from .base.config import ConfigError, to_dict
+from .base.fileio import write_json
+from .base.paths import project_root, resolve_dir
+from .judging.claims_table import update_readme
 from .notebook import load
-from .paths import project_root, resolve_dir
+from .records import digest
+from .records.store import Store
 from .reproduce import available_notebooks, notebook_names, reproduce
-from .store import Store
 
 DIGESTS = "digests"
 

@@ -25,13 +25,13 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
-from .claims_table import tally as count_verdicts
-from .config import ConfigError
-from .digest import Digests, MissingDigests, open_results
-from .errors import one_line
-from .executors import run_sweep
-from .fileio import write_text
+from .base.config import ConfigError
+from .base.errors import one_line
+from .base.fileio import write_text
+from .base.paths import project_root, resolve_dir, shown_path, work_root
+from .judging.claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
+from .judging.claims_table import tally as count_verdicts
+from .judging.verdict import settings_note
 from .pages import (
     INDEX,
     NO_ICON,
@@ -44,11 +44,11 @@ from .pages import (
     weight,
     weight_problems,
 )
-from .paths import project_root, resolve_dir, shown_path, work_root
-from .store import environment_meta
+from .pipeline.executors import run_sweep
+from .pipeline.sweep import describe_overrides, load_sweep
+from .records.digest import Digests, MissingDigests, open_results
+from .records.store import environment_meta
 from .studies import STUDIES, names, study
-from .sweep import describe_overrides, load_sweep
-from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
@@ -291,7 +291,7 @@ def reproduce(
 ) -> Path:
     """Reproduce ``notebooks`` (default: all) for ``profile``; writes reports/<profile>/summary.md, returns it.
 
-    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.paths.work_root`)."""
+    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.base.paths.work_root`)."""
     root = root or project_root()
     out = resolve_dir(reports) / profile
     results = resolve_dir(results)

@@ -11,10 +11,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import digest
-from .executors import run_sweep
-from .paths import project_root
-from .sweep import RunSpec, load_sweep
+from .base.paths import project_root
+from .pipeline.executors import run_sweep
+from .pipeline.sweep import RunSpec, load_sweep
+from .records import digest
 from .trainers.dqn import DQNRunConfig
 from .verify import first_difference, same_machine
 

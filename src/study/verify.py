@@ -27,10 +27,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import digest
-from .config import from_dict
-from .runs import config_class
-from .store import environment_meta, machine
+from .base.config import from_dict
+from .records import digest
+from .records.kinds import config_class
+from .records.store import environment_meta, machine
 from .trainers import barren_plateau, supervised
 from .trainers.dqn import train
 

@@ -1,8 +1,8 @@
 """One module per paper study (notebook): its params file, its panels and its claims.
 
 Every module has ``NAME``, ``PARAMS`` (its sweep file, relative to the project root),
-``panels(results, out, names=None)`` (draws and saves its figures with study.plots, returns the files),
-``claims(results)`` (a list of study.verdict.Verdict) and its notebook's text, which study.notebook.show
+``panels(results, out, names=None)`` (draws and saves its figures with study.figures.plots, returns the files),
+``claims(results)`` (a list of study.judging.verdict.Verdict) and its notebook's text, which study.notebook.show
 displays: ``CIRCUITS_HEADING``, ``CAPTIONS`` (one study.studies._panels.Caption per figure section: heading,
 panels, what the paper shows, what to look for, tables) and ``CLAIMS_HEADING``. A new study is one module plus
 one line here.
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from types import ModuleType
 
-from ..config import ConfigError
+from ..base.config import ConfigError
 from . import barren_plateau, entanglement, qubit_scaling, robustness, scaling_ablation, supervised, target_period
 
 STUDIES: dict[str, ModuleType] = {

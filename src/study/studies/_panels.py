@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from .. import plots
+from ..figures import plots
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ class Caption:
 
 
 def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None) -> list[Path]:
-    """Draw and save (PNG and PDF, via study.plots.save) the panels ``names`` (default: all); paths written."""
+    """Draw and save (PNG and PDF, via study.figures.plots.save) the panels ``names`` (default: all); paths written."""
     unknown = [n for n in names or () if n not in panels]
     if unknown:
         raise ValueError(f"panel {unknown[0]!r}: unknown; choose from {', '.join(panels)}")

@@ -12,11 +12,11 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 
-from .. import circuits
-from .. import verdict as V
-from ..envs import env_spec, make_env
-from ..metrics import agent_series, gradient_stats, loss_curve, rolling_mean, steps_before_first_stop
-from ..verdict import Resampler, Verdict
+from ..judging import verdict as V
+from ..judging.verdict import Resampler, Verdict
+from ..numerics import circuits
+from ..numerics.envs import env_spec, make_env
+from ..records.metrics import agent_series, gradient_stats, loss_curve, rolling_mean, steps_before_first_stop
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import plots
-from .. import verdict as V
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Resampler, Verdict
 from ..trainers import barren_plateau as bp
-from ..verdict import Resampler, Verdict
 from ._panels import Caption, draw
 
 NAME = "barren_plateau"

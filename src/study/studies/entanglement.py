@@ -3,9 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import plots
-from .. import verdict as V
-from ..verdict import Resampler, Verdict
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Resampler, Verdict
 from . import _rl
 from ._panels import Caption, draw
 from ._rl import config_label, env_of, envs, model

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import plots
-from .. import verdict as V
-from ..metrics import steps_before_first_stop
-from ..verdict import Verdict
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Verdict
+from ..records.metrics import steps_before_first_stop
 from . import _rl
 from ._panels import Caption, draw
 from ._rl import config_label, env_of, envs, model

@@ -10,13 +10,13 @@ from __future__ import annotations
 import functools
 from dataclasses import replace
 
-from .. import plots
-from .. import verdict as V
-from ..metrics import pool_agents
-from ..paths import params_file
-from ..results import Result
-from ..sweep import variants
-from ..verdict import Verdict
+from ..base.paths import params_file
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Verdict
+from ..pipeline.sweep import variants
+from ..records.metrics import pool_agents
+from ..records.results import Result
 from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
 from ._panels import Caption, draw
 

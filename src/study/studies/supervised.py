@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import plots
-from .. import verdict as V
-from ..metrics import merge_metrics
-from ..verdict import Resampler, Verdict
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Resampler, Verdict
+from ..records.metrics import merge_metrics
 from ._panels import Caption, draw
 
 NAME = "supervised"

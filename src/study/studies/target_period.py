@@ -5,10 +5,10 @@ import dataclasses
 
 import numpy as np
 
-from .. import plots
-from .. import verdict as V
-from ..metrics import loss_curve, steps_before_first_stop
-from ..verdict import Resampler, Verdict
+from ..figures import plots
+from ..judging import verdict as V
+from ..judging.verdict import Resampler, Verdict
+from ..records.metrics import loss_curve, steps_before_first_stop
 from . import _rl
 from ._panels import Caption, draw
 from ._rl import env_of, envs

@@ -40,15 +40,16 @@ from typing import Literal, Mapping
 import numpy as np
 import torch
 
-from .. import calibrate, checkpoint
-from ..circuits import half_z_observables
-from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
-from ..envs import make_env, preprocess
-from ..gradients import grad_norms, loss_and_grads
-from ..models import Model, ModelConfig
-from ..preflight import complex_bytes, graph_states
-from ..runs import Metrics, Progress, RunKind, available_device
-from ..verdict import linear_fits
+from ..base import calibrate
+from ..base.config import derive_seed, field, from_dict, require, require_device, require_even_qubits
+from ..judging.verdict import linear_fits
+from ..numerics.circuits import half_z_observables
+from ..numerics.envs import make_env, preprocess
+from ..numerics.gradients import grad_norms, loss_and_grads
+from ..numerics.models import Model, ModelConfig
+from ..records import checkpoint
+from ..records.kinds import Metrics, Progress, RunKind, available_device
+from ..records.preflight import complex_bytes, graph_states
 
 ENV_ID = "CartPole-v0"
 
@@ -287,7 +288,7 @@ class Fit:
 
 
 def _linear_fit(x: np.ndarray, y: np.ndarray) -> Fit:
-    fit = linear_fits(x, y)  # the one least-squares line of the claims (study.verdict)
+    fit = linear_fits(x, y)  # the one least-squares line of the claims (study.judging.verdict)
     return Fit(float(fit.slope[0]), float(fit.intercept[0]), float(fit.r2[0]), float(fit.stderr[0]))
 
 

@@ -15,17 +15,17 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import torch
 
-from .. import calibrate
-from .. import checkpoint as checkpoints
-from ..config import field, require, require_device, seed_sequence
-from ..envs import env_spec, make_stack, preprocess
-from ..errors import DivergedError
-from ..gradients import grad_norms, loss_and_grads, td_loss
-from ..metrics import pool_agents
-from ..models import GROUPS, Model, ModelConfig
-from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
-from ..preflight import complex_bytes, graph_states
-from ..runs import Metrics, Progress, RunKind, available_device
+from ..base import calibrate
+from ..base.config import field, require, require_device, seed_sequence
+from ..base.errors import DivergedError
+from ..numerics.envs import env_spec, make_stack, preprocess
+from ..numerics.gradients import grad_norms, loss_and_grads, td_loss
+from ..numerics.models import GROUPS, Model, ModelConfig
+from ..numerics.optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..records import checkpoint as checkpoints
+from ..records.kinds import Metrics, Progress, RunKind, available_device
+from ..records.metrics import pool_agents
+from ..records.preflight import complex_bytes, graph_states
 
 # --------------------------------------------------------------------------- configs
 
@@ -62,7 +62,7 @@ class DQNConfig:
 class DQNRunConfig:
     """One configuration of a DQN figure: ``agents`` agents of one model on one environment."""
 
-    env: str = field("CartPole-v0", "gymnasium environment id, one of study.envs.ENVS")
+    env: str = field("CartPole-v0", "gymnasium environment id, one of study.numerics.envs.ENVS")
     agents: int = field(10, "independent agents trained together")
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
@@ -415,7 +415,7 @@ class Stack:
         return self.state.seconds + time.perf_counter() - self.started
 
     def checkpoint_state(self) -> dict:
-        """Everything a tick reads or writes (study.checkpoint adds the process's random streams)."""
+        """Everything a tick reads or writes (study.records.checkpoint adds the process's random streams)."""
         rb, opt = self.replay, self.opt
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
@@ -551,7 +551,7 @@ def train(config: DQNRunConfig, progress: Progress | None = None, checkpoint=Non
           settings: AgentSettings | None = None) -> Metrics:
     """Train the agents of one configuration; returns their metrics (see :func:`execute`).
 
-    ``checkpoint`` (default: the one of the run being executed, see :mod:`study.checkpoint`)
+    ``checkpoint`` (default: the one of the run being executed, see :mod:`study.records.checkpoint`)
     resumes the run from its last checkpoint and writes a new one every few minutes.
     """
     stack, report = Stack(config, settings), Reporter(progress)
@@ -588,7 +588,7 @@ def work(config: DQNRunConfig) -> dict:
 
 def tick_seconds(config: DQNRunConfig) -> float:
     """Measured seconds of one lockstep tick of this configuration: the trainer's own phases, timed
-    over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.calibrate`)."""
+    over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.base.calibrate`)."""
     hp = config.dqn
     key = ("dqn", config.env, config.model, config.agents, hp.batch_size, hp.update_every,
            hp.target_every > 1, config.device)
@@ -666,7 +666,7 @@ class DQNKind(RunKind):
 
 
 class DQNShardKind(DQNKind):
-    """Run kind ``dqn_shard``: a slice of the agents of a ``dqn`` run (study.scheduling)."""
+    """Run kind ``dqn_shard``: a slice of the agents of a ``dqn`` run (study.pipeline.scheduling)."""
 
     pack_kind = shard_kind = None
 

@@ -5,7 +5,7 @@ stack of 10. A pack stacks the agents of several configurations of one sweep who
 structure is equal (family, n, L, entanglement, observables, rescaling, environment, every DQN
 setting but gamma and C, device); what may differ goes into per-agent settings (which groups
 train, target period C, learning rates, gamma, seed, agent index, and entanglement where the
-family's fast path can switch the CZ ring per agent: UQC up to study.simulator.DENSE_MAX qubits).
+family's fast path can switch the CZ ring per agent: UQC up to study.numerics.simulator.DENSE_MAX qubits).
 Each member's metrics are then split back and stored under its own hash, as if it had run alone:
 agent k of a member draws from (seed, k) exactly as alone, and only the batched arithmetic around
 it changes shape (equal in complex128 to rounding, see tests/test_dqn_packing.py).
@@ -17,12 +17,12 @@ from typing import Sequence
 
 import numpy as np
 
-from .. import circuits
-from ..checkpoint import check_stack_blob
-from ..config import field, require, to_dict
-from ..identity import canonical_json
-from ..optim import param_learning_rates
-from ..runs import Metrics, Progress, RunKind
+from ..base.config import field, require, to_dict
+from ..numerics import circuits
+from ..numerics.optim import param_learning_rates
+from ..records.checkpoint import check_stack_blob
+from ..records.identity import canonical_json
+from ..records.kinds import Metrics, Progress, RunKind
 from . import dqn
 from .dqn import SERIES_CLOCK, AgentSettings, DQNRunConfig, Model, is_series, train
 

@@ -1,7 +1,7 @@
 """One DQN agent, written top to bottom as the paper's Algorithm 1 reads (docs/study.md#s4).
 
 This is the trainer to read first. :func:`train_agent` trains agent k of a ``dqn`` run config alone, with the
-project's circuit model (study.models.Model), a FIFO replay buffer, AMSGrad with one learning rate per
+project's circuit model (study.numerics.models.Model), a FIFO replay buffer, AMSGrad with one learning rate per
 parameter group, the epsilon schedule, the target period C and the solve rule. study.trainers.dqn computes
 the same thing for a stack of agents in lockstep, batched and packed for speed; this module is its oracle:
 agent k of a ``Stack`` has the same bits as ``train_agent(config, k)`` (tests/test_reference_dqn.py).
@@ -15,11 +15,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..config import seed_sequence
-from ..envs import env_spec, make_env, preprocess
-from ..models import Model
-from ..optim import param_learning_rates
-from ..runs import available_device
+from ..base.config import seed_sequence
+from ..numerics.envs import env_spec, make_env, preprocess
+from ..numerics.models import Model
+from ..numerics.optim import param_learning_rates
+from ..records.kinds import available_device
 
 BETA1, BETA2, EPS = 0.9, 0.999, 1e-8  # AMSGrad (torch.optim.Adam(amsgrad=True) defaults)
 

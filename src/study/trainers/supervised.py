@@ -3,7 +3,7 @@
 For every n in ``qubits`` and every family (Skolik re-uploading, full-encoding
 UQC; n qubits, L = 5, paper initialisation of S1.5) ``models`` independently
 initialised models are trained together, as a stack of agents, with
-study.optim.StackedAMSGrad and the learning rates of S2.
+study.numerics.optim.StackedAMSGrad and the learning rates of S2.
 
 Choices the paper leaves open (written down here, and in the notebook):
 
@@ -54,15 +54,16 @@ from typing import Literal
 import numpy as np
 import torch
 
-from .. import calibrate, checkpoint
-from ..circuits import half_z_observables
-from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
-from ..errors import DivergedError
-from ..gradients import grad_norms
-from ..models import Model, ModelConfig
-from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
-from ..preflight import complex_bytes, graph_states
-from ..runs import Metrics, Progress, RunKind, available_device
+from ..base import calibrate
+from ..base.config import derive_seed, field, from_dict, require, require_device, require_even_qubits
+from ..base.errors import DivergedError
+from ..numerics.circuits import half_z_observables
+from ..numerics.gradients import grad_norms
+from ..numerics.models import Model, ModelConfig
+from ..numerics.optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..records import checkpoint
+from ..records.kinds import Metrics, Progress, RunKind, available_device
+from ..records.preflight import complex_bytes, graph_states
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
 FAMILIES = ("skolik_reuploading", "uqc_full")

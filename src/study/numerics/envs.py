@@ -5,7 +5,7 @@ unbounded observations are the features.
 ``Acrobot-v1``: 500 steps, solved at a 100-episode mean >= -100; its six
 observations (cos th1, sin th1, cos th2, sin th2, w1, w2) are reduced to four
 bounded features.
-A circuit family may transform the features further (``observe`` in study.circuits). A new environment
+A circuit family may transform the features further (``observe`` in study.numerics.circuits). A new environment
 is one :data:`ENVS` entry, its feature map included.
 """
 from __future__ import annotations
@@ -18,8 +18,8 @@ from typing import Callable
 import gymnasium as gym
 import numpy as np
 
+from ..base.config import ConfigError
 from . import circuits
-from .config import ConfigError
 
 
 def _raw(obs: np.ndarray) -> np.ndarray:

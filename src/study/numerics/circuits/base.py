@@ -2,7 +2,7 @@
 
 A family owns everything that differs between circuits: its parameter groups and shapes, their
 initialisation, its config checks, its part of the observation preprocessing, and its gate list.
-:meth:`CircuitFamily.state` evolves that gate list with study.simulator; a family may override it
+:meth:`CircuitFamily.state` evolves that gate list with study.numerics.simulator; a family may override it
 with a hand-derived fast path, which tests/test_circuits.py checks against this default.
 """
 from __future__ import annotations
@@ -77,8 +77,8 @@ class CircuitFamily:
         return None
 
     def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
-        """Final states (A, B, 2^n): the reference engine, the gate list evolved by study.simulator. ``layers``:
-        :meth:`layers` of these parameters, computed once for several forwards (None: computed here)."""
+        """Final states (A, B, 2^n): the reference engine, the gate list evolved by study.numerics.simulator.
+        ``layers``: :meth:`layers` of these parameters, computed once for several forwards (None: computed here)."""
         psi = sim.evolve(self.n, self.gates(params, x), self.cdtype, x.device)
         return psi.expand(*x.shape[:2], psi.shape[-1])
 

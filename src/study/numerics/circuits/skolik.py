@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from ...base.config import require
 from .. import simulator as sim
-from ..config import require
 from ..simulator import CZRing, Layer, Rotation
 from .base import CircuitFamily, Params
 from .registry import register
@@ -83,7 +83,7 @@ class SkolikBaseline(_Skolik):
 
     def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
         """Fast path: RX(x) on |0...0> (the only per-sample gates), then the shared layers as dense or blocked
-        products (see the samples-last section of study.simulator)."""
+        products (see the samples-last section of study.numerics.simulator)."""
         xt, cz = self.samples_last(x)
         half = self.angle(params["lam"][:, :, None] * xt) / 2  # (A, n, B)
         zero = torch.zeros_like(half)

@@ -9,7 +9,7 @@ Per-training-step statistics are evaluated every ``RESOLUTION`` (20) steps, from
 block means over 20 steps: a rolling mean over 100 steps (any multiple of 20) is then
 exact at every block end and linear in between, and the curves come back indexed by
 training step. Other windows use single steps (full data only).
-A run's full metrics and its digest (:mod:`study.digest`, per-step series stored as
+A run's full metrics and its digest (:mod:`study.records.digest`, per-step series stored as
 those same block means, ``metrics["step_stride"]`` = 20) therefore give the same
 curves and the same verdicts. Claims and plots read per-step series only through
 the functions here, never through the raw keys.

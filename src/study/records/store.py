@@ -8,8 +8,8 @@ so a process killed while writing leaves only a temp dir, which is never read
 and is removed once stale. Every read verifies the entry; a damaged one is moved
 to ``<root>/.quarantine/`` and reads as missing. ``<root>/.locks/`` holds one
 lock file per run key, so that concurrent sweeps compute a run once, and
-``<root>/.partial/`` the checkpoints of runs in progress (study.checkpoint) and the records of packs
-and shards (study.scheduling). :meth:`Store.check` verifies all of it, digests included.
+``<root>/.partial/`` the checkpoints of runs in progress (study.records.checkpoint) and the records of packs
+and shards (study.pipeline.scheduling). :meth:`Store.check` verifies all of it, digests included.
 """
 from __future__ import annotations
 
@@ -37,12 +37,12 @@ from typing import Any, Callable, Iterator, Mapping
 
 import numpy as np
 
-from .config import from_dict, to_dict
-from .errors import one_line
-from .fileio import atomic_path, no_symlink, write_json
+from ..base.config import from_dict, to_dict
+from ..base.errors import one_line
+from ..base.fileio import atomic_path, no_symlink, write_json
 from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
+from .kinds import config_class, required_arrays
 from .results import Arrays, Result
-from .runs import config_class, required_arrays
 
 try:
     import fcntl
@@ -261,7 +261,7 @@ def verify_entry(path: Path, kind: str, key: str, full: bool = False) -> tuple[d
 
 
 def derived_problems(path: Path, meta: dict) -> list[tuple[Path, str]]:
-    """(file, why) of each derived copy of entry ``path`` (every npz beside metrics.npz, such as study.digest's
+    """(file, why) of each derived copy of entry ``path`` (every npz beside metrics.npz, such as study.records.digest's
     digest.npz) that is not the copy meta.json records (its sha256 and size) or, where unrecorded (stored before
     the record), cannot be read whole: every array decompressed, CRCs checked."""
     out, recorded = [], meta.get("derived", {})
@@ -466,7 +466,7 @@ class Store:
               derived: Callable[[Path, dict], list[tuple[Path, str]]] | None = None) -> CheckReport:
         """Verify every file of every entry (derived copies such as digest.npz included; ``derived(path, meta)``
         names more problems of them) and remove stale temp dirs; ``repair`` moves damaged entries aside and removes
-        damaged derived copies. study.scheduling's check_store adds everything under .partial/."""
+        damaged derived copies. study.pipeline.scheduling's check_store adds everything under .partial/."""
         report = CheckReport(temp_removed=self.clean_temp(min_age_s), repaired=repair)
         for link in (p for p in _children(self.root / LOCKS, hidden=True) if p.is_symlink()):
             report.damaged.append((link, "a symbolic link, never followed (the run's lock cannot be taken)"))

@@ -13,7 +13,7 @@ observables are read from one final state.
 The samples-last helpers (``apply_shared``, ``rz_phases``, ...) serve circuits
 whose non-diagonal gates are shared by all samples of an agent: the state is
 laid out (agents..., 2^n, B) so that a shared layer is one matmul over all
-samples and a per-sample RZ layer one elementwise phase (study.circuits uses them).
+samples and a per-sample RZ layer one elementwise phase (study.numerics.circuits uses them).
 ``phase_chain`` runs a whole RZ/CZ-then-shared-product circuit (UQC above
 DENSE_MAX qubits) as one autograd function with a hand-written backward.
 """

@@ -8,7 +8,7 @@ run ends with the same metrics as an uninterrupted one. Kinds that loop over ind
 (supervised: each (family, n); barren plateau: each chunk of agents) save the items done so far
 with :meth:`Checkpoint.tick_state`. A checkpoint lives inside the results store at
 ``<root>/.partial/<kind>-<hash>/checkpoint.pt`` (a dot folder, never read as a result), is written
-atomically (:mod:`study.fileio`), and is removed once the run has finished. Next to it,
+atomically (:mod:`study.base.fileio`), and is removed once the run has finished. Next to it,
 ``config.json`` records the run's kind and config, so that ``study store check`` can verify a checkpoint
 against its run without the sweep.
 
@@ -36,9 +36,9 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import torch
 
-from .config import env_seconds, to_dict
-from .errors import one_line
-from .fileio import atomic_path, no_symlink, write_json
+from ..base.config import env_seconds, to_dict
+from ..base.errors import one_line
+from ..base.fileio import atomic_path, no_symlink, write_json
 from .identity import config_hash
 
 PARTIAL_DIR, CHECKPOINT_FILE, CONFIG_FILE = ".partial", "checkpoint.pt", "config.json"

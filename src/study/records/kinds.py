@@ -16,7 +16,7 @@ from typing import Any, ClassVar, Protocol, Sequence
 
 import numpy as np
 
-from .config import ConfigError
+from ..base.config import ConfigError
 
 Metrics = dict[str, np.ndarray]
 
@@ -96,7 +96,7 @@ def required_arrays(name: str) -> tuple[str, ...]:
 
 KINDS: dict[str, str] = {  # name -> "module:object"
     "dqn": "study.trainers.dqn:DQN",
-    "dqn_shard": "study.trainers.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.scheduling)
+    "dqn_shard": "study.trainers.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.pipeline.scheduling)
     "dqn_pack": "study.trainers.packing:PACK",  # dqn runs of one structure trained as one stack
     "barren_plateau": "study.trainers.barren_plateau:KIND",
     "supervised": "study.trainers.supervised:KIND",
@@ -130,7 +130,7 @@ def available_device(name: str):
     Every run kind calls it before any compute, so ``--device cuda`` on a machine without CUDA stops
     the run up front instead of deep inside torch.
     """
-    import torch  # 3.7 s for a bare import of study.runs (a kind's module loads it anyway)
+    import torch  # 3.7 s for a bare import of study.records.kinds (a kind's module loads it anyway)
 
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():

@@ -11,8 +11,8 @@ from typing import Any
 
 import torch
 
+from ...base.config import require
 from .. import simulator as sim
-from ..config import require
 from ..simulator import CZRing, Layer, Rotation
 from .base import CircuitFamily, Params
 from .registry import register

@@ -13,7 +13,7 @@ SHARE = Path("share") / "qrl-study"  # where `pip install .` puts params/ and no
 
 def _checkout() -> Path | None:
     """The checkout holding params/ and notebooks/: the cwd or a parent, else the one this file lives in."""
-    here = Path(__file__).resolve().parents[2]
+    here = Path(__file__).resolve().parents[3]
     for base in [Path.cwd(), *Path.cwd().parents, here]:
         if (base / "params").is_dir() and (base / "notebooks").is_dir():
             return base

@@ -5,7 +5,7 @@ A :class:`Model` is stateless: it holds the config and turns a parameter dict
 Q-values (A, batch, actions). Keeping the parameters outside the model makes
 target networks, masked optimiser steps and parameter-shift checks plain
 tensor operations. What differs between circuits lives in the family classes
-of study.circuits; the Model adds the observables, the rescaling and w_out.
+of study.numerics.circuits; the Model adds the observables, the rescaling and w_out.
 
 Parameter names and shapes are each family's own: ``circuits.get(family).groups`` maps the
 ``variational`` and ``input_scaling`` groups (docs/study.md#s2's learning rates are per group) to
@@ -21,8 +21,8 @@ from typing import Literal, Sequence
 import numpy as np
 import torch
 
+from ..base.config import ConfigError, field, from_dict, require
 from . import circuits
-from .config import ConfigError, field, from_dict, require
 from .simulator import Layer, Observables, parse_pauli
 
 GROUPS = ("variational", "input_scaling", "output_scaling")
@@ -32,7 +32,8 @@ GROUPS = ("variational", "input_scaling", "output_scaling")
 class ModelConfig:
     """One circuit model of docs/study.md#s1; the same keys as the ``model:`` block of a params YAML."""
 
-    family: str = field("skolik_reuploading", "circuit family, a name registered in study.circuits (docs/study.md#s1)")
+    family: str = field("skolik_reuploading",
+                        "circuit family, a name registered in study.numerics.circuits (docs/study.md#s1)")
     n_qubits: int = field(4, "number of qubits n (uqc_single requires 1)")
     n_layers: int = field(5, "number of layers L")
     input_dim: int = field(4, "size d of the (preprocessed) observation or feature vector")

@@ -19,7 +19,7 @@ File format (top-level keys ``kind``, ``description``, ``defaults``, ``groups``,
 Merge order for one run: defaults <- profile.defaults <- group.set <-
 profile.groups[g].set <- axis values (axis order) <- overrides; an override naming an axis
 replaces that axis' values (and labels), one touching a key an axis varies is an error. Every run's
-config goes through :func:`study.config.from_dict`, so bad input fails here,
+config goes through :func:`study.base.config.from_dict`, so bad input fails here,
 before any compute, naming the run, the key and the value.
 """
 from __future__ import annotations
@@ -36,12 +36,12 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from .config import ConfigError, from_dict, to_dict
-from .devices import resolve
-from .paths import params_file, project_root
-from .preflight import fmt_bytes
-from .runs import config_class
-from .runs import kind as run_kind
+from ..base.config import ConfigError, from_dict, to_dict
+from ..base.paths import params_file, project_root
+from ..records.devices import resolve
+from ..records.kinds import config_class
+from ..records.kinds import kind as run_kind
+from ..records.preflight import fmt_bytes
 
 TOP_KEYS = ("kind", "description", "defaults", "groups", "profiles", "variants")
 VARIANT_KEYS = ("study", "about", "set", "where", "only", "pool", "claims", "reread")  # docs/study.md#s11
@@ -115,7 +115,7 @@ class Sweep:
 
 def resolve_sweep_path(path: str | Path) -> Path:
     """``path`` as given, else with ``.yaml`` added, else ``params/<path>.yaml`` in cwd or a parent, else (a bare
-    name) in the project's own params/ (study.paths.project_root)."""
+    name) in the project's own params/ (study.base.paths.project_root)."""
     p = Path(path)
     candidates = [p, p.with_name(p.name + ".yaml")]
     if not p.is_absolute():
@@ -436,7 +436,7 @@ def load_sweep(path: str | Path, profile: str, overrides: Mapping[str, Any] | No
     _nested_overrides(overrides or {})  # every override key checked before any group
     cls = config_class(kind_name)
     runs: list[RunSpec] = []
-    on_auto: set[int] = set()  # the runs (by id) with device auto, resolved by study.devices once they are known
+    on_auto: set[int] = set()  # the runs (by id) with device auto, resolved by study.records.devices when known
     selected = [g for g in groups if profile_only is None or g in profile_only]
     for g in selected:
         where_g, where_p = f"{p.name}: group {g}", f"{p.name}: profiles.{profile}"
@@ -477,7 +477,7 @@ def _load_variants(p: Path, data: dict, profile: str, overrides: Mapping[str, An
     profile with its ``set`` (dotted keys) on top, and ``where`` (selection -> more keys) on the runs a
     selection names, on the runs its ``only`` selects, beside that study's own runs. Every run is tagged
     ``pair`` (the variant) and ``choice`` (``reference`` or ``alternative``); a run that two variants share
-    is computed once (study.executors)."""
+    is computed once (study.pipeline.executors)."""
     for key in ("kind", "defaults", "groups"):
         if key in data:
             raise SweepError(f"{p.name}: {key!r} and 'variants' do not go together: a variants file names studies")

@@ -1,12 +1,12 @@
 """Run the missing runs of a sweep: in-process, on a local process pool, or on a Dask cluster.
 
 Every backend runs the same task function: it executes one run and writes its
-result into the store atomically (see :mod:`study.store`), so a worker that
+result into the store atomically (see :mod:`study.records.store`), so a worker that
 dies mid-run leaves at most a temp dir and rerunning the sweep completes it.
 Runs already in the store are loaded, never recomputed, and a lock per run key
 makes concurrent sweeps on one store compute each run once. Before anything is
 computed the folder, devices, scheduler and memory are checked
-(:mod:`study.preflight`); a failing run is reported in one line. A local worker that dies is named
+(:mod:`study.records.preflight`); a failing run is reported in one line. A local worker that dies is named
 and its run retried once; the runs it took down with the pool go on.
 """
 from __future__ import annotations
@@ -31,15 +31,16 @@ from typing import Any, Callable, Iterable, Sequence
 
 from tqdm import tqdm  # the terminal's bars: tqdm.auto in a notebook kernel warns on stderr (no ipywidgets)
 
-from . import checkpoint, scheduling
-from . import runs as runs_mod
-from .calibrate import fmt_seconds
-from .digest import store_run
-from .errors import DivergedError, RunsFailed, one_line
-from .fileio import remove
-from .preflight import PreflightError, check_runs, check_worker, dask_timeout
-from .results import Result
-from .store import Store, environment_meta
+from ..base.calibrate import fmt_seconds
+from ..base.errors import DivergedError, RunsFailed, one_line
+from ..base.fileio import remove
+from ..records import checkpoint
+from ..records import kinds as runs_mod
+from ..records.digest import store_run
+from ..records.preflight import PreflightError, check_runs, check_worker, dask_timeout
+from ..records.results import Result
+from ..records.store import Store, environment_meta
+from . import scheduling
 from .sweep import RunSpec, Sweep
 
 PROGRESS_INTERVAL_S = 0.25  # workers send at most this often per run (plus the final update)
@@ -456,7 +457,7 @@ SAME_VERSIONS = ("torch", "numpy", "gymnasium", "study")  # what decides a run's
 
 
 def _versions_here() -> dict:
-    from .store import environment_meta  # the versions every stored result records
+    from ..records.store import environment_meta  # the versions every stored result records
 
     versions = environment_meta()["versions"]
     return {k: versions.get(k) for k in SAME_VERSIONS}
@@ -494,7 +495,7 @@ def _connected(scheduler: Any):
 
 def cluster_threads(scheduler: Any) -> int:
     """Worker threads of a Dask cluster: what packs and shards are sized for (not this machine's cores).
-    A cluster without workers fails once :func:`study.preflight.dask_timeout` has passed without one."""
+    A cluster without workers fails once :func:`study.records.preflight.dask_timeout` has passed without one."""
     client, own = _client(scheduler)
     try:
         timeout = dask_timeout()

@@ -1,6 +1,6 @@
 """Circuit families (docs/study.md#s1), one class each, registered by name.
 
-A family is a :class:`CircuitFamily` subclass decorated with :func:`register`; study.models wraps
+A family is a :class:`CircuitFamily` subclass decorated with :func:`register`; study.numerics.models wraps
 any registered family with observables, rescaling and agent stacking.
 """
 from __future__ import annotations

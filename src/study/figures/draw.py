@@ -3,7 +3,7 @@
 The drawing shows the gate structure of one agent's circuit (gate names, no angles), for the first few
 layers of a model config. Where PennyLane is installed (the test extra, ``pip install "qrl-study[test]"``),
 PennyLane draws the gate-by-gate oracle of study.pennylane_ref, as the committed reports show. Without it,
-the package's own drawer draws the family's gate list (:meth:`study.circuits.base.CircuitFamily.gates`,
+the package's own drawer draws the family's gate list (:meth:`study.numerics.circuits.base.CircuitFamily.gates`,
 what the simulator evolves) with matplotlib: each rotation a box on its wire, each CZ two dots joined by a
 line. :func:`drawer` says which of the two draws here, and the notebook says so above the drawings.
 """
@@ -16,13 +16,13 @@ from typing import Any
 import matplotlib.pyplot as plt
 import torch
 
-from .circuits import get
+from ..numerics.circuits import get
+from ..numerics.simulator import CZRing, Rotation
+from ..trainers.barren_plateau import model_config as bp_model_config
+from ..trainers.supervised import model_config as supervised_model_config
 from .plots import family_name
-from .simulator import CZRing, Rotation
-from .trainers.barren_plateau import model_config as bp_model_config
-from .trainers.supervised import model_config as supervised_model_config
 
-PENNYLANE, OWN = "pennylane", "study.draw"  # the two drawers
+PENNYLANE, OWN = "pennylane", "study.figures.draw"  # the two drawers
 
 
 def drawer() -> str:
@@ -52,7 +52,7 @@ def draw_circuit(config: Any, layers: int = 2, text: bool = False):
         return _text(columns, small.n_qubits) if text else _figure(columns, small.n_qubits, title)
     import pennylane as qml  # optional (the test extra), 5 s: only when PennyLane draws
 
-    from . import pennylane_ref  # imports pennylane: only here
+    from .. import pennylane_ref  # imports pennylane: only here
 
     family = get(small.family)(small)
     params = {k: torch.zeros(shape, dtype=torch.float64) for k, shape in family.shapes().items()}

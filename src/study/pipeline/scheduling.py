@@ -1,13 +1,13 @@
 """Plan a sweep's missing runs for the workers: pack small runs, shard big ones, longest first.
 
-Only kinds that say how (:class:`study.runs.RunKind`: a ``pack_kind``, a ``shard_kind``; the DQN
+Only kinds that say how (:class:`study.records.kinds.RunKind`: a ``pack_kind``, a ``shard_kind``; the DQN
 kinds) are packed or sharded; runs of other kinds, and every run when ``STUDY_SCHEDULE=off``, go to
 the workers as written. Runs of one pack group (for DQN its circuit structure,
 :func:`study.trainers.packing.structure_key`) are packed into as many stacks as their share of the workers
 (at most ``MAX_PACK_AGENTS`` agents each). A run estimated at more than ``SHARD_SHARE`` of one
 worker's fair share of the sweep is split into agent slices (for DQN run kind ``dqn_shard``; agent
 k draws from (seed, k) whatever the slice) so that the makespan approaches total / workers.
-A pack's task stores each member under its own hash (:func:`study.executors.run_task`); shards
+A pack's task stores each member under its own hash (:func:`study.pipeline.executors.run_task`); shards
 are stored as they finish and :meth:`Plan.finish` stores every fully sharded run under its own hash
 and drops the derived entries. The slices of a run and the members of a pack are recorded in
 ``<root>/.partial/``, so that a killed sweep resumes at shard granularity, and a killed pack from its
@@ -30,16 +30,16 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from . import checkpoint, digest
-from .calibrate import Estimate
-from .config import ConfigError, to_dict
-from .digest import store_run
-from .errors import one_line
-from .fileio import remove, write_json
-from .identity import config_hash, plain_hash, resolve_config
-from .runs import KINDS
-from .runs import kind as run_kind
-from .store import Store, record_derived
+from ..base.calibrate import Estimate
+from ..base.config import ConfigError, to_dict
+from ..base.errors import one_line
+from ..base.fileio import remove, write_json
+from ..records import checkpoint, digest
+from ..records.digest import store_run
+from ..records.identity import config_hash, plain_hash, resolve_config
+from ..records.kinds import KINDS
+from ..records.kinds import kind as run_kind
+from ..records.store import Store, record_derived
 from .sweep import RunSpec
 
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
@@ -58,7 +58,7 @@ class Plan:
 
     def finish(self, store: Store) -> None:
         """Drop the records of finished packs and store the merge of fully finished shards."""
-        for task, members in self.packs:  # a pack's task stores its members (study.executors)
+        for task, members in self.packs:  # a pack's task stores its members (study.pipeline.executors)
             if all(store.get(s.kind, s.config) is not None for s in members):
                 forget_pack(store, task.kind, task.config)
         for spec, slices in self.shards:
@@ -327,7 +327,7 @@ def _shard(out: Plan, store: Store, spec: RunSpec, est: float, cap: float, paral
 
 def forecast(specs: Sequence[RunSpec], store: Store, workers: int | None) -> tuple[Any, int]:
     """(makespan, tasks) of the plan for the missing runs ``specs``: longest task first to the least
-    loaded worker, as the local pool hands them out. The makespan is a :class:`study.calibrate.Estimate`."""
+    loaded worker, as the local pool hands them out. The makespan is a :class:`study.base.calibrate.Estimate`."""
     tasks = plan(specs, store, workers, record=False).specs
     loads = [0.0] * max(1, min(1 if workers == 0 else workers or os.cpu_count() or 1, len(tasks)))
     for seconds in sorted((estimate(t) for t in tasks), reverse=True):

@@ -5,7 +5,7 @@ lengths, epsilon, solve episode) is kept in full. Every per-training-step series
 norms, ``train_env_step``) becomes its per-agent means over blocks of ``step_stride`` = 20 steps
 (float32), plus the per-block means of the per-step mean and variance over agents
 (``<key>.agent_mean`` / ``.agent_var``); ``train_steps`` keeps each agent's number of training
-steps. Those are exactly what :mod:`study.metrics` computes its per-step curves from, so a digest
+steps. Those are exactly what :mod:`study.records.metrics` computes its per-step curves from, so a digest
 and the full metrics give the same figures and verdicts (docs/study.md#s5). Runs without per-step
 series (barren plateau, supervised) are small: their digest is their full metrics.
 
@@ -28,11 +28,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import one_line
-from .fileio import atomic_path
+from ..base.errors import one_line
+from ..base.fileio import atomic_path
+from ..base.paths import project_root, shown_path
 from .identity import config_hash, resolve_config
 from .metrics import RESOLUTION, STEP_INDEX, TRAIN_STEPS, block_mean, over_agents, per_step_keys, training_steps
-from .paths import project_root, shown_path
 from .results import Result
 from .store import METRICS_FILE, Store, record_derived
 
@@ -107,7 +107,7 @@ def _same(a: Mapping[str, np.ndarray], b: Mapping[str, np.ndarray]) -> bool:
 def entry_problems(path: Path, meta: Mapping) -> list[tuple[Path, str]]:
     """[(digest.npz, why)] where the digest of entry ``path``, stored before meta.json recorded it, is not the
     digest of the entry's metrics.npz (another run's); one that is gets recorded (docs/store.md). A recorded
-    digest is checked by its sha256 on every read (study.store)."""
+    digest is checked by its sha256 on every read (study.records.store)."""
     file = Path(path) / DIGEST_FILE
     if DIGEST_FILE in meta.get("derived", {}) or file.is_symlink() or not file.is_file():
         return []

@@ -1,8 +1,8 @@
 """One finished run, wherever it is read from: a results store's entry or an exported digest.
 
 A :class:`Result` carries the run's kind, store key, config and meta; its metrics are read on first
-access by the reader its source gives (:mod:`study.store` or :mod:`study.digest`). Which source a
-results folder is, :func:`study.digest.open_results` decides, once.
+access by the reader its source gives (:mod:`study.records.store` or :mod:`study.records.digest`). Which source a
+results folder is, :func:`study.records.digest.open_results` decides, once.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ class Result:
     """One completed run: its config, meta and metrics (read on first access).
 
     ``spec`` is the sweep entry the run answers, where one asked for it: its group and axis tags
-    label the figures (study.plots)."""
+    label the figures (study.figures.plots)."""
 
     def __init__(self, kind: str, key: str, path: Path, config: Any, meta: dict, read: Callable[[], Arrays],
                  cached: bool = True, spec: Any = None):

@@ -16,9 +16,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .fileio import write_json
+from ..base.fileio import write_json
 from .identity import config_hash
-from .runs import kind as run_kind
+from .kinds import kind as run_kind
 
 MARGIN = 1.2  # CUDA must be at least this much faster: near break-even the CPU is the steadier choice
 
@@ -30,7 +30,7 @@ def cache_path() -> Path:
 
 def _machine() -> str:
     """The key of this machine's choices: GPU name and torch version."""
-    import torch  # 3.7 s for a bare import of study.devices (a sweep loads it through its kind's module anyway)
+    import torch  # 3.7 s for a bare import of study.records.devices (a sweep loads it through its kind's module anyway)
 
     return f"{torch.cuda.get_device_name(0)} torch {torch.__version__}"
 

@@ -19,10 +19,10 @@ import threading
 from pathlib import Path
 from typing import Any, Iterable
 
-from .config import ConfigError, env_seconds
-from .errors import one_line
-from .runs import available_device
-from .runs import kind as run_kind
+from ..base.config import ConfigError, env_seconds
+from ..base.errors import one_line
+from .kinds import available_device
+from .kinds import kind as run_kind
 
 # State vectors the autograd graph keeps per layer and batch row: measured on the barren-plateau
 # study (about 36 MB per agent at n = 16, L = 5, complex64), so read the estimate as +-50%.
@@ -89,7 +89,7 @@ def check_device(device: str) -> None:
     if device.split(":")[0] == "cpu":
         return
     dev = available_device(device)  # ConfigError in one line where CUDA / MPS is missing
-    import torch  # 3.7 s for a bare import of study.preflight (a kind's module loads it anyway)
+    import torch  # 3.7 s for a bare import of study.records.preflight (a kind's module loads it anyway)
 
     if dev.type == "cuda" and (dev.index or 0) >= torch.cuda.device_count():
         raise PreflightError(f"device={device!r}: this machine has {torch.cuda.device_count()} CUDA devices")
@@ -229,7 +229,7 @@ def _cgroup_free() -> float | None:
 def available_memory(device: str = "cpu") -> float | None:
     """Bytes free for a run on this machine: MemAvailable (and the cgroup limit), or the GPU's free memory."""
     if device.startswith("cuda"):
-        import torch  # 3.7 s for a bare import of study.preflight (a kind's module loads it anyway)
+        import torch  # 3.7 s for a bare import of study.records.preflight (a kind's module loads it anyway)
 
         index = int(device.split(":")[1]) if ":" in device else 0
         return float(torch.cuda.mem_get_info(index)[0])

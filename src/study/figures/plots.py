@@ -23,9 +23,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
-from . import circuits
-from .fileio import atomic_path
-from .metrics import gradient_stats, loss_curve, return_stats, rolling_mean
+from ..base.fileio import atomic_path
+from ..numerics import circuits
+from ..records.metrics import gradient_stats, loss_curve, return_stats, rolling_mean
 
 STYLES = ("-", "--", ":", "-.")
 NO_DATES = {"png": {}, "pdf": {"CreationDate": None, "ModDate": None}}  # savefig metadata: matplotlib dates PDFs only
@@ -141,7 +141,7 @@ def _factors(results, skip: Sequence[str] = ()) -> tuple[list, list]:
 MARKERS = ("o", "s", "^", "D")  # with the line styles: a marker every tenth of a line tells noisy curves apart
 QUALITATIVE = "tab10"  # neighbouring values (n = 2, 4, 6; C = 500, 1000) in colours that are easy to tell apart
 RETURN_RANGE = {"CartPole-v0": (0.0, 200.0), "CartPole-v1": (0.0, 500.0), "Acrobot-v1": (-500.0, 0.0)}
-"""The returns an episode can have (study.envs: +1 a step up to 200 or 500 steps; -1 a step up to 500):
+"""The returns an episode can have (study.numerics.envs: +1 a step up to 200 or 500 steps; -1 a step up to 500):
 the ± 1 std shading is clipped to it."""
 
 

@@ -14,7 +14,7 @@ from typing import Mapping
 
 import torch
 
-from .config import field, require
+from ..base.config import field, require
 from .models import GROUPS
 
 

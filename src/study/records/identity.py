@@ -10,8 +10,8 @@ import hashlib
 import json
 from typing import Any, Mapping
 
-from .config import ConfigError, from_dict, to_dict
-from .runs import config_class
+from ..base.config import ConfigError, from_dict, to_dict
+from .kinds import config_class
 
 HASH_CHARS = 16
 

@@ -1,0 +1,1 @@
+"""The leaves every layer may use: typed configs and their one-line errors, files, paths, machine timings."""

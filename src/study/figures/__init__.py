@@ -1,0 +1,1 @@
+"""Figures: the panels' plotting helpers and their footers, and the circuit drawings."""

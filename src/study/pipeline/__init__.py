@@ -1,0 +1,1 @@
+"""The pipeline: params files and sweeps, planning the tasks of a sweep, and executing them."""
