@@ -10,7 +10,7 @@ import pytest
 from study.base.config import from_dict
 from study.pipeline import scheduling
 from study.pipeline.executors import run_sweep
-from study.pipeline.sweep import RunSpec
+from study.pipeline.specs import RunSpec
 from study.records.store import Store
 from study.trainers.dqn import DQN_SHARD, DQNRunConfig, train
 

@@ -193,7 +193,7 @@ def test_diverged_run_fails_in_one_line_and_is_not_stored(sweep, tmp_path, monke
 
 def test_real_dqn_run_that_diverges_stops_on_the_pool(tmp_path):
     from study.base.config import from_dict
-    from study.pipeline.sweep import RunSpec
+    from study.pipeline.specs import RunSpec
     from study.trainers.dqn import DQNRunConfig
 
     huge = {"variational": 1e39, "input_scaling": 1e39, "output_scaling": 1e39}  # float32 parameters overflow

@@ -19,7 +19,8 @@ from study import notebook
 from study.base import paths
 from study.cli import main
 from study.figures import plots
-from study.pipeline.sweep import SweepError, load_sweep
+from study.pipeline.sweep import load_sweep
+from study.pipeline.sweep_file import SweepError
 from study.records import digest
 from study.records.kinds import DQN_ARRAYS
 from study.reproduce import reproduce, summary_markdown

@@ -16,7 +16,10 @@ from study.base.config import ConfigError
 from study.cli import EXIT_OK, EXIT_USAGE, main
 from study.figures import plots
 from study.pages import page_problems
-from study.pipeline.sweep import SweepError, command, load_sweep, parse_assignments
+from study.pipeline.overrides import parse_assignments
+from study.pipeline.specs import command
+from study.pipeline.sweep import load_sweep
+from study.pipeline.sweep_file import SweepError
 
 matplotlib.use("Agg")
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from study.pipeline.executors import run_sweep
-from study.pipeline.sweep import RunSpec, load_sweep
+from study.pipeline.specs import RunSpec
+from study.pipeline.sweep import load_sweep
 from study.records.checkpoint import Checkpoint
 from study.records.store import Store
 from study.trainers import packing

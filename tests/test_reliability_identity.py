@@ -19,7 +19,7 @@ from study import verify
 from study.base.config import to_dict
 from study.cli import main
 from study.pipeline import scheduling
-from study.pipeline.sweep import RunSpec
+from study.pipeline.specs import RunSpec
 from study.records import checkpoint, digest
 from study.records import store as store_mod
 from study.records.digest import store_run
@@ -378,7 +378,8 @@ def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, m
 
 @pytest.mark.parametrize("text", ["a." * 5000 + "b=1", "seed=" + "9" * 120 * 1024], ids=["deep key", "huge value"])
 def test_a_deep_or_huge_set_is_one_short_line(text):
-    from study.pipeline.sweep import SweepError, parse_assignments
+    from study.pipeline.overrides import parse_assignments
+    from study.pipeline.sweep_file import SweepError
 
     with pytest.raises(SweepError) as e:
         parse_assignments(text)

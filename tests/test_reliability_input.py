@@ -13,7 +13,8 @@ import yaml
 
 from study.cli import main
 from study.pipeline.executors import run_sweep
-from study.pipeline.sweep import SweepError, load_sweep
+from study.pipeline.sweep import load_sweep
+from study.pipeline.sweep_file import SweepError
 from study.records.store import Store
 
 TESTS = Path(__file__).resolve().parent
@@ -106,7 +107,7 @@ def test_a_key_twice_in_a_set_value_is_refused(tmp_path, sweep_file, capsys):
 def test_merge_keys_may_still_be_overridden():
     root = Path(__file__).resolve().parent.parent / "params"
     text = "base: &b {a: 1, b: 2}\nrun:\n  <<: *b\n  b: 3\n"
-    from study.pipeline.sweep import load_yaml
+    from study.pipeline.sweep_file import load_yaml
 
     assert load_yaml(text)["run"] == {"a": 1, "b": 3}
     assert len(load_sweep(root / "entanglement.yaml", "paper").runs) > 1  # merges, then overrides

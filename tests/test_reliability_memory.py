@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from study.base.config import from_dict
-from study.pipeline.sweep import RunSpec
+from study.pipeline.specs import RunSpec
 from study.records import preflight
 from study.records.preflight import PreflightError, available_memory, check_runs, fmt_bytes, memory_estimate
 from study.trainers.dqn import DQNRunConfig
@@ -176,7 +176,8 @@ def test_a_yaml_alias_bomb_is_one_line(tmp_path):
 
 
 def test_a_huge_yaml_file_is_refused_unread(tmp_path):
-    from study.pipeline.sweep import SweepError, load_sweep
+    from study.pipeline.sweep import load_sweep
+    from study.pipeline.sweep_file import SweepError
 
     big = tmp_path / "huge.yaml"
     with open(big, "w") as f:

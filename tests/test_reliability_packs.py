@@ -14,7 +14,8 @@ from dying import DiesAfter, Killed
 from study.base.config import from_dict
 from study.pipeline import scheduling
 from study.pipeline.executors import SweepRunError, run_sweep
-from study.pipeline.sweep import RunSpec, load_sweep
+from study.pipeline.specs import RunSpec
+from study.pipeline.sweep import load_sweep
 from study.records import checkpoint
 from study.records.store import Store
 from study.trainers import packing

@@ -17,7 +17,7 @@ from study.base.config import from_dict, to_dict
 from study.cli import main
 from study.pipeline import scheduling
 from study.pipeline.executors import Task, run_task
-from study.pipeline.sweep import RunSpec
+from study.pipeline.specs import RunSpec
 from study.records import checkpoint
 from study.records import store as store_mod
 from study.records.digest import store_run

@@ -11,7 +11,8 @@ import yaml
 from study.base.paths import params_file
 from study.judging import claims_table
 from study.judging import verdict as V
-from study.pipeline.sweep import SweepError, load_sweep
+from study.pipeline.sweep import load_sweep
+from study.pipeline.sweep_file import SweepError
 from study.studies import robustness
 
 

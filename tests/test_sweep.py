@@ -6,7 +6,8 @@ import toykind  # noqa: F401  (registers the toy run kind; the tests folder is o
 import yaml
 
 from study.base.config import ConfigError
-from study.pipeline.sweep import SweepError, load_sweep, sweep_profiles
+from study.pipeline.sweep import load_sweep
+from study.pipeline.sweep_file import SweepError, sweep_profiles
 
 BASE = {
     "kind": "toy",

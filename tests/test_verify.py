@@ -12,7 +12,7 @@ import pytest
 from study import cli, verify
 from study.base.paths import project_root
 from study.pipeline.executors import run_sweep
-from study.pipeline.sweep import RunSpec
+from study.pipeline.specs import RunSpec
 from study.records import digest
 from study.records.store import Store
 from study.report import export_run

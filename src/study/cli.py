@@ -112,7 +112,8 @@ def executor_arguments(p: argparse.ArgumentParser) -> None:
 def parse_overrides(items: list[str], device: str | None = None) -> dict[str, Any]:
     """``["a.b=3", "c=[x, y] d=1"]`` -> ``{"a.b": 3, "c": ["x", "y"], "d": 1}`` (values parsed as YAML; one
     ``--set`` may hold several assignments, as make's ``SET="k=v k2=v2"`` passes them)."""
-    from .pipeline.sweep import SweepError, parse_assignments
+    from .pipeline.overrides import parse_assignments
+    from .pipeline.sweep_file import SweepError
     try:
         out = parse_assignments(items)
     except SweepError as e:
@@ -350,7 +351,7 @@ def _reproduce_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("reproduce", "execute every notebook headless into reports/<profile>/ with summary.md",
             _reproduce_arguments)
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from .pipeline.sweep import sweep_profiles
+    from .pipeline.sweep_file import sweep_profiles
     from .reproduce import failed, notebook_names, reproduce, statuses
     known = notebook_names()
     for name in args.notebook or []:
@@ -378,7 +379,7 @@ def _ls_arguments(p: argparse.ArgumentParser) -> None:
 def _ls_sweep(sweep, store) -> int:
     """Print one sweep's runs, stored or missing, label next to hash; returns how many are missing."""
     from .base.calibrate import fmt_seconds
-    from .pipeline.sweep import command
+    from .pipeline.specs import command
     print(f"{sweep.name}, profile {sweep.profile}: {sweep.description}".rstrip(": "))
     missing = 0
     for spec in sweep.runs:
@@ -404,7 +405,8 @@ def _ls_sweep(sweep, store) -> int:
 
 @subcommand("ls", "list what the results store holds and lacks per sweep (labels next to hashes)", _ls_arguments)
 def cmd_ls(args: argparse.Namespace) -> int:
-    from .pipeline.sweep import load_sweep, sweep_profiles
+    from .pipeline.sweep import load_sweep
+    from .pipeline.sweep_file import sweep_profiles
     from .records.store import Store
     files = args.sweep or sorted(str(p) for p in (project_root() / "params").glob("*.yaml"))
     store = Store(folder(args.results))
@@ -456,7 +458,7 @@ def cmd_claims(args: argparse.Namespace) -> int:
     from .judging.verdict import records as claim_records
     from .judging.verdict import verdict_table
     from .notebook import run
-    from .pipeline.sweep import command
+    from .pipeline.specs import command
     sweep = load_sweep_from_args(args)
     study = study_of(sweep)
     reference = load_reference(sweep, wanted(folder(args.reference), sweep)) if args.reference else None

@@ -35,7 +35,9 @@ from .judging.verdict import VerdictTable, settings_note
 from .judging.verdict import records as claim_records
 from .pages import INDEX, markdown_page, page_nav
 from .pipeline.executors import run_sweep
-from .pipeline.sweep import Sweep, describe_overrides, load_sweep
+from .pipeline.overrides import describe_overrides
+from .pipeline.specs import Sweep
+from .pipeline.sweep import load_sweep
 from .records.digest import Digests, check_signed, is_digest_folder, open_results, reference_digests
 from .records.store import Store
 from .studies import STUDIES

@@ -36,8 +36,10 @@ from .figures import plots
 from .figures.draw import OWN, draw_circuits, drawer
 from .judging.verdict import Verdict, records, verdict_table
 from .pipeline.executors import run_sweep
+from .pipeline.overrides import check_overrides, describe_overrides
 from .pipeline.scheduling import forecast
-from .pipeline.sweep import Sweep, check_overrides, command, describe_overrides, load_sweep
+from .pipeline.specs import Sweep, command
+from .pipeline.sweep import load_sweep
 from .records.digest import Digests, match_key, open_results
 from .studies import study
 

@@ -45,7 +45,8 @@ from .pages import (
     weight_problems,
 )
 from .pipeline.executors import run_sweep
-from .pipeline.sweep import describe_overrides, load_sweep
+from .pipeline.overrides import describe_overrides
+from .pipeline.sweep import load_sweep
 from .records.digest import Digests, MissingDigests, open_results
 from .records.store import environment_meta
 from .studies import STUDIES, names, study

@@ -13,7 +13,8 @@ import numpy as np
 
 from .base.paths import project_root
 from .pipeline.executors import run_sweep
-from .pipeline.sweep import RunSpec, load_sweep
+from .pipeline.specs import RunSpec
+from .pipeline.sweep import load_sweep
 from .records import digest
 from .trainers.dqn import DQNRunConfig
 from .verify import first_difference, same_machine

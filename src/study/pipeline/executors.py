@@ -41,7 +41,7 @@ from ..records.preflight import PreflightError, check_runs, check_worker, dask_t
 from ..records.results import Result
 from ..records.store import Store, environment_meta
 from . import scheduling
-from .sweep import RunSpec, Sweep
+from .specs import RunSpec, Sweep
 
 PROGRESS_INTERVAL_S = 0.25  # workers send at most this often per run (plus the final update)
 

@@ -40,7 +40,7 @@ from ..records.identity import config_hash, plain_hash, resolve_config
 from ..records.kinds import KINDS
 from ..records.kinds import kind as run_kind
 from ..records.store import Store, record_derived
-from .sweep import RunSpec
+from .specs import RunSpec
 
 SWITCH = "STUDY_SCHEDULE"  # "off": one task per run, as written
 MAX_PACK_AGENTS = 80  # past about 40 agents a 4-qubit stack gains little per agent (README, Performance)

@@ -14,7 +14,7 @@ from ..base.paths import params_file
 from ..figures import plots
 from ..judging import verdict as V
 from ..judging.verdict import Verdict
-from ..pipeline.sweep import variants
+from ..pipeline.variants import variants
 from ..records.metrics import pool_agents
 from ..records.results import Result
 from . import barren_plateau, entanglement, qubit_scaling, scaling_ablation, supervised, target_period
