@@ -64,10 +64,10 @@ def test_sharded_sweep_stores_the_unsplit_result_and_resumes_by_shard(tmp_path, 
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        scheduling.run([spec(c)], store, 2, first_then_killed)
+        scheduling.schedule([spec(c)], store, 2, first_then_killed)
     assert store.get("dqn", c) is None and len(list(store.results("dqn_shard"))) == 1
     done = []
-    scheduling.run([spec(c)], store, 2, lambda todo: (done.append(len(todo)), serial(store)(todo)))
+    scheduling.schedule([spec(c)], store, 2, lambda todo: (done.append(len(todo)), serial(store)(todo)))
     assert done == [3]  # the stored shard is not recomputed
     assert_equal_runs(store.get("dqn", c).metrics, train(c))
     meta = store.get("dqn", c).meta
@@ -168,9 +168,9 @@ def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, mo
     distributed = pytest.importorskip("distributed")
     from study.pipeline import executors
 
-    seen, opened, plan_run = [], [], scheduling.run
-    monkeypatch.setattr(scheduling, "run", lambda specs, store, workers, compute: (
-        seen.append(workers), plan_run(specs, store, workers, compute))[1])
+    seen, opened, plan_schedule = [], [], scheduling.schedule
+    monkeypatch.setattr(scheduling, "schedule", lambda specs, store, workers, compute: (
+        seen.append(workers), plan_schedule(specs, store, workers, compute))[1])
     with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
         assert executors.cluster_threads(cluster.scheduler_address) == 3

@@ -432,7 +432,7 @@ def _store_arguments(p: argparse.ArgumentParser) -> None:
 @subcommand("store", "verify the results store (checksums, configs) and remove stale temporary folders",
             _store_arguments)
 def cmd_store(args: argparse.Namespace) -> int:
-    from .pipeline.scheduling import check_store
+    from .pipeline.store_check import check_store
     from .records.store import Store
     if not os.path.isdir(args.results):
         raise UsageError(f"--results {args.results}: no results store there (not a folder)")

@@ -701,7 +701,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
                 check_workers_see(client, store.root.resolve())
                 check_workers_versions(client)
             try:
-                scheduling.run([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
+                scheduling.schedule([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
                     todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name, sweep))
             except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM: say what is kept and where each run goes on
                 try:
