@@ -18,6 +18,6 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
     # not depend on the thread count (tests/test_layout.py::test_torch_threads_do_not_change_the_bits).
     import torch  # noqa: F401  (imported now, so the count below reaches torch too)
 
-    from study.pipeline.executors import set_torch_threads
+    from study.pipeline.tasks import set_torch_threads
 
     set_torch_threads(max(1, (os.cpu_count() or 1) // int(os.environ["PYTEST_XDIST_WORKER_COUNT"])))

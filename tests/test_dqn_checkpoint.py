@@ -55,26 +55,27 @@ def test_executor_checkpoint_lives_in_the_store_and_goes_when_the_run_is_done(tm
         seen.append(path.is_file())
         return out
 
-    checkpoint.run(tmp_path, "dqn", c, execute)
+    checkpoint.checkpointed(tmp_path, "dqn", c, execute)
     assert seen == [True] and not path.parent.exists()
     assert checkpoint.current() is None
     with pytest.raises(Killed):
-        checkpoint.run(tmp_path, "dqn", c, lambda config, progress: train(config, checkpoint=DiesAfter(path, 3)))
+        checkpoint.checkpointed(tmp_path, "dqn", c,
+                                lambda config, progress: train(config, checkpoint=DiesAfter(path, 3)))
     assert path.is_file()  # kept for the rerun
     assert list(Store(tmp_path).results()) == []  # never read as a result
 
 
 def test_a_resumed_run_says_so_in_its_meta(tmp_path):
     """Its meta's start and wall time are the last process's part only, so the meta marks it as resumed."""
-    from study.pipeline.executors import Task, run_task
+    from study.pipeline.tasks import Task, run_task
     from study.records.kinds import KINDS
 
     c = cfg(agents=1, dqn={"episodes": 3})
     task = lambda root: Task(0, "dqn", KINDS["dqn"], c, str(root), "one agent", 1, "local")  # noqa: E731
     path = checkpoint.path_for(tmp_path / "killed", "dqn", c)
     with pytest.raises(Killed):
-        checkpoint.run(tmp_path / "killed", "dqn", c, lambda config, progress: train(config, checkpoint=DiesAfter(
-            path, 5)))
+        checkpoint.checkpointed(tmp_path / "killed", "dqn", c,
+                                lambda config, progress: train(config, checkpoint=DiesAfter(path, 5)))
     for root, resumed in ((tmp_path / "killed", True), (tmp_path / "fresh", False)):
         run_task(task(root))
         assert Store(root).get("dqn", c).meta.get("resumed", False) is resumed

@@ -8,8 +8,9 @@ import pytest
 import toykind  # the tests folder is on sys.path (conftest.py)
 import yaml
 
-from study.pipeline import executors
-from study.pipeline.executors import SweepRunError, run_sweep
+from study.pipeline import tasks
+from study.pipeline.backends import SweepRunError
+from study.pipeline.executors import run_sweep
 from study.pipeline.sweep import load_sweep
 from study.records import store as store_mod
 from study.records.store import Store
@@ -345,7 +346,7 @@ def test_dask_failing_run_is_one_line(sweep, cluster, tmp_path):
 
 
 def test_dask_worker_checks_its_own_memory_before_computing(sweep, tmp_path, monkeypatch):
-    from study.pipeline.executors import Task, run_task
+    from study.pipeline.tasks import Task, run_task
     from study.records.kinds import KINDS
     from study.records.preflight import PreflightError
 
@@ -378,7 +379,7 @@ def test_memory_estimates_of_the_real_kinds():
 def test_a_result_records_the_commit_of_the_code_that_ran(sweep, tmp_path, monkeypatch):
     """The commit is read when a task starts: a commit made while it trains is not what computed it."""
     calls = []
-    monkeypatch.setattr(executors, "environment_meta", lambda: calls.append("start"))
+    monkeypatch.setattr(tasks, "environment_meta", lambda: calls.append("start"))
     real_put = store_mod.Store.put
     monkeypatch.setattr(store_mod.Store, "put", lambda self, *a, **k: (calls.append("put"), real_put(self, *a, **k))[1])
     run_sweep(sweep.runs[:1], Store(tmp_path), workers=0, progress=False)

@@ -417,9 +417,9 @@ def test_the_terminal_prints_the_verdict_tally(tmp_path):
 
 
 def test_a_finished_task_leaves_one_line_and_no_bar_for_the_closing_line_to_land_on(capsys):
-    from study.pipeline.executors import _Bars
+    from study.pipeline.progress import Bars
 
-    bars = _Bars(True, {0: "CartPole-v0 C=1", 1: "CartPole-v0 C=500"}, 2, "target_period")
+    bars = Bars(True, {0: "CartPole-v0 C=1", 1: "CartPole-v0 C=500"}, 2, "target_period")
     for rid in (0, 1):
         bars.handle(("progress", rid, 3, 10, {"mean_return": 20.5}))
     assert all(not b.leave for b in bars.bars.values()), "a running task's bar is cleared when it ends"

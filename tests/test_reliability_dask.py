@@ -211,7 +211,7 @@ def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_fi
 def test_a_worker_sees_its_memory_limit_and_a_killed_worker_is_said_as_memory():
     """The worker-side memory preflight reads the worker's --memory-limit, not only the machine's free memory; a
     KilledWorker is reported as a worker that died, most often past that limit."""
-    from study.pipeline.executors import _killed_worker
+    from study.pipeline.backends import _killed_worker
     from study.records import preflight
 
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",

@@ -55,7 +55,7 @@ def test_another_runs_checkpoint_is_never_resumed(tmp_path, capsys):
     shutil.copy(checkpoint.path_for(tmp_path, "dqn", a), mine)
     out = _check(tmp_path, capsys)  # store check names the file and the run it is of
     assert f"{mine}: cannot be resumed" in out and f"dqn-{Store().key('dqn', a)}" in out
-    got, resumed = checkpoint.run(tmp_path, "dqn", b, lambda c, p: train(c))
+    got, resumed = checkpoint.checkpointed(tmp_path, "dqn", b, lambda c, p: train(c))
     (line,) = warnings(capsys.readouterr().err)
     assert str(mine) in line and ".quarantine" in line and not resumed
     for key in ("returns", "loss"):
@@ -71,7 +71,7 @@ def test_a_partial_folder_that_is_a_symbolic_link_is_refused_and_removed_as_a_li
     mine.parent.parent.mkdir(parents=True)
     mine.parent.symlink_to(elsewhere.parent)
     assert "a symbolic link" in _check(tmp_path / "results", capsys)
-    _, resumed = checkpoint.run(tmp_path / "results", "dqn", b, lambda c, p: train(c))
+    _, resumed = checkpoint.checkpointed(tmp_path / "results", "dqn", b, lambda c, p: train(c))
     (line,) = warnings(capsys.readouterr().err)
     assert str(mine.parent) in line and "symbolic link" in line and not resumed
     assert elsewhere.is_file() and not os.path.lexists(mine.parent)  # the link moved aside, its target intact
@@ -103,7 +103,7 @@ def test_code_in_a_checkpoint_never_runs(tmp_path, capsys):
         write(ck)
         (ck.parent / "config.json").write_text(json.dumps({"kind": "dqn", "config": to_dict(bp)}))
         assert str(ck) in _check(tmp_path, capsys)
-        _, resumed = checkpoint.run(tmp_path, "dqn", bp, lambda c, p: train(c))
+        _, resumed = checkpoint.checkpointed(tmp_path, "dqn", bp, lambda c, p: train(c))
         assert not resumed and not marker.exists()
 
 
@@ -257,7 +257,7 @@ def test_a_crafted_pickle_planted_anywhere_the_package_reads_never_runs(tmp_path
     _check(store.root, capsys)
     _check(store.root, capsys, repair=True)
     assert [r.key for r in store.results()] == [entries[3].key]  # its digest made again from metrics.npz
-    checkpoint.run(store.root, "dqn", c, lambda config, p: train(config))
+    checkpoint.checkpointed(store.root, "dqn", c, lambda config, p: train(config))
     scheduling.plan([RunSpec("dqn", "g", {}, c)], store, workers=2)
     folder, key = tmp_path / "digests", digest.match_key("dqn", c)
     folder.mkdir()

@@ -13,7 +13,8 @@ from dying import DiesAfter, Killed
 
 from study.base.config import from_dict
 from study.pipeline import scheduling
-from study.pipeline.executors import SweepRunError, run_sweep
+from study.pipeline.backends import SweepRunError
+from study.pipeline.executors import run_sweep
 from study.pipeline.specs import RunSpec
 from study.pipeline.sweep import load_sweep
 from study.records import checkpoint

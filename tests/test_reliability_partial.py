@@ -16,8 +16,8 @@ from dying import DiesAfter, Killed
 from study.base.config import from_dict, to_dict
 from study.cli import main
 from study.pipeline import scheduling
-from study.pipeline.executors import Task, run_task
 from study.pipeline.specs import RunSpec
+from study.pipeline.tasks import Task, run_task
 from study.records import checkpoint
 from study.records import store as store_mod
 from study.records.digest import store_run

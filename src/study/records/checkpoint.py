@@ -328,7 +328,8 @@ def running(root: str | os.PathLike, kind: str, config: Any,
     ck.remove()
 
 
-def run(root: str | os.PathLike, kind: str, config: Any, execute: Callable, progress: Any = None) -> tuple[Any, bool]:
+def checkpointed(root: str | os.PathLike, kind: str, config: Any, execute: Callable,
+                 progress: Any = None) -> tuple[Any, bool]:
     """(``execute(config, progress)``, whether it resumed from a checkpoint) with the run's checkpoint current
     (what the executor calls)."""
     with running(root, kind, config) as ck:
