@@ -11,7 +11,8 @@ from study.base.config import ConfigError, from_dict
 from study.numerics import envs
 from study.records import metrics
 from study.trainers import dqn
-from study.trainers.dqn import DQNRunConfig, StackedReplay, train
+from study.trainers.dqn import DQNRunConfig, train
+from study.trainers.replay import StackedReplay
 
 
 def cfg(**kw) -> DQNRunConfig:

@@ -59,7 +59,7 @@ def test_pack_config_round_trips_through_the_store(tmp_path):
     pack = packing.PackConfig(members()[:2])
     assert from_dict(packing.PackConfig, to_dict(pack)) == pack
     store = Store(tmp_path)
-    from study.records.kinds import DQN_ARRAYS
+    from study.records.store import DQN_ARRAYS
 
     r = store.put("dqn_pack", pack, {name: np.zeros(2) for name in DQN_ARRAYS})
     assert store.get("dqn_pack", to_dict(pack)).key == r.key

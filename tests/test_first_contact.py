@@ -22,7 +22,7 @@ from study.figures import plots
 from study.pipeline.sweep import load_sweep
 from study.pipeline.sweep_file import SweepError
 from study.records import digest
-from study.records.kinds import DQN_ARRAYS
+from study.records.store import DQN_ARRAYS
 from study.reproduce import reproduce, summary_markdown
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -210,7 +210,7 @@ def test_a_stray_file_in_a_kind_folder_is_not_damage(tmp_path, capsys):
 
 
 def _fake_dqn_metrics():
-    from study.records.kinds import DQN_ARRAYS
+    from study.records.store import DQN_ARRAYS
 
     return {name: np.zeros((1, 2)) for name in DQN_ARRAYS}
 

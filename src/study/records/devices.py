@@ -16,6 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from ..base.config import ConfigError
 from ..base.fileio import write_json
 from .identity import config_hash
 from .kinds import kind as run_kind
@@ -30,7 +31,7 @@ def cache_path() -> Path:
 
 def _machine() -> str:
     """The key of this machine's choices: GPU name and torch version."""
-    import torch  # 3.7 s for a bare import of study.records.devices (a sweep loads it through its kind's module anyway)
+    import torch  # 3.7 s for a bare import of study.records.devices (a sweep loads it through its kind anyway)
 
     return f"{torch.cuda.get_device_name(0)} torch {torch.__version__}"
 
@@ -88,3 +89,20 @@ def resolve(runs: Sequence, cuda: bool | None = None) -> tuple[list, str]:
                  f"{_machine()}; CUDA where at least {MARGIN}x faster)"
                  + ("" if kept else f"; not remembered: {cache_path()} cannot be written, so a notebook measures "
                     "again and may choose otherwise near the margin"))
+
+
+def available_device(name: str):
+    """The torch device ``name``; where it is missing (cuda without CUDA) a ConfigError in one line.
+
+    Every run kind calls it before any compute, so ``--device cuda`` on a machine without CUDA stops
+    the run up front instead of deep inside torch.
+    """
+    import torch  # 3.7 s for a bare import of study.records.devices (a kind's module loads it anyway)
+
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        why = "this torch has no CUDA" if torch.version.cuda is None else "no CUDA device is visible"
+        raise ConfigError(f"device={name!r}: CUDA is not available on this machine ({why}); use --device cpu")
+    if device.type == "mps" and not torch.backends.mps.is_available():
+        raise ConfigError(f"device={name!r}: MPS is not available on this machine; use --device cpu")
+    return device

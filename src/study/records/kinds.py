@@ -81,19 +81,6 @@ class RunKind:
         raise NotImplementedError
 
 
-DQN_ARRAYS = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "loss", "train_env_step",
-              "wall_seconds")  # study.trainers.dqn's metrics
-ARRAYS: dict[str, tuple[str, ...]] = {  # the metrics every stored run of a kind holds: an entry without one is damaged
-    "dqn": DQN_ARRAYS, "dqn_shard": DQN_ARRAYS, "dqn_pack": DQN_ARRAYS,
-    "barren_plateau": ("qubits", "grad_norm", "loss"), "supervised": ("qubits",),
-}
-
-
-def required_arrays(name: str) -> tuple[str, ...]:
-    """The metrics every stored run of kind ``name`` holds (none for a kind not listed here)."""
-    return ARRAYS.get(name, ())
-
-
 KINDS: dict[str, str] = {  # name -> "module:object"
     "dqn": "study.trainers.dqn:DQN",
     "dqn_shard": "study.trainers.dqn:DQN_SHARD",  # a slice of agents of a dqn run (study.pipeline.scheduling)
@@ -122,20 +109,3 @@ def kind(name: str) -> RunKind:
 
 def config_class(name: str) -> type:
     return kind(name).config
-
-
-def available_device(name: str):
-    """The torch device ``name``; where it is missing (cuda without CUDA) a ConfigError in one line.
-
-    Every run kind calls it before any compute, so ``--device cuda`` on a machine without CUDA stops
-    the run up front instead of deep inside torch.
-    """
-    import torch  # 3.7 s for a bare import of study.records.kinds (a kind's module loads it anyway)
-
-    device = torch.device(name)
-    if device.type == "cuda" and not torch.cuda.is_available():
-        why = "this torch has no CUDA" if torch.version.cuda is None else "no CUDA device is visible"
-        raise ConfigError(f"device={name!r}: CUDA is not available on this machine ({why}); use --device cpu")
-    if device.type == "mps" and not torch.backends.mps.is_available():
-        raise ConfigError(f"device={name!r}: MPS is not available on this machine; use --device cpu")
-    return device

@@ -21,7 +21,7 @@ from typing import Any, Iterable
 
 from ..base.config import ConfigError, env_seconds
 from ..base.errors import one_line
-from .kinds import available_device
+from .devices import available_device
 from .kinds import kind as run_kind
 
 # State vectors the autograd graph keeps per layer and batch row: measured on the barren-plateau

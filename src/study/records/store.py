@@ -41,7 +41,7 @@ from ..base.config import from_dict, to_dict
 from ..base.errors import one_line
 from ..base.fileio import atomic_path, no_symlink, write_json
 from .identity import HASH_CHARS, canonical_json, config_hash, plain_hash, resolve_config
-from .kinds import config_class, required_arrays
+from .kinds import config_class
 from .results import Arrays, Result
 
 try:
@@ -54,6 +54,19 @@ TMP_PREFIX = ".tmp-"
 CONFIG_FILE, META_FILE, METRICS_FILE = "config.json", "meta.json", "metrics.npz"
 QUARANTINE, LOCKS = ".quarantine", ".locks"  # damaged entries moved aside; one lock file per run key
 STALE_TEMP_S = 600.0  # a temp dir untouched this long belongs to a writer that died
+
+
+DQN_ARRAYS = ("returns", "lengths", "epsilon", "solved_episode", "agent_steps", "loss", "train_env_step",
+              "wall_seconds")  # study.trainers.dqn's metrics
+ARRAYS: dict[str, tuple[str, ...]] = {  # the metrics every stored run of a kind holds: an entry without one is damaged
+    "dqn": DQN_ARRAYS, "dqn_shard": DQN_ARRAYS, "dqn_pack": DQN_ARRAYS,
+    "barren_plateau": ("qubits", "grad_norm", "loss"), "supervised": ("qubits",),
+}
+
+
+def required_arrays(name: str) -> tuple[str, ...]:
+    """The metrics every stored run of kind ``name`` holds (none for a kind not listed here)."""
+    return ARRAYS.get(name, ())
 
 
 class StoreError(RuntimeError):

@@ -48,7 +48,8 @@ from ..numerics.envs import make_env, preprocess
 from ..numerics.gradients import grad_norms, loss_and_grads
 from ..numerics.models import Model, ModelConfig
 from ..records import checkpoint
-from ..records.kinds import Metrics, Progress, RunKind, available_device
+from ..records.devices import available_device
+from ..records.kinds import Metrics, Progress, RunKind
 from ..records.preflight import complex_bytes, graph_states
 
 ENV_ID = "CartPole-v0"

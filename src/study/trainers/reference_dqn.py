@@ -19,7 +19,7 @@ from ..base.config import seed_sequence
 from ..numerics.envs import env_spec, make_env, preprocess
 from ..numerics.models import Model
 from ..numerics.optim import param_learning_rates
-from ..records.kinds import available_device
+from ..records.devices import available_device
 
 BETA1, BETA2, EPS = 0.9, 0.999, 1e-8  # AMSGrad (torch.optim.Adam(amsgrad=True) defaults)
 

@@ -62,7 +62,8 @@ from ..numerics.gradients import grad_norms
 from ..numerics.models import Model, ModelConfig
 from ..numerics.optim import LearningRates, StackedAMSGrad, param_learning_rates
 from ..records import checkpoint
-from ..records.kinds import Metrics, Progress, RunKind, available_device
+from ..records.devices import available_device
+from ..records.kinds import Metrics, Progress, RunKind
 from ..records.preflight import complex_bytes, graph_states
 
 SupervisedFamily = Literal["skolik_reuploading", "uqc_full"]
