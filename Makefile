@@ -80,7 +80,7 @@ bench: setup  ## speed benchmarks against PennyLane and the CLI start-up; writes
 
 gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA into benchmarks/results.json (a few minutes)
 	$(PY) -c 'import sys, torch; sys.exit(not torch.cuda.is_available())' || { echo "make gpu-check: torch sees no CUDA here" >&2; exit 1; }
-	$(PY) -m pytest tests/test_cuda.py tests/test_models.py -k cuda
+	$(PY) -m pytest tests/trainers/test_cuda.py tests/numerics/test_models.py -k cuda
 	$(PY) -m benchmarks gpu --record
 
 validate: setup  ## learning check: 10 agents, Fig. 3 CartPole re-uploading model, 300 episodes

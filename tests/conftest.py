@@ -15,7 +15,7 @@ if "PYTEST_XDIST_WORKER_COUNT" in os.environ:
     # `make test` runs one worker per core. Torch's default of one thread per core in every worker
     # oversubscribes the machine, and OpenMP's spinning threads then slow each small circuit op several fold.
     # OMP_NUM_THREADS carries the share to the kernels and CLI processes the tests start. The numbers do
-    # not depend on the thread count (tests/test_layout.py::test_torch_threads_do_not_change_the_bits).
+    # not depend on the thread count (tests/pipeline/test_layout.py::test_torch_threads_do_not_change_the_bits).
     import torch  # noqa: F401  (imported now, so the count below reaches torch too)
 
     from study.pipeline.tasks import set_torch_threads

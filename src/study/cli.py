@@ -290,7 +290,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 VERIFY_EPISODES = 100  # study.verify.DEFAULT_EPISODES, written here so that --help need not load the trainers
-# (tests/test_without_pennylane.py checks the two agree)
+# (tests/faces/test_without_pennylane.py checks the two agree)
 
 
 def _verify_arguments(p: argparse.ArgumentParser) -> None:
@@ -606,9 +606,9 @@ def _describe(e: Exception) -> tuple[int, str]:
     """(exit status, message) of an error: usage errors exit 2, failed runs list one line each."""
     from .base.errors import one_line
 
-    executors = sys.modules.get("study.pipeline.executors")  # not loaded: the error cannot be one of its SweepRunErrors
+    backends = sys.modules.get("study.pipeline.backends")  # not loaded: the error cannot be one of its SweepRunErrors
     if isinstance(e, ConfigError):
         return EXIT_USAGE, f"error: {one_line(e)}"
-    if executors is not None and isinstance(e, executors.SweepRunError):
+    if backends is not None and isinstance(e, backends.SweepRunError):
         return EXIT_FAILED, str(e)
     return EXIT_FAILED, f"error: {one_line(e)} (--debug shows the traceback)"

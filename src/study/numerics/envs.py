@@ -60,7 +60,7 @@ def _acrobot_features(obs: np.ndarray) -> np.ndarray:
 ENVS = {
     # episode_fraction, per stack of the reference runs: CartPole 0.44 (a large target period C, which learns late)
     # to 0.95 (mean 0.80, 27 stacks); Acrobot 0.5 (6 to 12 qubits, whose agents learn the swing-up, which ends
-    # episodes early) to 1.0 (mean 0.88, 35 stacks). tests/test_dqn_calibrate.py checks that these values,
+    # episodes early) to 1.0 (mean 0.88, 35 stacks). tests/trainers/test_dqn_calibrate.py checks that these values,
     # rounded to 0.05, stay within 0.05 of the means.
     "CartPole-v0": EnvSpec("CartPole-v0", 4, 2, 200, 195.0, episode_fraction=0.8, unbounded=True),
     "Acrobot-v1": EnvSpec("Acrobot-v1", 4, 3, 500, -100.0, to_features=_acrobot_features, episode_fraction=0.9),
@@ -137,7 +137,7 @@ class StackedEnvs:
 
     CartPole-v0 and Acrobot-v1 (with their registered time limits) are rewritten here with the
     agents as the last axis of every state variable; each step reproduces gymnasium's bits agent by
-    agent (tests/test_envs.py, against gymnasium over thousands of steps and resets): the same
+    agent (tests/numerics/test_envs.py, against gymnasium over thousands of steps and resets): the same
     expressions in the same order, every state variable a contiguous array (numpy's SIMD
     transcendentals then take the same path as on gymnasium's scalars), and where gymnasium squares
     a numpy scalar with ``**`` (libm's pow) ``np.float_power``. Agent k's reset stream is its own

@@ -7,7 +7,7 @@ the workers as written. Runs of one pack group (for DQN its circuit structure,
 (at most ``MAX_PACK_AGENTS`` agents each). A run estimated at more than ``SHARD_SHARE`` of one
 worker's fair share of the sweep is split into agent slices (for DQN run kind ``dqn_shard``; agent
 k draws from (seed, k) whatever the slice) so that the makespan approaches total / workers.
-A pack's task stores each member under its own hash (:func:`study.pipeline.executors.run_task`); shards
+A pack's task stores each member under its own hash (:func:`study.pipeline.tasks.run_task`); shards
 are stored as they finish and :meth:`Plan.finish` stores every fully sharded run under its own hash
 and drops the derived entries. The slices of a run and the members of a pack are recorded in
 ``<root>/.partial/``, so that a killed sweep resumes at shard granularity, and a killed pack from its

@@ -16,7 +16,7 @@ Choices, all of them the literal first step of docs/study.md#s4 with C = 1:
 - The batch of ``batch_size`` transitions drawn with replacement from a
   one-transition buffer is ``batch_size`` copies of it. The MSE over identical
   rows equals the loss of the single row, so by default (``dedupe``) the
-  gradient is computed on the unique transition; tests/test_barren_plateau.py
+  gradient is computed on the unique transition; tests/trainers/test_barren_plateau.py
   checks that this equals the gradient over the full batch of copies.
 - Target = online parameters (C = 1), target values without gradient
   (study.trainers.dqn.td_loss).

@@ -8,7 +8,7 @@ train, target period C, learning rates, gamma, seed, agent index, and entangleme
 family's fast path can switch the CZ ring per agent: UQC up to study.numerics.simulator.DENSE_MAX qubits).
 Each member's metrics are then split back and stored under its own hash, as if it had run alone:
 agent k of a member draws from (seed, k) exactly as alone, and only the batched arithmetic around
-it changes shape (equal in complex128 to rounding, see tests/test_dqn_packing.py).
+it changes shape (equal in complex128 to rounding, see tests/trainers/test_dqn_packing.py).
 """
 from __future__ import annotations
 

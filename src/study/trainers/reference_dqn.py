@@ -4,7 +4,7 @@ This is the trainer to read first. :func:`train_agent` trains agent k of a ``dqn
 project's circuit model (study.numerics.models.Model), a FIFO replay buffer, AMSGrad with one learning rate per
 parameter group, the epsilon schedule, the target period C and the solve rule. study.trainers.dqn computes
 the same thing for a stack of agents in lockstep, batched and packed for speed; this module is its oracle:
-agent k of a ``Stack`` has the same bits as ``train_agent(config, k)`` (tests/test_reference_dqn.py).
+agent k of a ``Stack`` has the same bits as ``train_agent(config, k)`` (tests/trainers/test_reference_dqn.py).
 
 Two details keep the bits equal, both from docs/study.md#s4-layout: the circuit is evaluated on the agent's
 parameters stacked twice (torch rounds one matrix otherwise than a batch of them), and AMSGrad's bias

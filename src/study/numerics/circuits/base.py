@@ -3,7 +3,7 @@
 A family owns everything that differs between circuits: its parameter groups and shapes, their
 initialisation, its config checks, its part of the observation preprocessing, and its gate list.
 :meth:`CircuitFamily.state` evolves that gate list with study.numerics.simulator; a family may override it
-with a hand-derived fast path, which tests/test_circuits.py checks against this default.
+with a hand-derived fast path, which tests/numerics/test_circuits.py checks against this default.
 """
 from __future__ import annotations
 

@@ -27,7 +27,7 @@ from study.records.preflight import PreflightError
 from study.records.store import Store, StoreError
 from study.trainers.dqn import train
 
-REFERENCE = os.path.join(os.path.dirname(__file__), "..", "reports", "paper")
+REFERENCE = os.path.join(os.path.dirname(__file__), "..", "..", "reports", "paper")
 REF_KEY = "aadf06a6f00c31ae"  # target_period's sample run (study.verify.SAMPLE)
 
 

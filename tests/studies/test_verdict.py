@@ -98,7 +98,7 @@ def bp_run(cost, var_of_n, qubits=(2, 4, 6, 8, 10, 12), agents=2000, seed=0):
 
 
 def claim8(local, global_, **kw):
-    """Outcomes of claim 8's global and local-slower rows (the border row: tests/test_paper_rules.py)."""
+    """Outcomes of claim 8's global and local-slower rows (the border row: tests/studies/test_paper_rules.py)."""
     rows = bps.claims([bp_run("local", local, **kw), bp_run("global", global_, seed=1, **kw)])
     return [v.outcome for v in rows[:2]]
 

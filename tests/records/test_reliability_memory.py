@@ -18,7 +18,7 @@ from study.records.preflight import PreflightError, available_memory, check_runs
 from study.trainers.dqn import DQNRunConfig
 
 MiB, GiB = 1 << 20, 1 << 30
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 
 
 def fake_cgroup(tmp_path, monkeypatch, self_cgroup: str, files: dict[str, int | str]) -> None:
@@ -190,6 +190,6 @@ def test_a_huge_yaml_file_is_refused_unread(tmp_path):
 def test_the_real_sweep_files_still_load_with_their_aliases():
     from study.pipeline.sweep import load_sweep
 
-    root = Path(__file__).resolve().parent.parent / "params"
+    root = Path(__file__).resolve().parents[2] / "params"
     for name in ("entanglement", "scaling_ablation"):  # both use anchors, aliases and merge keys
         assert len(load_sweep(root / f"{name}.yaml", "paper").runs) > 1

@@ -8,7 +8,7 @@ from pathlib import Path
 from study.judging.claims_table import MARKERS, readme_blocks, render_readme
 from study.reproduce import notebook_names
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "reports" / "paper"
 
 

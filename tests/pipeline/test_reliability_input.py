@@ -17,7 +17,7 @@ from study.pipeline.sweep import load_sweep
 from study.pipeline.sweep_file import SweepError
 from study.records.store import Store
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 BOOT = "import sys, toykind; from study.cli import main; sys.exit(main(sys.argv[1:]))"
 SWEEP = {"kind": "toy", "description": "input test", "defaults": {"agents": 2, "env": {"steps": 10}},
          "groups": {"Line-v0": {"vary": {"model.family": ["sgd", "momentum"]}}}, "profiles": {"paper": {}}}
@@ -105,7 +105,7 @@ def test_a_key_twice_in_a_set_value_is_refused(tmp_path, sweep_file, capsys):
 
 
 def test_merge_keys_may_still_be_overridden():
-    root = Path(__file__).resolve().parent.parent / "params"
+    root = Path(__file__).resolve().parents[2] / "params"
     text = "base: &b {a: 1, b: 2}\nrun:\n  <<: *b\n  b: 3\n"
     from study.pipeline.sweep_file import load_yaml
 

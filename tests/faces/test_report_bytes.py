@@ -20,7 +20,7 @@ from study.records import digest
 from study.report import report
 from study.reproduce import INDEX, RUN_TIMES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REFERENCE = ROOT / "reports" / "paper"
 NOTEBOOK = "barren_plateau"  # the quickest notebook to execute: two digests
 OLD_NAME = "fig9_variance"  # its figure's name before the paper's numbering

@@ -175,7 +175,7 @@ def test_committed_supervised_digests_keep_their_config_hash():
 
     from study.records.store import config_hash
 
-    folder = Path(__file__).resolve().parents[1] / "reports" / "paper" / "digests"
+    folder = Path(__file__).resolve().parents[2] / "reports" / "paper" / "digests"
     infos = [json.loads(p.read_text()) for p in folder.glob("*.json") if p.name != "index.json"]
     runs = [i for i in infos if isinstance(i, dict) and i.get("kind") == "supervised"]
     assert runs and all(config_hash("supervised", i["config"]) == i["key"] for i in runs)

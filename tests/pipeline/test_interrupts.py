@@ -13,7 +13,7 @@ from study.records import checkpoint
 from study.records.kinds import kind as run_kind
 from study.records.store import Store
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_first_checkpoint_comes_within_a_minute_then_every_interval(tmp_path, monkeypatch):

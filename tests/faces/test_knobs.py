@@ -22,7 +22,7 @@ from study.pipeline.sweep import load_sweep
 from study.pipeline.sweep_file import SweepError
 
 matplotlib.use("Agg")
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TARGET = ROOT / "params" / "target_period.yaml"
 FAST = "agents=1 dqn.episodes=1"  # the target-period smoke sweep, cut to seconds
 CARTPOLE = ["--only", "group=CartPole-v0"]  # its short-episode half

@@ -6,7 +6,7 @@ import json
 import re
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 REF = re.compile(r"docs/([A-Za-z0-9_]+\.md)(#[a-z0-9-]+)?")
 SOURCES = ("src", "tests", "notebooks", "params", "benchmarks", "docs")
 

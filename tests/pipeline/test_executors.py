@@ -15,7 +15,7 @@ from study.pipeline.sweep import load_sweep
 from study.records import store as store_mod
 from study.records.store import Store
 
-TESTS = str(Path(__file__).resolve().parent)  # handed to subprocesses for toykind
+TESTS = str(Path(__file__).resolve().parents[1])  # handed to subprocesses for toykind
 
 SWEEP = {
     "kind": "toy",

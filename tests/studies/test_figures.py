@@ -19,7 +19,7 @@ from study.figures import plots  # noqa: E402
 from study.notebook import load  # noqa: E402
 from study.studies import study  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_FIGURES = {  # study -> the paper's figure numbers it draws (its LaTeX source, arXiv:2401.11555)
     "scaling_ablation": {3, 4}, "target_period": {5, 6}, "entanglement": {7}, "barren_plateau": {8},
     "qubit_scaling": {9}, "supervised": {10, 11},

@@ -166,14 +166,14 @@ def test_dask_runs_shards_like_one_process(tmp_path, force_shards):
 
 def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    from study.pipeline import executors
+    from study.pipeline import backends
 
     seen, opened, plan_schedule = [], [], scheduling.schedule
     monkeypatch.setattr(scheduling, "schedule", lambda specs, store, workers, compute: (
         seen.append(workers), plan_schedule(specs, store, workers, compute))[1])
     with distributed.LocalCluster(n_workers=3, threads_per_worker=1, processes=False,
                                   dashboard_address=None) as cluster:
-        assert executors.cluster_threads(cluster.scheduler_address) == 3
+        assert backends.cluster_threads(cluster.scheduler_address) == 3
 
         class Counted(distributed.Client):
             def __init__(self, *args, **kwargs):

@@ -16,7 +16,7 @@ from study import notebook
 from study.reproduce import available_notebooks, notebook_names, reproduce, run_sweep_first, stderr_outputs
 from study.studies import study
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 VERDICTS = {"holds", "does not hold", "not enough data"}
 PARAMETERS = ["profile", "overrides", "options"]  # what it computes (profile, overrides), where and how (options)
 

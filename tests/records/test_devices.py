@@ -11,7 +11,7 @@ from study.records import devices
 from study.records.identity import config_hash
 from study.trainers import dqn
 
-PARAMS = Path(__file__).resolve().parents[1] / "params"
+PARAMS = Path(__file__).resolve().parents[2] / "params"
 
 
 def test_auto_without_cuda_is_the_cpu_with_the_same_hashes():

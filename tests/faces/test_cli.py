@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 # `python -m study` with the toy kind registered first
 BOOT = "import sys, toykind; from study.cli import main; sys.exit(main(sys.argv[1:]))"
 
@@ -205,7 +205,7 @@ def test_missing_cuda_is_one_line_before_compute_for_every_kind(tmp_path, sweep)
 
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
-    params = Path(__file__).resolve().parent.parent / "params" / f"{sweep}.yaml"
+    params = Path(__file__).resolve().parents[2] / "params" / f"{sweep}.yaml"
     run = cli(["run", params, "--profile", "quick", "--device", "cuda"], tmp_path, boot=False)
     assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
     assert "device='cuda': CUDA is not available" in run.stderr
@@ -293,7 +293,7 @@ def test_failing_notebook_cell_is_one_line_naming_notebook_and_cell():
 
 
 def test_unknown_environment_names_the_env_key(tmp_path):
-    params = Path(__file__).resolve().parent.parent / "params" / "target_period.yaml"
+    params = Path(__file__).resolve().parents[2] / "params" / "target_period.yaml"
     run = cli(["plan", params, "--profile", "quick", "--set", "env=Cube-v0"], tmp_path, boot=False)
     assert run.returncode == 2 and run.stderr.count("\n") == 1, run.stderr
     assert "env='Cube-v0': unsupported environment" in run.stderr and "env.id" not in run.stderr

@@ -18,7 +18,7 @@ from study.records import devices
 from study.records.kinds import kind
 
 pytestmark = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA on this machine")
-PARAMS = Path(__file__).resolve().parents[1] / "params"
+PARAMS = Path(__file__).resolve().parents[2] / "params"
 
 
 def smoke_config(notebook: str, **changes):

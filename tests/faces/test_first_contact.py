@@ -25,7 +25,7 @@ from study.records import digest
 from study.records.store import DQN_ARRAYS
 from study.reproduce import reproduce, summary_markdown
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FAKE_DQN = {name: np.zeros((2, 3)) for name in DQN_ARRAYS}  # a stored dqn run holds every one of these arrays
 
 

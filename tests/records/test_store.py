@@ -128,7 +128,7 @@ st.Store(sys.argv[1]).put("toy", toykind.ToyConfig(seed=5), {"loss": np.ones(3)}
 
 
 def test_writer_killed_mid_write_leaves_only_a_temp_dir(tmp_path):
-    tests_dir = str(Path(__file__).resolve().parent)
+    tests_dir = str(Path(__file__).resolve().parents[1])
     proc = subprocess.run([sys.executable, "-c", _KILLED_WRITER, str(tmp_path), tests_dir],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 9, proc.stderr

@@ -26,7 +26,7 @@ from study.records.store import Store
 
 distributed = pytest.importorskip("distributed")
 
-TESTS = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 BOOT = "import sys, toykind; from study.cli import main; sys.exit(main(sys.argv[1:]))"
 TIMEOUT_S = 3  # STUDY_DASK_TIMEOUT in these tests
 SWEEP = {"kind": "toy", "description": "dask faults", "defaults": {"agents": 1, "env": {"steps": 10}},
