@@ -457,14 +457,14 @@ def cmd_claims(args: argparse.Namespace) -> int:
     from .judging.claims_table import tally as claims_tally
     from .judging.verdict import records as claim_records
     from .judging.verdict import verdict_table
-    from .notebook import run
+    from .notebook import compute_or_load
     from .pipeline.specs import command
     sweep = load_sweep_from_args(args)
     study = study_of(sweep)
     reference = load_reference(sweep, wanted(folder(args.reference), sweep)) if args.reference else None
     try:
         with contextlib.redirect_stdout(io.StringIO()):  # the store's progress notes are not the table
-            results, info = run(sweep, folder(args.results), stored_only=True)
+            results, info = compute_or_load(sweep, folder(args.results), stored_only=True)
     except LookupError:  # none of the runs is stored
         results, info = [], {"missing": [s.label for s in sweep.runs]}
     if info.get("missing"):

@@ -245,8 +245,8 @@ def setup(name: str, profile: str = "quick", overrides: Any = None,
         print(f"reference: none ({e})")
     if ref is not None:
         print(f"reference: {ref.describe()}; the claims table shows its verdicts beside this run's")
-    results, info = run(sweep, opts.results_dir, scheduler=opts.scheduler, workers=opts.workers,
-                        stored_only=opts.stored_only)
+    results, info = compute_or_load(sweep, opts.results_dir, scheduler=opts.scheduler, workers=opts.workers,
+                                    stored_only=opts.stored_only)
     if ref is not None:
         info["reference"] = ref.describe()
     return Notebook(study(name), sweep, results, info, output_folder(opts.figures_dir, name), ref)
@@ -294,9 +294,9 @@ def _warn_before_compute(sweep: Sweep, missing: list, store, workers: int | None
           flush=True)
 
 
-def run(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = None, workers: int | None = None,
-        stored_only: bool = False):
-    """Run (or load) every run of the sweep; returns its Results in sweep order and the run info.
+def compute_or_load(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = None,
+                    workers: int | None = None, stored_only: bool = False):
+    """Compute (or load) every run of the sweep; returns its Results in sweep order and the run info.
 
     No progress bars here (they go to the terminal: ``python -m study run`` / ``reproduce``). With
     ``stored_only`` nothing is trained: the stored runs come back and the missing ones are listed."""

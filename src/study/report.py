@@ -3,7 +3,7 @@
 ``reports/<profile>/digests/`` is the committed reference: one ``<key>.npz`` digest
 (:mod:`study.records.digest`) and one ``<key>.json`` (kind, resolved config, meta) per run, and an
 ``index.json``. :func:`export` fills it from a results store; :func:`report` executes the
-notebooks with that folder as their ``results_dir``, and :func:`study.notebook.run` then serves
+notebooks with that folder as their ``results_dir``, and :func:`study.notebook.compute_or_load` then serves
 every run from its digest (:class:`study.records.digest.Digests`): no store and no training needed.
 """
 from __future__ import annotations

@@ -364,11 +364,11 @@ def test_warning_before_compute_uses_the_scheduling_forecast(tmp_path, capsys):
 def test_stored_only_never_trains_and_says_what_is_missing(tmp_path, capsys):
     sweep = notebook.load("target_period", "smoke")
     with pytest.raises(LookupError, match="none of the 8 runs of target_period"):
-        notebook.run(sweep, tmp_path / "results", stored_only=True)
+        notebook.compute_or_load(sweep, tmp_path / "results", stored_only=True)
     from study.records.store import Store
 
     first = sweep.runs[0]
     Store(tmp_path / "results").put(first.kind, first.config, FAKE_DQN, {})
-    results, info = notebook.run(sweep, tmp_path / "results", stored_only=True)
+    results, info = notebook.compute_or_load(sweep, tmp_path / "results", stored_only=True)
     assert len(results) == 1 and info["computed"] == 0 and len(info["missing"]) == 7
     assert "missing (7): CartPole-v0 target_every=500" in capsys.readouterr().out

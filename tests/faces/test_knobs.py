@@ -107,7 +107,7 @@ def test_the_command_a_hint_prints_computes_the_same_runs():
 def test_hints_carry_the_overrides(tmp_path, capsys):
     sweep = notebook.load("target_period", "smoke", {"lr.variational": 0.01})
     with pytest.raises(LookupError, match=r"--set lr\.variational=0\.01"):
-        notebook.run(sweep, tmp_path, stored_only=True)
+        notebook.compute_or_load(sweep, tmp_path, stored_only=True)
     assert main(["ls", str(TARGET), "--profile", "smoke", "--set", KNOB, "--results", str(tmp_path)]) == EXIT_OK
     out = capsys.readouterr().out
     assert "compute: python -m study run params/target_period.yaml --profile smoke --set lr.variational=0.01" in out
@@ -247,7 +247,7 @@ def test_overlay_draws_each_reference_curve_dashed_in_its_runs_colour_and_labell
 
     mine = load_sweep(TARGET, "smoke", parse_assignments(f"{FAST} {KNOB}"))
     ref = compare.load_reference(mine, ROOT / "reports" / "paper" / "digests")
-    yours, _ = notebook.run(mine, store, stored_only=True)
+    yours, _ = notebook.compute_or_load(mine, store, stored_only=True)
     fig, ref_fig = st.PANELS["fig5_target_returns_loss"](yours), st.PANELS["fig5_target_returns_loss"](ref.results)
     own = {id(ax): {ln.get_label(): ln for ln in ax.get_lines()} for ax in fig.axes}
     cartpole = [ax for ax in ref_fig.axes if ax.get_title() == "CartPole-v0"]

@@ -205,7 +205,7 @@ class Digests:
         return {"runs": len(sweep.runs), "computed": 0, "cached": have, "source": "digests"}
 
     def serve(self, sweep) -> tuple[list[Result], dict]:
-        """The runs of ``sweep`` that have a digest here, and the run info notebook.run returns for them."""
+        """The runs of ``sweep`` that have a digest here, and the run info notebook.compute_or_load returns."""
         out, missing = [], []
         for spec in sweep.runs:
             result = self.get(spec)
