@@ -20,7 +20,6 @@ from typing import Any
 
 from ..base.errors import one_line
 from ..records.preflight import PreflightError, dask_timeout
-from ..records.store import environment_meta
 from .progress import Bars
 from .tasks import Task, run_task
 
@@ -242,6 +241,8 @@ SAME_VERSIONS = ("torch", "numpy", "gymnasium", "study")  # what decides a run's
 
 
 def _versions_here() -> dict:
+    from ..records.store import environment_meta  # the versions every stored result records
+
     versions = environment_meta()["versions"]
     return {k: versions.get(k) for k in SAME_VERSIONS}
 
