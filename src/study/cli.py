@@ -258,15 +258,15 @@ def reference_argument(p: argparse.ArgumentParser) -> None:
 @subcommand("run", "compute the missing runs of a sweep into the results store", _run_arguments)
 def cmd_run(args: argparse.Namespace) -> int:
     from .compare import print_claims
-    from .pipeline.executors import run_sweep
+    from .pipeline.executors import Execution, run_sweep
     from .records.store import Store
     if args.workers is not None and args.workers < 0:
         raise UsageError(f"--workers {args.workers}: must be 0 (in this process) or more")
     sweep = load_sweep_from_args(args)
     store = Store(folder(args.results))
     print(f"results store: {store.root}", flush=True)
-    results = run_sweep(sweep, store, scheduler=args.scheduler, workers=args.workers,
-                        progress=not args.no_progress)
+    results = run_sweep(sweep, store,
+                        Execution(scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress))
     if args.no_progress:
         print(results.summary())
     if args.reference:
@@ -503,10 +503,11 @@ def _compare_arguments(p: argparse.ArgumentParser) -> None:
             _compare_arguments)
 def cmd_compare(args: argparse.Namespace) -> int:
     from .compare import compare
+    from .pipeline.executors import Execution
     sweep = load_sweep_from_args(args)
     print(f"results store: {folder(args.results)}", flush=True)
     compare(sweep, folder(args.results), args.reference and folder(args.reference), folder(args.out),
-            scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress)
+            Execution(scheduler=args.scheduler, workers=args.workers, progress=not args.no_progress))
     return EXIT_OK
 
 

@@ -34,7 +34,7 @@ from .figures import plots
 from .judging.verdict import VerdictTable, settings_note
 from .judging.verdict import records as claim_records
 from .pages import INDEX, markdown_page, page_nav
-from .pipeline.executors import run_sweep
+from .pipeline.executors import Execution, run_sweep
 from .pipeline.overrides import describe_overrides
 from .pipeline.specs import Sweep
 from .pipeline.sweep import load_sweep
@@ -258,15 +258,14 @@ def folder_name(sweep: Sweep) -> str:
 
 
 def compare(sweep: Sweep, results_dir: str | os.PathLike, reference: str | os.PathLike | None = None,
-            out: str | os.PathLike = "reports/compare", scheduler: str | None = None, workers: int | None = None,
-            progress: bool = True) -> Path:
-    """Run (or load) ``sweep``, draw its figures against the reference and write ``compare.md`` (and
-    compare.html) with the figures and the side-by-side claims into ``<out>/<folder_name(sweep)>/``, then
-    ``<out>/index.html`` listing every comparison there; returns compare.md."""
+            out: str | os.PathLike = "reports/compare", execution: Execution | None = None) -> Path:
+    """Compute (or load) ``sweep`` as ``execution`` says, draw its figures against the reference and write
+    ``compare.md`` (and compare.html) with the figures and the side-by-side claims into
+    ``<out>/<folder_name(sweep)>/``, then ``<out>/index.html`` listing every comparison there; returns compare.md."""
     study = study_of(sweep)
     folder = wanted(reference, sweep) if reference is not None else _default(sweep)
     ref = load_reference(sweep, folder)
-    done = run_sweep(sweep, Store(results_dir), scheduler=scheduler, workers=workers, progress=progress)
+    done = run_sweep(sweep, Store(results_dir), execution)  # None: every core here, with progress bars
     results = [r.answering(s) for s, r in zip(sweep.runs, done)]
     over = describe_overrides(sweep.shown_overrides)
     target = Path(out) / folder_name(sweep)

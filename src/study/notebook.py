@@ -20,7 +20,7 @@ verdict table) and ``run_info.json`` (how many runs were computed or served from
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -35,7 +35,7 @@ from .compare import load_reference, side_by_side, wanted
 from .figures import plots
 from .figures.draw import OWN, draw_circuits, drawer
 from .judging.verdict import Verdict, records, verdict_table
-from .pipeline.executors import run_sweep
+from .pipeline.executors import Execution, run_sweep
 from .pipeline.overrides import check_overrides, describe_overrides
 from .pipeline.scheduling import forecast
 from .pipeline.specs import Sweep, command
@@ -76,6 +76,11 @@ class RunOptions:
     reference: str | os.PathLike | bool | None = field(None, "runs to judge against, e.g. reports/paper/digests; None: "
                                                              "those when profile or overrides differ; False: none")
     stored_only: bool = field(False, "True: never train; draw only what the store holds and list what is missing")
+
+    @property
+    def execution(self) -> Execution:
+        """Where the missing runs are computed: on ``scheduler``, or on ``workers`` here."""
+        return Execution(scheduler=self.scheduler or None, workers=self.workers)
 
     @classmethod
     def of(cls, options: Mapping[str, Any] | RunOptions | None) -> RunOptions:
@@ -245,8 +250,7 @@ def setup(name: str, profile: str = "quick", overrides: Any = None,
         print(f"reference: none ({e})")
     if ref is not None:
         print(f"reference: {ref.describe()}; the claims table shows its verdicts beside this run's")
-    results, info = compute_or_load(sweep, opts.results_dir, scheduler=opts.scheduler, workers=opts.workers,
-                                    stored_only=opts.stored_only)
+    results, info = compute_or_load(sweep, opts.results_dir, opts.execution, stored_only=opts.stored_only)
     if ref is not None:
         info["reference"] = ref.describe()
     return Notebook(study(name), sweep, results, info, output_folder(opts.figures_dir, name), ref)
@@ -294,12 +298,14 @@ def _warn_before_compute(sweep: Sweep, missing: list, store, workers: int | None
           flush=True)
 
 
-def compute_or_load(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str | None = None,
-                    workers: int | None = None, stored_only: bool = False):
+def compute_or_load(sweep: Sweep, results_dir: str | os.PathLike, execution: Execution | None = None,
+                    stored_only: bool = False):
     """Compute (or load) every run of the sweep; returns its Results in sweep order and the run info.
 
-    No progress bars here (they go to the terminal: ``python -m study run`` / ``reproduce``). With
-    ``stored_only`` nothing is trained: the stored runs come back and the missing ones are listed."""
+    ``execution`` says where the missing runs are computed (None: every core of this machine), never with progress
+    bars here (they go to the terminal: ``python -m study run`` / ``reproduce``). With ``stored_only`` nothing is
+    trained: the stored runs come back and the missing ones are listed."""
+    execution = replace(execution or Execution(), progress=False)
     store = open_results(resolve_dir(results_dir))
     if isinstance(store, Digests):  # study report: every run from its digest, nothing trained
         return store.serve(sweep)
@@ -307,8 +313,8 @@ def compute_or_load(sweep: Sweep, results_dir: str | os.PathLike, scheduler: str
     if stored_only:
         return _stored(sweep, store, missing)
     if missing:
-        _warn_before_compute(sweep, missing, store, workers)
-    results = run_sweep(sweep, store, scheduler=scheduler or None, workers=workers, progress=False)
+        _warn_before_compute(sweep, missing, store, execution.workers)
+    results = run_sweep(sweep, store, execution)
     print(results.summary())
     return [r.answering(s) for s, r in zip(sweep.runs, results)], _info(sweep, results.cached, results.computed,
                                                                          results.wall_seconds)

@@ -44,7 +44,7 @@ from .pages import (
     weight,
     weight_problems,
 )
-from .pipeline.executors import run_sweep
+from .pipeline.executors import Execution, run_sweep
 from .pipeline.overrides import describe_overrides
 from .pipeline.sweep import load_sweep
 from .records.digest import Digests, MissingDigests, open_results
@@ -86,7 +86,7 @@ def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler:
     store = open_results(results)
     if isinstance(store, Digests):  # study report: every run comes from its digest, nothing is computed
         return store.counts(sweep)
-    res = run_sweep(sweep, store, scheduler=scheduler or None, progress=progress)
+    res = run_sweep(sweep, store, Execution(scheduler=scheduler or None, progress=progress))
     return {"runs": len(res), "computed": res.computed, "cached": res.cached}
 
 

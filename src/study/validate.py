@@ -12,7 +12,7 @@ from dataclasses import replace
 import numpy as np
 
 from .base.paths import project_root
-from .pipeline.executors import run_sweep
+from .pipeline.executors import Execution, run_sweep
 from .pipeline.specs import RunSpec
 from .pipeline.sweep import load_sweep
 from .records import digest
@@ -75,7 +75,7 @@ def validate(store_root: str = "results", episodes: int | None = None, device: s
     and whether they match."""
     config = replace(fig3_config("CartPole-v0", episodes or CHECK_EPISODES), device=device)
     spec = RunSpec(kind="dqn", group="CartPole-v0", tags={"check": "learning"}, config=config)
-    (result,) = run_sweep([spec], store_root, workers=0)
+    (result,) = run_sweep([spec], store_root, Execution(workers=0))
     returns = np.asarray(result.metrics["returns"])
     return "\n".join([learning_report(returns, result.metrics["solved_episode"]), "",
                       f"the committed reference digest {REFERENCE_KEY} ({REFERENCE_DIR}/):", reference_report(), "",

@@ -11,7 +11,7 @@ import pytest
 
 from study import cli, verify
 from study.base.paths import project_root
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.specs import RunSpec
 from study.records import digest
 from study.records.store import Store
@@ -40,7 +40,7 @@ def reference(tmp_path_factory):
     folder = root / "digests"
     folder.mkdir()
     all_specs = specs()
-    results = run_sweep(all_specs, Store(root / "results"), workers=0, progress=False)
+    results = run_sweep(all_specs, Store(root / "results"), Execution(workers=0, progress=False))
     runs = {digest.match_key(s.kind, s.config): export_run(folder, s, r) for s, r in zip(all_specs, results)}
     (folder / digest.INDEX_FILE).write_text(json.dumps({"runs": runs}))
     digest.write_manifest(folder)

@@ -9,7 +9,7 @@ import pytest
 
 from study.base.config import from_dict
 from study.pipeline import scheduling
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.specs import RunSpec
 from study.records.store import Store
 from study.trainers.dqn import DQN_SHARD, DQNRunConfig, train
@@ -37,7 +37,7 @@ def assert_equal_runs(got, want):
 
 
 def serial(store):
-    return lambda todo: run_sweep(todo, store, workers=0, progress=False)
+    return lambda todo: run_sweep(todo, store, Execution(workers=0, progress=False))
 
 
 @pytest.fixture
@@ -90,7 +90,7 @@ def test_packed_sweep_stores_each_member_as_if_alone(tmp_path, monkeypatch):
     store = Store(tmp_path)
     members = [cfg(agents=2, dqn={"episodes": 3, "target_every": t}) for t in (1, 4)] + [cfg(agents=1, seed=9)]
     monkeypatch.setattr(scheduling, "estimate", lambda s: 1.0)
-    out = run_sweep([spec(m, C=i) for i, m in enumerate(members)], store, workers=0, progress=False)
+    out = run_sweep([spec(m, C=i) for i, m in enumerate(members)], store, Execution(workers=0, progress=False))
     assert out.computed == 3
     for m, r in zip(members, out, strict=True):
         assert r.meta["packed_in"] and r.meta["packed_members"] == 3
@@ -132,7 +132,7 @@ def test_local_pool_runs_shards_and_packs_like_one_process(tmp_path, force_shard
     monkeypatch.setattr(scheduling, "estimate", lambda s: 100.0 * s.config.agents if s.config.agents > 1 else 1.0)
     p = scheduling.plan(specs, Store(tmp_path / "plan"), workers=2)
     assert sorted(s.kind for s in p.specs) == ["dqn_pack"] + ["dqn_shard"] * 4
-    out = run_sweep(specs, Store(tmp_path / "pool"), workers=2, progress=False)
+    out = run_sweep(specs, Store(tmp_path / "pool"), Execution(workers=2, progress=False))
     assert out.computed == 4
     for s, r in zip(specs, out, strict=True):
         assert_equal_runs(r.metrics, train(s.config))
@@ -159,7 +159,7 @@ def test_dask_runs_shards_like_one_process(tmp_path, force_shards):
     c = cfg(agents=3, model={**MODEL, "n_layers": 1})
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
-        (r,) = run_sweep([spec(c)], Store(tmp_path), scheduler=cluster.scheduler_address, progress=False)
+        (r,) = run_sweep([spec(c)], Store(tmp_path), Execution(scheduler=cluster.scheduler_address, progress=False))
     assert len(r.meta["shards"]) == 3
     assert_equal_runs(r.metrics, train(c))
 
@@ -181,7 +181,7 @@ def test_dask_plans_for_the_cluster_threads_not_this_machines_cores(tmp_path, mo
                 super().__init__(*args, **kwargs)
 
         monkeypatch.setattr(distributed, "Client", Counted)
-        (r,) = run_sweep([spec(cfg())], Store(tmp_path), scheduler=cluster.scheduler_address, workers=1,
-                         progress=False)
+        (r,) = run_sweep([spec(cfg())], Store(tmp_path),
+                         Execution(scheduler=cluster.scheduler_address, workers=1, progress=False))
     assert seen == [3] and r.metrics["returns"].shape[0] == cfg().agents
     assert len(opened) == 1, "one client sizes and runs the sweep"

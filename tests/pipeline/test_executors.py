@@ -10,7 +10,7 @@ import yaml
 
 from study.pipeline import tasks
 from study.pipeline.backends import SweepRunError
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.sweep import load_sweep
 from study.records import store as store_mod
 from study.records.store import Store
@@ -39,7 +39,7 @@ def sweep(tmp_path_factory):
 @pytest.fixture(scope="module")
 def local_results(sweep, tmp_path_factory):
     """The sweep computed once on the local process pool (the reference for the other backends)."""
-    return run_sweep(sweep, Store(tmp_path_factory.mktemp("local")), workers=2, progress=False)
+    return run_sweep(sweep, Store(tmp_path_factory.mktemp("local")), Execution(workers=2, progress=False))
 
 
 def assert_same(a, b):
@@ -62,7 +62,7 @@ def test_local_pool_computes_every_run_in_spec_order(sweep, local_results):
 
 def test_serial_equals_local_and_cache_hit_computes_nothing(sweep, local_results, tmp_path, monkeypatch):
     store = Store(tmp_path)
-    serial = run_sweep(sweep, store, workers=0, progress=False)
+    serial = run_sweep(sweep, store, Execution(workers=0, progress=False))
     assert (serial.cached, serial.computed) == (0, 6)
     assert all(r.meta["executor"] == "serial" for r in serial)
     assert_same(serial, local_results)
@@ -71,17 +71,17 @@ def test_serial_equals_local_and_cache_hit_computes_nothing(sweep, local_results
         raise AssertionError("a cached run was recomputed")
 
     monkeypatch.setattr(toykind, "execute", no_compute)
-    again = run_sweep(sweep, store, workers=0, progress=False)
+    again = run_sweep(sweep, store, Execution(workers=0, progress=False))
     assert (again.cached, again.computed) == (6, 0) and all(r.cached for r in again)
     assert_same(again, serial)
-    again = run_sweep(sweep, store, workers=2, progress=False)  # no pool is started for cached runs
+    again = run_sweep(sweep, store, Execution(workers=2, progress=False))  # no pool is started for cached runs
     assert (again.cached, again.computed) == (6, 0)
 
 
 def test_partly_cached_sweep_computes_only_the_missing_runs(sweep, local_results, tmp_path):
     store = Store(tmp_path)
-    run_sweep(sweep.runs[:2], store, workers=0, progress=False)
-    out = run_sweep(sweep, store, workers=2, progress=False)
+    run_sweep(sweep.runs[:2], store, Execution(workers=0, progress=False))
+    out = run_sweep(sweep, store, Execution(workers=2, progress=False))
     assert (out.cached, out.computed) == (2, 4)
     assert [r.cached for r in out] == [True, True, False, False, False, False]
     assert_same(out, local_results)
@@ -89,12 +89,12 @@ def test_partly_cached_sweep_computes_only_the_missing_runs(sweep, local_results
 
 def test_duplicate_runs_are_computed_once(sweep, tmp_path):
     specs = [sweep.runs[0], sweep.runs[0]]
-    out = run_sweep(specs, Store(tmp_path), workers=0, progress=False)
+    out = run_sweep(specs, Store(tmp_path), Execution(workers=0, progress=False))
     assert out.computed == 1 and out[0].key == out[1].key
 
 
 def test_progress_bars_carry_the_kinds_postfix(sweep, tmp_path, capsys):
-    out = run_sweep(sweep.runs[:2], Store(tmp_path), workers=2, progress=True)
+    out = run_sweep(sweep.runs[:2], Store(tmp_path), Execution(workers=2, progress=True))
     captured = capsys.readouterr()
     assert "Line-v0 family=sgd seed=0" in captured.err and "Line-v0 family=sgd seed=1" in captured.err
     assert "loss=" in captured.err and "agent_steps_per_s=" in captured.err and "40/40" in captured.err
@@ -106,14 +106,14 @@ def test_pool_worker_killed_mid_run_then_rerun_completes(sweep, local_results, t
     monkeypatch.setenv(toykind.CRASH_SEED_ENV, "1")  # the runs with seed 1 kill their worker, every time
     store = Store(tmp_path / "results")
     with pytest.raises(SweepRunError, match="rerun to complete"):
-        run_sweep(sweep, store, workers=2, progress=False)
+        run_sweep(sweep, store, Execution(workers=2, progress=False))
     partial = list(store.results())
     assert len(partial) == 4  # every other run went on
     by_key = {r.key: r for r in local_results}
     for r in partial:  # whatever was completed is whole and correct
         np.testing.assert_array_equal(r["loss"], by_key[r.key]["loss"])
     monkeypatch.delenv(toykind.CRASH_SEED_ENV)
-    out = run_sweep(sweep, store, workers=2, progress=False)
+    out = run_sweep(sweep, store, Execution(workers=2, progress=False))
     assert (out.cached, out.computed) == (len(partial), 6 - len(partial))
     assert_same(out, local_results)
     store.clean_temp(min_age_s=0)
@@ -135,7 +135,7 @@ def cluster(tmp_path_factory):
 
 def test_dask_equals_local(sweep, local_results, cluster, tmp_path):
     c, _ = cluster
-    out = run_sweep(sweep, Store(tmp_path), scheduler=c.scheduler_address, progress=True)
+    out = run_sweep(sweep, Store(tmp_path), Execution(scheduler=c.scheduler_address, progress=True))
     assert (out.cached, out.computed) == (0, 6)
     assert all(r.meta["executor"] == "dask" for r in out)
     assert len({r.meta["worker"] for r in out}) >= 1
@@ -146,12 +146,12 @@ def test_dask_worker_killed_mid_run_leaves_nothing_corrupt(sweep, local_results,
     c, crash = cluster
     crash.touch()
     store = Store(tmp_path)
-    out = run_sweep(sweep, store, scheduler=c.scheduler_address, progress=False)
+    out = run_sweep(sweep, store, Execution(scheduler=c.scheduler_address, progress=False))
     assert not crash.exists()  # one worker process died halfway through a run
     # Dask reran the lost run on a restarted worker; every result is whole and equals the local one
     assert (out.cached, out.computed) == (0, 6)
     assert_same(out, local_results)
-    again = run_sweep(sweep, store, scheduler=c.scheduler_address, progress=False)
+    again = run_sweep(sweep, store, Execution(scheduler=c.scheduler_address, progress=False))
     assert (again.cached, again.computed) == (6, 0)
 
 
@@ -166,7 +166,7 @@ def test_serial_failure_is_one_line_per_run_and_keeps_the_other_runs(sweep, tmp_
     monkeypatch.setattr(toykind, "execute", fails_on_momentum)
     store = Store(tmp_path)
     with pytest.raises(SweepRunError) as e:
-        run_sweep(sweep, store, workers=0, progress=False)
+        run_sweep(sweep, store, Execution(workers=0, progress=False))
     lines = str(e.value).splitlines()
     assert lines[0].startswith("2 of 6 runs failed") and len(lines) == 3
     assert lines[1] == "  Line-v0 family=momentum seed=0: ValueError: bad momentum second line"
@@ -186,7 +186,7 @@ def test_diverged_run_fails_in_one_line_and_is_not_stored(sweep, tmp_path, monke
     monkeypatch.setattr(toykind, "execute", diverges)
     store = Store(tmp_path)
     with pytest.raises(SweepRunError, match=r"family=sgd seed=0: diverged at step 7: agent 0: loss nan"):
-        run_sweep(sweep.runs[:1], store, workers=0, progress=False)
+        run_sweep(sweep.runs[:1], store, Execution(workers=0, progress=False))
     assert list(store.results()) == []
     again = pickle.loads(pickle.dumps(DivergedError(7, "x")))  # it crosses from pool and Dask workers
     assert (again.step, str(again)) == (7, str(DivergedError(7, "x")))
@@ -200,7 +200,7 @@ def test_real_dqn_run_that_diverges_stops_on_the_pool(tmp_path):
     huge = {"variational": 1e39, "input_scaling": 1e39, "output_scaling": 1e39}  # float32 parameters overflow
     cfg = from_dict(DQNRunConfig, {"agents": 1, "dqn": {"episodes": 3}, "lr": huge})
     with pytest.raises(SweepRunError, match=r"lr: diverged at step \d+: agent 0: loss nan"):
-        run_sweep([RunSpec("dqn", "lr", {}, cfg)], Store(tmp_path), workers=1, progress=False)
+        run_sweep([RunSpec("dqn", "lr", {}, cfg)], Store(tmp_path), Execution(workers=1, progress=False))
     assert list(Store(tmp_path).results()) == []
 
 
@@ -210,7 +210,7 @@ def test_unwritable_results_folder_fails_before_any_compute(sweep, root, monkeyp
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     with pytest.raises(PreflightError, match=f"results folder '{root}' is not writable"):
-        run_sweep(sweep, Store(root), workers=2, progress=False)
+        run_sweep(sweep, Store(root), Execution(workers=2, progress=False))
 
 
 def _no_compute(config, progress=None):
@@ -226,7 +226,7 @@ def test_bad_scheduler_fails_before_any_compute(sweep, tmp_path, monkeypatch, ad
 
     monkeypatch.setattr(toykind, "execute", _no_compute)
     with pytest.raises(PreflightError, match=why):
-        run_sweep(sweep, Store(tmp_path), scheduler=address, progress=False)
+        run_sweep(sweep, Store(tmp_path), Execution(scheduler=address, progress=False))
 
 
 def test_run_too_big_for_memory_fails_before_any_compute(sweep, tmp_path, monkeypatch):
@@ -237,7 +237,7 @@ def test_run_too_big_for_memory_fails_before_any_compute(sweep, tmp_path, monkey
                         raising=False)
     with pytest.raises(PreflightError, match=r"needs about 8\.0 TiB \(state vectors 8\.0 TiB, replay buffer 1\.0 MiB\)"
                                              r" but .* of cpu memory is available"):
-        run_sweep(sweep, Store(tmp_path), workers=0, progress=False)
+        run_sweep(sweep, Store(tmp_path), Execution(workers=0, progress=False))
 
 
 _CONCURRENT = r"""
@@ -272,7 +272,7 @@ def test_two_sweeps_on_one_store_compute_each_run_once(sweep, local_results, tmp
     assert [o.strip() for o, _ in outs] == ["6", "6"]
     lines = log.read_text().splitlines()
     assert len(lines) == 6 and len(set(lines)) == 6, lines  # every run computed once, by one of the two
-    assert_same(run_sweep(sweep, tmp_path / "results", workers=0, progress=False), local_results)
+    assert_same(run_sweep(sweep, tmp_path / "results", Execution(workers=0, progress=False)), local_results)
 
 
 _PARENT = r"""
@@ -338,7 +338,8 @@ def test_dask_failing_run_is_one_line(sweep, cluster, tmp_path):
 
     bad = dataclasses.replace(sweep.runs[0], config=dataclasses.replace(sweep.runs[0].config, sleep=-1.0))
     with pytest.raises(SweepRunError) as e:
-        run_sweep([bad, sweep.runs[1]], Store(tmp_path), scheduler=cluster[0].scheduler_address, progress=False)
+        run_sweep([bad, sweep.runs[1]], Store(tmp_path),
+                  Execution(scheduler=cluster[0].scheduler_address, progress=False))
     lines = str(e.value).splitlines()
     assert lines[0].startswith("1 of 2 runs failed") and len(lines) == 2
     assert lines[1].startswith("  Line-v0 family=sgd seed=0: ValueError: sleep length must be non-negative")
@@ -382,5 +383,5 @@ def test_a_result_records_the_commit_of_the_code_that_ran(sweep, tmp_path, monke
     monkeypatch.setattr(tasks, "environment_meta", lambda: calls.append("start"))
     real_put = store_mod.Store.put
     monkeypatch.setattr(store_mod.Store, "put", lambda self, *a, **k: (calls.append("put"), real_put(self, *a, **k))[1])
-    run_sweep(sweep.runs[:1], Store(tmp_path), workers=0, progress=False)
+    run_sweep(sweep.runs[:1], Store(tmp_path), Execution(workers=0, progress=False))
     assert calls[:2] == ["start", "put"]

@@ -9,7 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.specs import RunSpec
 from study.pipeline.sweep import load_sweep
 from study.records.checkpoint import Checkpoint
@@ -113,12 +113,12 @@ def test_one_agent_shards_on_the_pool_and_dask_equal_the_stack(skolik, tmp_path,
     shard = replace(c, first_agent=c.first_agent + k, agents=1)
     spec = RunSpec(kind="dqn_shard", group="CartPole-v0", tags={}, config=shard)
     if executor == "pool":
-        (r,) = run_sweep([spec], Store(tmp_path), workers=1, progress=False)
+        (r,) = run_sweep([spec], Store(tmp_path), Execution(workers=1, progress=False))
     else:
         distributed = pytest.importorskip("distributed")
         with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                                       dashboard_address=None) as cluster:
-            (r,) = run_sweep([spec], Store(tmp_path), scheduler=cluster.scheduler_address, progress=False)
+            (r,) = run_sweep([spec], Store(tmp_path), Execution(scheduler=cluster.scheduler_address, progress=False))
     assert_same(dict(r.metrics), alone, slice(k, k + 1))
 
 

@@ -98,14 +98,14 @@ def test_an_endpoint_that_is_not_a_scheduler_is_one_line_within_the_timeout(tmp_
 
 def test_the_handshake_is_bounded_by_the_stated_timeout(silent_listener, tmp_path, sweep_file, monkeypatch):
     monkeypatch.setenv("STUDY_DASK_TIMEOUT", "1.5")
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
 
     outcome: list[BaseException | None] = []
 
     def sweep():  # in a thread, so that a hang fails the test instead of stopping it
         try:
-            run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "results"), scheduler=silent_listener,
-                      progress=False)
+            run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "results"),
+                      Execution(scheduler=silent_listener, progress=False))
             outcome.append(None)
         except BaseException as e:
             outcome.append(e)
@@ -183,7 +183,7 @@ def _private_mounts() -> bool:
 
 @pytest.mark.skipif(not _private_mounts(), reason="needs unshare -rm (a worker with its own view of the disk)")
 def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_file):
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
 
     shared = tmp_path / "shared"
     (shared / "results").mkdir(parents=True)
@@ -199,7 +199,7 @@ def test_workers_that_cannot_see_the_results_folder_are_named(tmp_path, sweep_fi
             (worker_address,) = client.nthreads()
             with pytest.raises(PreflightError) as e:
                 run_sweep(load_sweep(sweep_file, "paper"), Store(shared / "results"),
-                          scheduler=cluster.scheduler_address, progress=False)
+                          Execution(scheduler=cluster.scheduler_address, progress=False))
         finally:
             os.killpg(worker.pid, signal.SIGKILL)
             worker.wait()
@@ -230,7 +230,7 @@ def test_a_worker_sees_its_memory_limit_and_a_killed_worker_is_said_as_memory():
 def test_workers_with_other_versions_are_refused_in_one_line(tmp_path, sweep_file, monkeypatch):
     """A worker whose torch (here: the client's, pretended otherwise) differs would store other bits under the
     same run hashes: the sweep stops before any compute, naming the worker and the versions."""
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
     from study.records import store as store_module
 
     real = store_module.environment_meta()
@@ -240,7 +240,7 @@ def test_workers_with_other_versions_are_refused_in_one_line(tmp_path, sweep_fil
                                   dashboard_address=None) as cluster:
         with pytest.raises(PreflightError) as e:
             run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "results"),
-                      scheduler=cluster.scheduler_address, progress=False)
+                      Execution(scheduler=cluster.scheduler_address, progress=False))
     text = str(e.value)
     assert "run other versions" in text and "torch" in text and "(here 0.0.1)" in text and "\n" not in text
     assert list(Store(tmp_path / "results").results()) == []

@@ -12,7 +12,7 @@ import toykind  # noqa: F401  (registers the toy kind in this process)
 import yaml
 
 from study.cli import main
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.sweep import load_sweep
 from study.pipeline.sweep_file import SweepError
 from study.records.store import Store
@@ -132,12 +132,12 @@ def test_workers_0_runs_torch_on_the_sweep_workers_thread_count_and_gives_it_bac
     before = torch.get_num_threads()
     torch.set_num_threads(2)
     try:
-        out = run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path), workers=0, progress=False)
+        out = run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path), Execution(workers=0, progress=False))
         assert [int(r["torch_threads"]) for r in out] == [1, 1]
         assert all(r.meta["torch_threads"] == 1 and r.meta["executor"] == "serial" for r in out)
         assert torch.get_num_threads() == 2  # the caller's (a notebook's) setting is back
-        out = run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "b"), workers=0, progress=False,
-                        torch_threads=None)
+        out = run_sweep(load_sweep(sweep_file, "paper"), Store(tmp_path / "b"),
+                        Execution(workers=0, progress=False, torch_threads=None))
         assert [int(r["torch_threads"]) for r in out] == [2, 2]  # None leaves it alone
     finally:
         torch.set_num_threads(before)

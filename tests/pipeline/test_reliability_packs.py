@@ -14,7 +14,7 @@ from dying import DiesAfter, Killed
 from study.base.config import from_dict
 from study.pipeline import scheduling
 from study.pipeline.backends import SweepRunError
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.specs import RunSpec
 from study.pipeline.sweep import load_sweep
 from study.records import checkpoint
@@ -50,7 +50,7 @@ def test_a_diverging_member_fails_by_its_own_label_and_its_pack_mates_are_stored
     assert scheduling.plan(specs, Store(tmp_path / "plan"), workers=0, record=False).packs  # one pack of two
     store = Store(tmp_path / "results")
     with pytest.raises(SweepRunError) as e:
-        run_sweep(specs, store, workers=0, progress=False)
+        run_sweep(specs, store, Execution(workers=0, progress=False))
     lines = str(e.value).splitlines()
     assert lines[0].startswith("1 of 2 runs failed (the others are stored)") and len(lines) == 2
     assert lines[1].startswith("  g lr=huge: diverged at step") and "agent 0:" in lines[1] and "packed" not in lines[1]
@@ -58,7 +58,7 @@ def test_a_diverging_member_fails_by_its_own_label_and_its_pack_mates_are_stored
     np.testing.assert_array_equal(r["returns"], train(healthy)["returns"])
     assert store.get("dqn", wild) is None and records(store.root) == []  # the failed pack is not replayed
     with pytest.raises(SweepRunError, match=r"1 of 1 runs failed;.*\n  g lr=huge: diverged"):
-        run_sweep(specs, store, workers=0, progress=False)
+        run_sweep(specs, store, Execution(workers=0, progress=False))
 
 
 def test_a_failed_pack_is_never_planned_again_as_recorded(tmp_path, pack_all, monkeypatch):
@@ -71,7 +71,7 @@ def test_a_failed_pack_is_never_planned_again_as_recorded(tmp_path, pack_all, mo
 
     monkeypatch.setattr(packing.PACK, "execute", out_of_memory)
     with pytest.raises(SweepRunError, match="2 of 2 runs failed") as e:
-        run_sweep(specs, store, workers=0, progress=False)
+        run_sweep(specs, store, Execution(workers=0, progress=False))
     assert "out of memory" in str(e.value)
     assert records(store.root) == [] and not list((store.root / checkpoint.PARTIAL_DIR).glob("dqn_pack-*"))
 
@@ -82,8 +82,8 @@ def test_overlapping_sweeps_lock_each_member_run(tmp_path, pack_all):
     store = Store(tmp_path)
     out = {}
     with store.lock("dqn", store.key("dqn", c500)):  # the first sweep computes run 500
-        second = threading.Thread(target=lambda: out.update(r=run_sweep([spec(c500, C=500), spec(c1000, C=1000)],
-                                                                       store, workers=0, progress=False)))
+        second = threading.Thread(target=lambda: out.update(r=run_sweep([spec(c500, C=500), spec(c1000, C=1000)], store,
+                                                                        Execution(workers=0, progress=False))))
         second.start()
         second.join(3.0)
         assert second.is_alive(), "the second sweep waits for run 500"
@@ -125,7 +125,7 @@ def test_members_of_a_resumed_pack_say_so(tmp_path, pack_all):
     with pytest.raises(Killed):  # the pack's task killed midway
         train(packing.stack_config(pack), settings=packing.settings(pack),
               checkpoint=DiesAfter(checkpoint.path_for(store.root, "dqn_pack", pack), 4))
-    out = run_sweep(specs, store, workers=0, progress=False)
+    out = run_sweep(specs, store, Execution(workers=0, progress=False))
     for s, r in zip(specs, out, strict=True):
         assert r.meta.get("resumed") is True and r.meta["packed_members"] == 2
         np.testing.assert_array_equal(r["returns"], train(s.config)["returns"])
@@ -144,11 +144,11 @@ def test_a_pool_worker_that_dies_is_named_and_its_run_retried_once(tmp_path, toy
     crash = tmp_path / "crash-once"
     crash.touch()
     monkeypatch.setenv(toykind.CRASH_ENV, str(crash))
-    out = run_sweep(toy_sweep, Store(tmp_path / "results"), workers=2, progress=False)
+    out = run_sweep(toy_sweep, Store(tmp_path / "results"), Execution(workers=2, progress=False))
     assert not crash.exists() and out.computed == 4  # a worker died, and every run is stored
     err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("warning:")]
     assert len(err) == 1 and "exited with code 13" in err[0] and "pid " in err[0] and "retrying it once" in err[0]
-    reference = run_sweep(toy_sweep, Store(tmp_path / "reference"), workers=0, progress=False)
+    reference = run_sweep(toy_sweep, Store(tmp_path / "reference"), Execution(workers=0, progress=False))
     for a, b in zip(out, reference, strict=True):
         np.testing.assert_array_equal(a["loss"], b["loss"])
 
@@ -157,7 +157,7 @@ def test_a_run_that_kills_its_worker_twice_fails_alone(tmp_path, toy_sweep, monk
     monkeypatch.setenv(toykind.CRASH_SEED_ENV, "2")
     store = Store(tmp_path)
     with pytest.raises(SweepRunError) as e:
-        run_sweep(toy_sweep, store, workers=2, progress=False)
+        run_sweep(toy_sweep, store, Execution(workers=2, progress=False))
     lines = str(e.value).splitlines()
     assert lines[0].startswith("1 of 4 runs failed (the others are stored)")
     assert lines[1].startswith("  g seed=2: its pool worker (pid ")

@@ -148,12 +148,12 @@ def test_runs_without_per_step_series_keep_their_full_metrics():
 
 def test_report_redraws_a_notebook_from_digests_without_a_store(tmp_path, capsys):
     from study.notebook import load
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
     from study.report import export, report
 
     results, reports = tmp_path / "results", tmp_path / "reports"
     sweep = load("barren_plateau", "smoke", {"device": "cpu"})
-    run_sweep(sweep, Store(results), workers=0, progress=False)
+    run_sweep(sweep, Store(results), Execution(workers=0, progress=False))
     folder = reports / "smoke" / "digests"
     folder.mkdir(parents=True)
     (folder / "0123456789abcdef.npz").write_bytes(b"stale")  # a digest no sweep refers to any more

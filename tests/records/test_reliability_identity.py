@@ -360,7 +360,7 @@ def test_an_empty_results_folder_is_refused(capsys):
 def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, monkeypatch, capsys):
     """The closing line counts what this sweep computed, not what it waited for and loaded."""
     from study.pipeline import executors
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
 
     specs = [RunSpec(toykind.NAME, "g", {"seed": s}, toykind.ToyConfig(seed=s)) for s in (1, 2)]
     store = Store(tmp_path)
@@ -371,7 +371,7 @@ def test_a_run_another_process_computed_meanwhile_is_counted_as_such(tmp_path, m
         return real(todo, *args, **kw)
 
     monkeypatch.setattr(executors, "_compute", other_process_first)
-    out = run_sweep(specs, store, workers=0, progress=True)
+    out = run_sweep(specs, store, Execution(workers=0, progress=True))
     assert (out.cached, out.computed, out.waited) == (0, 1, 1)
     assert "0 cached, 1 computed, 1 computed by another process meanwhile" in capsys.readouterr().out
 

@@ -317,7 +317,7 @@ def test_a_sweep_waiting_on_a_lock_says_who_holds_it(tmp_path, capsys):
 def test_a_read_only_store_with_a_damaged_entry_still_serves_the_healthy_ones(tmp_path, capsys, monkeypatch):
     import yaml
 
-    from study.pipeline.executors import run_sweep
+    from study.pipeline.executors import Execution, run_sweep
     from study.pipeline.sweep import load_sweep
 
     sweep_file = tmp_path / "toy_sweep.yaml"
@@ -325,7 +325,7 @@ def test_a_read_only_store_with_a_damaged_entry_still_serves_the_healthy_ones(tm
                                           "profiles": {"paper": {}}}))
     sweep = load_sweep(sweep_file, "paper")
     root = tmp_path / "results"
-    healthy, damaged = (run_sweep([s], root, workers=0, progress=False)[0] for s in sweep.runs)
+    healthy, damaged = (run_sweep([s], root, Execution(workers=0, progress=False))[0] for s in sweep.runs)
     _truncate(damaged.path / "metrics.npz")
     store_mod._VERIFIED.clear()
 
@@ -338,6 +338,6 @@ def test_a_read_only_store_with_a_damaged_entry_still_serves_the_healthy_ones(tm
     assert main(["ls", str(sweep_file), "--results", str(root)]) == 0
     cap = capsys.readouterr()
     assert "1 of 2 stored, 1 missing" in cap.out and "cannot be moved aside" in cap.err
-    (r,) = run_sweep(sweep.runs[:1], root, workers=0, progress=False)
+    (r,) = run_sweep(sweep.runs[:1], root, Execution(workers=0, progress=False))
     assert r.cached and r.key == healthy.key
     assert hashlib.sha256((damaged.path / "metrics.npz").read_bytes()).hexdigest()  # left in place

@@ -15,6 +15,7 @@ import contextlib
 import os
 import time
 import uuid
+from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
 from ..base.calibrate import fmt_seconds
@@ -39,6 +40,18 @@ from .backends import (
 from .progress import Bars
 from .specs import RunSpec, Sweep
 from .tasks import Task
+
+
+@dataclass(frozen=True)
+class Execution:
+    """Where and how a sweep's missing runs are computed, one object from the command line or a notebook to the
+    backends. None of it enters a run's identity: the device does, so it is a config key, not one of these
+    (docs/store.md#device-is-identity)."""
+
+    scheduler: Any = None  # a Dask scheduler address such as "tcp://host:port", or a distributed.Client; None: local
+    workers: int | None = None  # local worker processes; None: min(cpu count, missing runs); 0: in this process
+    progress: bool = True  # tqdm bars in the terminal, and the closing summary line
+    torch_threads: int | None = 1  # set in every worker (and here on the serial path); None leaves it alone
 
 
 class SweepResults(list):
@@ -68,19 +81,20 @@ def _lookup(specs: Sequence[RunSpec], store: Store) -> tuple[list[Result | None]
     return results, sorted(first.values())
 
 
-def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, scheduler: Any, workers: int | None,
-             progress: bool, torch_threads: int | None, name: str, sweep: str = "") -> None:
-    """Check, then compute the missing runs; raise SweepRunError listing every failed run."""
-    backend = "dask" if scheduler is not None else "serial" if workers == 0 else "local"
+def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, scheduler: Any, execution: Execution,
+             name: str, sweep: str = "") -> None:
+    """Check, then compute the missing runs on ``scheduler`` (the connected client, or None) as ``execution`` says;
+    raise SweepRunError listing every failed run."""
+    backend = "dask" if scheduler is not None else "serial" if execution.workers == 0 else "local"
     check_runs([specs[i] for i in missing], store.root, scheduler)
     with contextlib.suppress(OSError):
         store.clean_temp()
     root = str(store.root.resolve())
     tasks = [Task(i, specs[i].kind, kinds.KINDS[specs[i].kind], specs[i].config, root,
-                  specs[i].label, torch_threads, backend,
+                  specs[i].label, execution.torch_threads, backend,
                   getattr(specs[i], "members", ()), getattr(specs[i], "member_kind", ""), sweep)
              for i in missing]
-    bars = Bars(progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
+    bars = Bars(execution.progress, {t.run_id: t.label for t in tasks}, len(tasks), name)
     errors: dict[int, BaseException | str] = {}
     cause = None
     try:
@@ -89,7 +103,7 @@ def _compute(specs: Sequence[RunSpec], missing: list[int], store: Store, schedul
         elif backend == "serial":
             cause = run_serial(tasks, bars, errors)
         else:
-            run_pool(tasks, min(workers or os.cpu_count() or 1, len(tasks)), bars, errors)
+            run_pool(tasks, min(execution.workers or os.cpu_count() or 1, len(tasks)), bars, errors)
     finally:
         bars.close()
     if errors:
@@ -156,18 +170,17 @@ def interrupted_note(specs: Sequence[RunSpec], store: Store, now: float | None =
 
 
 def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os.PathLike = "results",
-              scheduler: Any = None, workers: int | None = None, progress: bool = True,
-              torch_threads: int | None = 1) -> SweepResults:
-    """Results of every run in spec order; missing runs are computed, cached ones loaded.
+              execution: Execution | None = None) -> SweepResults:
+    """Results of every run in spec order; missing runs are computed as ``execution`` says, cached ones loaded.
 
-    ``scheduler="tcp://host:port"`` (or a distributed.Client) runs on Dask, and
-    the store root must then be a filesystem the workers share; ``workers=0``
-    runs in this process; otherwise a spawn process pool of ``workers`` (default
-    min(cpu count, missing runs)). ``torch_threads`` is set in pool and Dask
-    workers and, for the sweep's duration, in this process on the serial path
-    (small circuits run many times slower on all cores); None leaves it alone. Failed
-    runs raise one SweepRunError (one line per run) after the others finished.
+    ``Execution(scheduler="tcp://host:port")`` (or a distributed.Client) runs on Dask, and the store root must
+    then be a filesystem the workers share; ``workers=0`` runs in this process; otherwise a spawn process pool of
+    ``workers`` (default min(cpu count, missing runs)). ``torch_threads`` is set in pool and Dask workers and, for
+    the sweep's duration, in this process on the serial path (small circuits run many times slower on all cores).
+    Failed runs raise one SweepRunError (one line per run) after the others finished. None: ``Execution()``.
     """
+    execution = execution or Execution()
+    scheduler, workers = execution.scheduler, execution.workers
     t0 = time.perf_counter()
     store = store if isinstance(store, Store) else Store(store)
     name = sweep_or_specs.name if isinstance(sweep_or_specs, Sweep) else ""
@@ -185,7 +198,7 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
                 check_workers_versions(client)
             try:
                 scheduling.schedule([specs[i] for i in missing], store, slots, lambda todo: _compute(  # packs, shards
-                    todo, list(range(len(todo))), store, client, workers, progress, torch_threads, name, sweep))
+                    todo, list(range(len(todo))), store, client, execution, name, sweep))
             except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM: say what is kept and where each run goes on
                 try:
                     note = interrupted_note(specs, store)
@@ -211,6 +224,6 @@ def run_sweep(sweep_or_specs: Sweep | Iterable[RunSpec], store: Store | str | os
     out.computed = sum(out[i].meta.get("sweep") == sweep or "shards" in out[i].meta for i in missing)
     out.waited = len(missing) - out.computed
     out.wall_seconds = time.perf_counter() - t0
-    if progress:
+    if execution.progress:
         print(out.summary(), flush=True)
     return out
