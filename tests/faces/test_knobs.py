@@ -73,7 +73,8 @@ def test_knob_names_in_overrides_set_their_config_keys():
     ("device=cuda", r"^options = 'device=cuda': expected a dict with some of device, scheduler"),
 ])
 def test_a_wrong_option_is_one_line_before_anything_runs(options, match, tmp_path, monkeypatch):
-    monkeypatch.setattr(notebook, "run", lambda *a, **k: pytest.fail("computed before the options were checked"))
+    monkeypatch.setattr(notebook, "compute_or_load",
+                        lambda *a, **k: pytest.fail("computed before the options were checked"))
     with pytest.raises(ConfigError, match=match) as e:
         notebook.setup("target_period", "smoke", {}, options)
     assert "\n" not in str(e.value)

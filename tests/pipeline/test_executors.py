@@ -244,7 +244,7 @@ _CONCURRENT = r"""
 import sys, time
 sys.path.insert(0, sys.argv[2])
 import toykind
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.sweep import load_sweep
 
 real = toykind.execute
@@ -255,7 +255,7 @@ def logged(config, progress=None):
     return real(config, progress)
 
 toykind.execute = logged
-out = run_sweep(load_sweep(sys.argv[4], "paper"), sys.argv[1], workers=0, progress=False)
+out = run_sweep(load_sweep(sys.argv[4], "paper"), sys.argv[1], Execution(workers=0, progress=False))
 print(len(out))
 """
 
@@ -279,11 +279,11 @@ _PARENT = r"""
 import os, sys
 sys.path.insert(0, sys.argv[2])
 import toykind
-from study.pipeline.executors import run_sweep
+from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.sweep import load_sweep
 
 print(os.getpid(), flush=True)
-run_sweep(load_sweep(sys.argv[3], "paper"), sys.argv[1], workers=1, progress=True)
+run_sweep(load_sweep(sys.argv[3], "paper"), sys.argv[1], Execution(workers=1, progress=True))
 """
 
 
