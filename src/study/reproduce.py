@@ -26,13 +26,13 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from .claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
-from .claims_table import tally as count_verdicts
-from .config import ConfigError
-from .digest import Digests, MissingDigests, open_results
-from .errors import one_line
-from .executors import run_sweep
-from .fileio import write_text
+from .base.config import ConfigError
+from .base.errors import one_line
+from .base.fileio import write_text
+from .base.paths import project_root, resolve_dir, shown_path, work_root
+from .judging.claims_table import COVER_HEADING, load_rows, markdown_rows, robustness_summary, robustness_tally
+from .judging.claims_table import tally as count_verdicts
+from .judging.verdict import settings_note
 from .pages import (
     INDEX,
     NO_ICON,
@@ -46,11 +46,12 @@ from .pages import (
     weight,
     weight_problems,
 )
-from .paths import project_root, resolve_dir, shown_path, work_root
-from .store import environment_meta
+from .pipeline.executors import Execution, run_sweep
+from .pipeline.overrides import describe_overrides
+from .pipeline.sweep import load_sweep
+from .records.digest import Digests, MissingDigests, open_results
+from .records.store import environment_meta
 from .studies import STUDIES, names, study
-from .sweep import describe_overrides, load_sweep
-from .verdict import settings_note
 
 STATUS = "reproduce.json"  # per notebook, next to its figures: runs, ok / error
 RUN_TIMES = "run_times.json"  # per report folder, untracked: seconds per notebook
@@ -87,7 +88,7 @@ def run_sweep_first(root: Path, name: str, profile: str, device: str, scheduler:
     store = open_results(results)
     if isinstance(store, Digests):  # study report: every run comes from its digest, nothing is computed
         return store.counts(sweep)
-    res = run_sweep(sweep, store, scheduler=scheduler or None, progress=progress)
+    res = run_sweep(sweep, store, Execution(scheduler=scheduler or None, progress=progress))
     return {"runs": len(res), "computed": res.computed, "cached": res.cached}
 
 
@@ -311,7 +312,7 @@ def reproduce(
 ) -> Path:
     """Reproduce ``notebooks`` (default: all) for ``profile``; writes reports/<profile>/summary.md, returns it.
 
-    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.paths.work_root`)."""
+    Relative ``reports`` and ``results`` are taken from the checkout root (:func:`study.base.paths.work_root`)."""
     root = root or project_root()
     out = resolve_dir(reports) / profile
     results = resolve_dir(results)

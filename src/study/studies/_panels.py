@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from .. import plots
+from ..figures import plots
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ class Caption:
 
 def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None,
          formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
-    """Draw and save (PNG, and PDF in ``formats``, via study.plots.save) the panels ``names`` (default: all);
+    """Draw and save (PNG, and PDF in ``formats``, via study.figures.plots.save) the panels ``names`` (default: all);
     paths written."""
     unknown = [n for n in names or () if n not in panels]
     if unknown:

@@ -15,17 +15,19 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 import torch
 
-from .. import calibrate
-from .. import checkpoint as checkpoints
-from ..config import field, require, require_device, seed_sequence
-from ..envs import env_spec, make_stack, preprocess
-from ..errors import DivergedError
-from ..gradients import grad_norms, loss_and_grads, td_loss
-from ..metrics import pool_agents
-from ..models import GROUPS, Model, ModelConfig
-from ..optim import LearningRates, StackedAMSGrad, param_learning_rates
-from ..preflight import complex_bytes, graph_states
-from ..runs import Metrics, Progress, RunKind, available_device
+from ..base import calibrate
+from ..base.config import field, require, require_device, seed_sequence
+from ..base.errors import DivergedError
+from ..numerics.envs import env_spec, make_stack, preprocess
+from ..numerics.gradients import grad_norms, loss_and_grads, td_loss
+from ..numerics.models import GROUPS, Model, ModelConfig
+from ..numerics.optim import LearningRates, StackedAMSGrad, param_learning_rates
+from ..records import checkpoint as checkpoints
+from ..records.devices import available_device
+from ..records.kinds import Metrics, Progress, RunKind
+from ..records.metrics import pool_agents
+from ..records.preflight import complex_bytes, graph_states
+from .replay import StackedReplay
 
 # --------------------------------------------------------------------------- configs
 
@@ -62,7 +64,7 @@ class DQNConfig:
 class DQNRunConfig:
     """One configuration of a DQN figure: ``agents`` agents of one model on one environment."""
 
-    env: str = field("CartPole-v0", "gymnasium environment id, one of study.envs.ENVS")
+    env: str = field("CartPole-v0", "gymnasium environment id, one of study.numerics.envs.ENVS")
     agents: int = field(10, "independent agents trained together")
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
@@ -89,52 +91,6 @@ class DQNRunConfig:
             list(self.model.observables),
             f"{self.env} has {spec.actions} actions: give one observable per action",
         )
-
-
-# --------------------------------------------------------------------------- replay
-
-
-class StackedReplay:
-    """One FIFO replay buffer per agent, stored as (A, capacity, ...) tensors."""
-
-    FIELDS = ("s", "s2", "a", "r", "done", "size", "ptr")
-
-    def __init__(self, agents: int, capacity: int, features: int, dtype: torch.dtype, device):
-        self.capacity = capacity
-        self.s = torch.zeros(agents, capacity, features, dtype=dtype, device=device)
-        self.s2 = torch.zeros_like(self.s)
-        self.a = torch.zeros(agents, capacity, dtype=torch.long, device=device)
-        self.r = torch.zeros(agents, capacity, dtype=dtype, device=device)
-        self.done = torch.zeros(agents, capacity, dtype=dtype, device=device)
-        self.size = np.zeros(agents, dtype=np.int64)
-        self.ptr = np.zeros(agents, dtype=np.int64)
-
-    def add(self, idx: np.ndarray, s, a, r, s2, done) -> None:
-        """Store one transition for each agent in idx (tensors of leading size len(idx))."""
-        rows = torch.as_tensor(idx, device=self.s.device)
-        cols = torch.as_tensor(self.ptr[idx], device=self.s.device)
-        self.s[rows, cols] = s
-        self.a[rows, cols] = a
-        self.r[rows, cols] = r
-        self.s2[rows, cols] = s2
-        self.done[rows, cols] = done
-        self.ptr[idx] = (self.ptr[idx] + 1) % self.capacity
-        self.size[idx] = np.minimum(self.size[idx] + 1, self.capacity)
-
-    def sample(self, idx: np.ndarray, positions: np.ndarray) -> tuple[torch.Tensor, ...]:
-        """The transitions at positions (len(idx), B) of the agents idx."""
-        rows = torch.as_tensor(idx, device=self.s.device)[:, None]
-        cols = torch.as_tensor(positions, device=self.s.device)
-        return self.s[rows, cols], self.a[rows, cols], self.r[rows, cols], self.s2[rows, cols], self.done[rows, cols]
-
-    def state_dict(self) -> dict:
-        """The buffers and their fill state, for a checkpoint."""
-        return {k: getattr(self, k) for k in self.FIELDS}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Put a :meth:`state_dict` back, the tensors on this buffer's device."""
-        for k, v in state.items():
-            setattr(self, k, v.to(self.s.device) if isinstance(v, torch.Tensor) else v)
 
 
 # --------------------------------------------------------------------------- lockstep state
@@ -415,7 +371,7 @@ class Stack:
         return self.state.seconds + time.perf_counter() - self.started
 
     def checkpoint_state(self) -> dict:
-        """Everything a tick reads or writes (study.checkpoint adds the process's random streams)."""
+        """Everything a tick reads or writes (study.records.checkpoint adds the process's random streams)."""
         rb, opt = self.replay, self.opt
         return {"format": STATE_FORMAT, "agents": list(self.settings.agents), "seconds": self.seconds(),
                 "online": self.online, "target": self.target, "opt_steps": opt.steps, "opt_state": opt.state,
@@ -438,7 +394,6 @@ class Stack:
         self.envs.load_agent_states(blob["envs"])
         self.state = Lockstep.of(blob["state"])
         self.state.seconds, self.started = blob["seconds"], time.perf_counter()
-
 
 
 @dataclass
@@ -553,7 +508,7 @@ def train(config: DQNRunConfig, progress: Progress | None = None, checkpoint=Non
           settings: AgentSettings | None = None) -> Metrics:
     """Train the agents of one configuration; returns their metrics (see :func:`execute`).
 
-    ``checkpoint`` (default: the one of the run being executed, see :mod:`study.checkpoint`)
+    ``checkpoint`` (default: the one of the run being executed, see :mod:`study.records.checkpoint`)
     resumes the run from its last checkpoint and writes a new one every few minutes.
     """
     stack, report = Stack(config, settings), Reporter(progress)
@@ -590,7 +545,7 @@ def work(config: DQNRunConfig) -> dict:
 
 def tick_seconds(config: DQNRunConfig) -> float:
     """Measured seconds of one lockstep tick of this configuration: the trainer's own phases, timed
-    over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.calibrate`)."""
+    over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.base.calibrate`)."""
     hp = config.dqn
     key = ("dqn", config.env, config.model, config.agents, hp.batch_size, hp.update_every,
            hp.target_every > 1, config.device)
@@ -668,7 +623,7 @@ class DQNKind(RunKind):
 
 
 class DQNShardKind(DQNKind):
-    """Run kind ``dqn_shard``: a slice of the agents of a ``dqn`` run (study.scheduling)."""
+    """Run kind ``dqn_shard``: a slice of the agents of a ``dqn`` run (study.pipeline.scheduling)."""
 
     pack_kind = shard_kind = None
 
