@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 from . import circuits
+from .circuits import fast
 from .config import ConfigError, field, from_dict, require
 from .simulator import Layer, Observables, parse_pauli
 
@@ -78,9 +79,13 @@ class Model:
     """A stack of independent agents of one circuit model (docs/study.md#s1): a family plus observables,
     rescaling and output weights."""
 
-    def __init__(self, config: ModelConfig, entangled: Sequence[bool] | None = None):
-        """``entangled``: per agent, whether its CZ ring is on (packed stacks); None: ``config.entanglement``."""
-        self.config = config
+    def __init__(self, config: ModelConfig, entangled: Sequence[bool] | None = None, arithmetic: str = "exact"):
+        """``entangled``: per agent, whether its CZ ring is on (packed stacks); None: ``config.entanglement``.
+        ``arithmetic``: ``exact`` (the reference bits) or ``fast`` (study.circuits.fast)."""
+        fast.require_arithmetic("arithmetic", arithmetic)
+        if arithmetic == "fast":
+            fast.check(config)
+        self.config, self.arithmetic = config, arithmetic
         self.family = circuits.get(config.family)(config, entangled)
         self.n = config.n_qubits
         self.L = config.n_layers
@@ -138,7 +143,7 @@ class Model:
     def layers(self, params: dict[str, torch.Tensor]) -> dict[str, torch.Tensor] | None:
         """The circuit's tensors of the parameters alone (the family's layer matrices), for several forwards of the
         same parameters (``layers`` below); None where the family shares none."""
-        return self.family.layers(params)
+        return fast.layers(self.family, params) if self.arithmetic == "fast" else self.family.layers(params)
 
     def state(self, params: dict[str, torch.Tensor], x: torch.Tensor, layers: dict | None = None) -> torch.Tensor:
         """Final states (A, B, 2^n): the family's fast path where it has one, else its gate list evolved."""
@@ -149,6 +154,8 @@ class Model:
     def expectations(self, params: dict[str, torch.Tensor], x: torch.Tensor,
                      layers: dict | None = None) -> torch.Tensor:
         """<O_a> for every agent, input and observable: (A, B, actions)."""
+        if self.arithmetic == "fast":
+            return fast.expectations(self.family, self.observables, params, self._inputs(x), layers)
         return self.observables.expectations(self.state(params, x, layers))
 
     def rescale(self, params: dict[str, torch.Tensor], e: torch.Tensor) -> torch.Tensor:

@@ -568,6 +568,13 @@ class Observables:
             )
         return self._cache[key]
 
+    def z_signs(self, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
+        """(2^n, k) real: the eigenvalues of every string, for all-Z strings (|psi|^2 @ z_signs are the expectations)."""
+        key = ("z", dtype, str(device))
+        if key not in self._cache:
+            self._cache[key] = self._phase.real.T.to(device=device, dtype=dtype).contiguous()
+        return self._cache[key]
+
     def expectations(self, state: torch.Tensor) -> torch.Tensor:
         """<psi|P_k|psi> for every string k: (..., 2^n) -> (..., k), real."""
         signs, flip, phase = self._tables(state.dtype, state.device)
