@@ -569,7 +569,7 @@ class Observables:
         return self._cache[key]
 
     def z_signs(self, dtype: torch.dtype, device: torch.device | str) -> torch.Tensor:
-        """(2^n, k) real: the eigenvalues of every string, for all-Z strings (|psi|^2 @ z_signs are the expectations)."""
+        """(2^n, k) real: every string's eigenvalues; for all-Z strings, |psi|^2 @ z_signs are the expectations."""
         key = ("z", dtype, str(device))
         if key not in self._cache:
             self._cache[key] = self._phase.real.T.to(device=device, dtype=dtype).contiguous()

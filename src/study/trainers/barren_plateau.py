@@ -41,7 +41,7 @@ import numpy as np
 import torch
 
 from .. import calibrate, checkpoint
-from ..circuits import half_z_observables
+from ..circuits import fast, half_z_observables
 from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
 from ..envs import make_env, preprocess
 from ..gradients import grad_norms, loss_and_grads
@@ -68,6 +68,9 @@ class BarrenPlateauConfig:
     dedupe: bool = field(True, "compute on the unique stored transition (same gradient as batch_size copies)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
     device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
+    arithmetic: Literal["exact", "fast"] = field(
+        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
+        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
 
     def __post_init__(self):
         require_even_qubits("qubits", self.qubits, "the local cost splits the qubits in halves")
@@ -80,6 +83,7 @@ class BarrenPlateauConfig:
         require(self.precision in ("complex64", "complex128"), "precision", self.precision,
                 "must be 'complex64' or 'complex128'")
         require_device("device", self.device)
+        fast.require_arithmetic("arithmetic", self.arithmetic)
 
 
 def _as_config(config: BarrenPlateauConfig | dict) -> BarrenPlateauConfig:
@@ -189,7 +193,7 @@ def execute(config: BarrenPlateauConfig | dict, progress: Progress | None = None
     out, finished = (ck and ck.load_state(fits)) or ({"qubits": np.array(config.qubits, dtype=np.int64)}, set())
     total, done = N * len(chunks), len(finished)
     for i, n in enumerate(config.qubits):
-        model = Model(model_config(config, n))
+        model = Model(model_config(config, n), arithmetic=config.arithmetic)
         seeds = param_seeds(config.seed, n, A)
         for rows in (r for r in chunks if (n, r.start) not in finished):
             params = model.init_params(seeds[rows], device)
@@ -221,14 +225,14 @@ def work(config: BarrenPlateauConfig | dict) -> dict:
 
 
 @lru_cache(maxsize=None)
-def _calibrate(device: str, precision: str, chunk: int, rows: int) -> tuple[float, float]:
+def _calibrate(device: str, precision: str, chunk: int, rows: int, arithmetic: str = "exact") -> tuple[float, float]:
     """Seconds per agent a + b 2^n, from one timed chunk at n = 10 and n = 14 (cached per process)."""
     available_device(device)
     times = {}
     for n in (10, 14):
         cfg = BarrenPlateauConfig(qubits=(n,), agents=max(chunk, 2), chunk=chunk, precision=precision,
-                                  device=device, dedupe=rows == 1, batch_size=rows)
-        model = Model(model_config(cfg, n))
+                                  device=device, dedupe=rows == 1, batch_size=rows, arithmetic=arithmetic)
+        model = Model(model_config(cfg, n), arithmetic=arithmetic)
         params = model.init_params(range(chunk), device)
         g = torch.Generator().manual_seed(0)
         s = torch.randn((chunk, rows, 4), generator=g, dtype=model.dtype).to(device) * 0.05
@@ -246,7 +250,7 @@ def estimate_seconds(config: BarrenPlateauConfig | dict) -> float:
     """Predicted wall time from a short cached calibration (per-agent cost a + b 2^n, plus env resets)."""
     config = _as_config(config)
     rows = 1 if config.dedupe else config.batch_size
-    a, b = _calibrate(config.device, config.precision, min(config.chunk, config.agents), rows)
+    a, b = _calibrate(config.device, config.precision, min(config.chunk, config.agents), rows, config.arithmetic)
     env_s = 2e-4 * config.agents
     return calibrate.Estimate(env_s + sum(config.agents * (a + b * 2**n) for n in config.qubits))
 

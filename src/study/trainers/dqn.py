@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, fields, replace
+from typing import Literal
 
 import numpy as np
 import torch
 
 from .. import calibrate
 from .. import checkpoint as checkpoints
+from ..circuits import fast
 from ..config import field, require, require_device, seed_sequence
 from ..envs import env_spec, make_stack, preprocess
 from ..errors import DivergedError
@@ -67,6 +69,9 @@ class DQNRunConfig:
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
     device: str = field("cpu", "torch device: cpu or cuda; auto in a sweep picks the faster per run")
+    arithmetic: Literal["exact", "fast"] = field(
+        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
+        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
     dqn: DQNConfig = field(DQNConfig(), "DQN hyperparameters")
     model: ModelConfig = field(ModelConfig(), "the circuit model")
     lr: LearningRates = field(LearningRates(), "learning rate per parameter group")
@@ -77,6 +82,9 @@ class DQNRunConfig:
         require(self.first_agent >= 0, "first_agent", self.first_agent, "must be >= 0")
         require(self.seed >= 0, "seed", self.seed, "must be >= 0")
         require_device("device", self.device)
+        fast.require_arithmetic("arithmetic", self.arithmetic)
+        if self.arithmetic == "fast":
+            fast.check(self.model)
         require(
             self.model.input_dim == spec.features,
             "model.input_dim",
@@ -279,7 +287,7 @@ class Stack:
         self.cfg, self.hp, self.spec = config, config.dqn, env_spec(config.env)
         self.device = available_device(config.device)
         self.settings = settings = settings or AgentSettings.of(config)
-        self.model = Model(config.model, settings.entangled)
+        self.model = Model(config.model, settings.entangled, config.arithmetic)
         seeds = [agent_seeds(s, k) for s, k in settings.agents]
         self.A = len(seeds)
         self.online = self.model.init_params([s[0] for s in seeds], self.device)
@@ -591,7 +599,7 @@ def tick_seconds(config: DQNRunConfig) -> float:
     over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.calibrate`)."""
     hp = config.dqn
     key = ("dqn", config.env, config.model, config.agents, hp.batch_size, hp.update_every,
-           hp.target_every > 1, config.device)
+           hp.target_every > 1, config.device, config.arithmetic)
     return calibrate.cached(key, lambda: _time_ticks(config)).best
 
 

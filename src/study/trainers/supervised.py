@@ -55,7 +55,7 @@ import numpy as np
 import torch
 
 from .. import calibrate, checkpoint
-from ..circuits import half_z_observables
+from ..circuits import fast, half_z_observables
 from ..config import derive_seed, field, from_dict, require, require_device, require_even_qubits
 from ..errors import DivergedError
 from ..gradients import grad_norms
@@ -92,6 +92,9 @@ class SupervisedConfig:
     data_seed: int | None = field(None, "seed of make_classification and the split (None: the master seed)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
     device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
+    arithmetic: Literal["exact", "fast"] = field(
+        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
+        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
 
     def __post_init__(self):
         require_even_qubits("qubits", self.qubits, "two half-product observables")
@@ -112,6 +115,7 @@ class SupervisedConfig:
         require(self.precision in ("complex64", "complex128"), "precision", self.precision,
                 "must be 'complex64' or 'complex128'")
         require_device("device", self.device)
+        fast.require_arithmetic("arithmetic", self.arithmetic)
 
 
 
@@ -188,7 +192,7 @@ def train(
 ) -> dict[str, np.ndarray]:
     """Train the stack of ``models`` models of one (family, n); per-epoch metrics (epochs, models)."""
     device = available_device(config.device)
-    model = Model(model_config(config, family, n))
+    model = Model(model_config(config, family, n), arithmetic=config.arithmetic)
     fam = FAMILIES.index(family)
     A, E = config.models, config.epochs
     params = model.init_params([derive_seed(config.seed, 2, fam, n, k) for k in range(A)], device)
@@ -297,12 +301,14 @@ def work(config: SupervisedConfig | dict) -> dict:
 
 
 @lru_cache(maxsize=None)
-def _calibrate(family: str, models: int, batch_size: int, n_samples: int, val: float, precision: str, device: str):
+def _calibrate(family: str, models: int, batch_size: int, n_samples: int, val: float, precision: str, device: str,
+               arithmetic: str = "exact"):
     """Seconds of one epoch a + b 2^n for one family, from timed epochs at n = 6 and n = 10 (cached)."""
     times = {}
     for n in (6, 10):
         cfg = SupervisedConfig(qubits=(n,), models=models, epochs=1, batch_size=batch_size, n_samples=n_samples,
-                               validation_fraction=val, families=(family,), precision=precision, device=device)
+                               validation_fraction=val, families=(family,), precision=precision, device=device,
+                               arithmetic=arithmetic)
         data = make_dataset(n, n_samples, val, 0)
         times[n] = calibrate.time_call(partial(train, cfg, family, n, data), repeats=1, warmup=0).best
     b = max((times[10] - times[6]) / (2**10 - 2**6), 0.0)
@@ -315,7 +321,7 @@ def estimate_seconds(config: SupervisedConfig | dict) -> float:
     total = 0.0
     for family in config.families:
         a, b = _calibrate(family, config.models, config.batch_size, config.n_samples, config.validation_fraction,
-                          config.precision, config.device)
+                          config.precision, config.device, config.arithmetic)
         total += sum(config.epochs * (a + b * 2**n) for n in config.qubits)
     return calibrate.Estimate(total)
 
