@@ -44,7 +44,7 @@ help:  ## list the targets and variables
 	@echo "  PYTHON     interpreter that builds .venv (now: $(PYTHON); needs Python >= 3.11)"
 	@echo "  PROFILE    sweep profile: paper (the paper's settings, hours), quick (minutes), smoke (seconds); now: $(PROFILE)"
 	@echo "  NOTEBOOK   reproduce/run/plan/ls only these notebooks, space separated (now: $(or $(NOTEBOOK),all))"
-	@echo "  SET        config overrides for run/reproduce/plan/ls/compare, e.g. SET=\"lr.variational=0.01 agents=5\" (now: $(or $(SET),none))"
+	@echo "  SET        config overrides for run/reproduce/plan/ls/compare/verify, e.g. SET=\"lr.variational=0.01 agents=5\" (now: $(or $(SET),none))"
 	@echo "  DEVICE     cpu, cuda or auto (CUDA for the runs it measures faster; now: $(DEVICE))"
 	@echo "  SCHEDULER  Dask scheduler address such as tcp://127.0.0.1:8786 (now: $(or $(SCHEDULER),local processes))"
 	@echo "  WORKERS    local worker processes for plan/run/compare (now: $(or $(WORKERS),every core); run/compare: 0 runs in make's process)"
@@ -86,8 +86,8 @@ gpu-check: setup  ## on a CUDA machine: the CUDA tests, then CPU against CUDA in
 validate: setup  ## learning check: 10 agents, Fig. 3 CartPole re-uploading model, 300 episodes
 	$(PY) -m study validate
 
-verify: setup  ## retrain the first episodes of a sample of reference runs and compare with their digests (~3.5 min)
-	$(PY) -m study verify
+verify: setup  ## retrain the first episodes of a sample of reference runs and compare with their digests (~3.5 min; SET="arithmetic=fast": statistically)
+	$(PY) -m study verify $(SET_ARGS)
 
 plan: setup  ## runs, agent-steps and estimated wall time of every notebook (or NOTEBOOK=...) for PROFILE and SET
 	$(SAYS)

@@ -7,7 +7,9 @@ re-uploading scaling variants as one stack of 40 agents, study.trainers.packing;
 each, a stack of 80, as a larger sweep packs). PennyLane runs the same
 loop for one agent with default.qubit (torch, backprop), which is what independent PennyLane
 agents cost per agent, however many there are. Both loops start from scratch, so the episodes
-are the short early ones of training, where updates dominate.
+are the short early ones of training, where updates dominate. The packed loops run in both arithmetics
+(``arithmetic: exact``, the reference bits, and ``fast``, docs/performance.md#the-fast-arithmetic), interleaved
+in one process, so that their ratio is measured under the same load.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from study.trainers.dqn import DQNRunConfig, train
 from study.validate import FIG3_PARAMS, fig3_config
 
 EPISODES = {"CartPole-v0": 12, "Acrobot-v1": 2}  # per timed study run
+ARITHMETICS = ("exact", "fast")
 PENNYLANE_STEPS = {"CartPole-v0": 150, "Acrobot-v1": 400}
 
 
@@ -44,20 +47,22 @@ def study_rate(env: str, agents: int = 10) -> float:
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0)
 
 
-def fig3_cartpole_pack(episodes: int, agents: int | None = None) -> packing.PackConfig:
+def fig3_cartpole_pack(episodes: int, agents: int | None = None, arithmetic: str = "exact") -> packing.PackConfig:
     """The Fig. 3 CartPole sweep's re-uploading configurations (input/output scaling on/off) as one pack, with
-    ``agents`` agents each (None: the sweep's 10)."""
+    ``agents`` agents each (None: the sweep's 10), in ``arithmetic``."""
     sweep = load_sweep(project_root() / FIG3_PARAMS, "paper")
-    members = [replace(r.config, dqn=replace(r.config.dqn, episodes=episodes), agents=agents or r.config.agents)
+    members = [replace(r.config, dqn=replace(r.config.dqn, episodes=episodes), agents=agents or r.config.agents,
+                       arithmetic=arithmetic)
                for r in sweep.runs if r.config.env == "CartPole-v0" and r.config.model.family == "skolik_reuploading"]
     return packing.PackConfig(tuple(members))
 
 
-def packed_rate(episodes: int = EPISODES["CartPole-v0"], agents: int | None = None) -> tuple[float, int]:
+def packed_rate(episodes: int = EPISODES["CartPole-v0"], agents: int | None = None,
+                arithmetic: str = "exact") -> tuple[float, int]:
     """Agent-steps per second of the packed Fig. 3 CartPole sweep (``agents`` per configuration), and its number
     of agents."""
-    pack = fig3_cartpole_pack(episodes, agents)
-    packing.execute(fig3_cartpole_pack(1, agents))  # warm-up at the same stack size
+    pack = fig3_cartpole_pack(episodes, agents, arithmetic)
+    packing.execute(fig3_cartpole_pack(1, agents, arithmetic))  # warm-up at the same stack size
     t0 = time.perf_counter()
     m = packing.execute(pack)
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0), pack.agents
@@ -116,22 +121,24 @@ def run(repeats: int = 3) -> dict:
     """Medians over ``repeats`` interleaved measurements of each side (the machine's speed drifts)."""
     rows = []
     for env in EPISODES:
-        ours_runs, theirs_runs, packed_runs = [], [], {10: [], 20: []}
+        ours_runs, theirs_runs = [], []
+        packed_runs: dict[tuple[int, str], list[float]] = {(a, ar): [] for a in (10, 20) for ar in ARITHMETICS}
         for _ in range(repeats):
             ours_runs.append(study_rate(env))
             theirs_runs.append(pennylane_rate(env, PENNYLANE_STEPS[env]))
             if env == "CartPole-v0":
-                for per_member, runs in packed_runs.items():
-                    runs.append(packed_rate(agents=per_member)[0])
+                for (per_member, arithmetic), runs in packed_runs.items():
+                    runs.append(packed_rate(agents=per_member, arithmetic=arithmetic)[0])
         ours, theirs = float(np.median(ours_runs)), float(np.median(theirs_runs))
         rows.append(
             dict(env=env, agents=10, study_agent_steps_per_s=round(ours, 1),
                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))
         )
-        for per_member, runs in packed_runs.items():
+        for (per_member, arithmetic), runs in packed_runs.items():
             if runs:
                 packed = float(np.median(runs))
-                rows.append(dict(env=f"{env} Fig. 3 sweep packed", agents=fig3_cartpole_pack(1, per_member).agents,
+                rows.append(dict(env=f"{env} Fig. 3 sweep packed, {arithmetic}",
+                                 agents=fig3_cartpole_pack(1, per_member).agents,
                                  study_agent_steps_per_s=round(packed, 1),
                                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(packed / theirs, 1)))
     return {"unit": "agent-steps per second (action + env step + store + scheduled update)", "rows": rows}

@@ -299,6 +299,7 @@ def _verify_arguments(p: argparse.ArgumentParser) -> None:
                    help="the digests to check (default: reports/paper/digests)")
     p.add_argument("--run", dest="runs", action="append", default=[], metavar="KEY",
                    help="check this digest instead of the sample; repeatable")
+    set_argument(p)
 
 
 @subcommand("verify", "retrain the beginning of a sample of reference runs and compare with their digests",
@@ -313,7 +314,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     if not os.path.isdir(reference):
         raise UsageError(f"--reference {args.reference}: no such folder")
     runs = tuple(("run", k) for k in args.runs) or SAMPLE
-    ok = verify(reference, runs, args.episodes or DEFAULT_EPISODES)
+    ok = verify(reference, runs, args.episodes or DEFAULT_EPISODES, overrides=parse_overrides(args.overrides))
     print("verify: every run matches or is statistically equivalent" if ok else "verify: FAILED (see above)")
     return EXIT_OK if ok else EXIT_FAILED
 

@@ -14,6 +14,9 @@ the first epochs of the smallest supervised models) and compare it with the comm
   per-agent summary (mean return over the retrained episodes; gradient norm; final accuracy), which
   passes at p >= ALPHA.
 
+With overrides (``make verify SET="arithmetic=fast"``) the runs are retrained with them on top of the digest's
+config, another computation than the reference's: they are compared statistically whatever the machine.
+
 A digest whose config does not hash to its name or whose file is not its recorded size is damaged
 or foreign: verify says so and fails; so does a folder any of whose digests is not the one its manifest
 records (every byte, not only the episodes retrained).
@@ -28,9 +31,10 @@ from typing import Any, Callable
 import numpy as np
 
 from . import digest
-from .config import from_dict
+from .config import ConfigError, from_dict, to_dict
 from .runs import config_class
 from .store import environment_meta, machine
+from .sweep import deep_merge, dotted
 from .trainers import barren_plateau, supervised
 from .trainers.dqn import train
 
@@ -156,31 +160,51 @@ def _supervised(config, ref: dict[str, np.ndarray], episodes: int):
 RETRAIN: dict[str, Callable] = {"dqn": _dqn, "barren_plateau": _barren, "supervised": _supervised}
 
 
-def check(folder: Path, notebook: str, key: str, episodes: int = DEFAULT_EPISODES) -> Check:
-    """Retrain one reference run's beginning and compare it with its digest."""
+def overridden(kind: str, typed, overrides: dict[str, Any]):
+    """The digest's config with dotted ``overrides`` on top (ConfigError naming a bad key or value)."""
+    plain = to_dict(typed)
+    for k, v in overrides.items():
+        plain = deep_merge(plain, dotted(k, v))
+    return from_dict(config_class(kind), plain, "config")
+
+
+def check(folder: Path, notebook: str, key: str, episodes: int = DEFAULT_EPISODES,
+          overrides: dict[str, Any] | None = None) -> Check:
+    """Retrain one reference run's beginning (with ``overrides`` on top of its config) and compare it with its
+    digest."""
     try:
         info, ref = load_reference(folder, key)
     except (OSError, KeyError, ValueError, digest.DigestError) as e:
         return Check(notebook, key, False, f"{notebook} {key}: damaged or foreign reference: {e}")
-    diffs, (here, there), unit = RETRAIN[info["kind"]](info["typed"], ref, episodes)
+    config = info["typed"]
+    if overrides:
+        try:
+            config = overridden(info["kind"], config, overrides)
+        except ConfigError as e:
+            return Check(notebook, key, False, f"{notebook} {key}: {e}")
+    diffs, (here, there), unit = RETRAIN[info["kind"]](config, ref, episodes)
     first = min((d for d in diffs.values() if d is not None), default=None)
     label = f"{notebook} {key} ({info['kind']})"
     if first is None:
         return Check(notebook, key, True, f"{label}: matches")
     where = f"differs from {unit} {first + 1} ({', '.join(k for k, d in diffs.items() if d is not None)})"
     why = same_machine(info.get("meta", {}))
+    if config != info["typed"]:
+        why.insert(0, "retrained with " + " ".join(f"{k}={v}" for k, v in overrides.items()))
     if not why:
         return Check(notebook, key, False, f"{label}: {where}, on a machine that computes as the reference's did")
     p = mann_whitney(here, there)
     verdict = "statistically equivalent" if p >= ALPHA else "NOT equivalent"
-    return Check(notebook, key, p >= ALPHA, f"{label}: {where}; another machine ({'; '.join(why)}): "
+    other = "another computation" if config != info["typed"] else "another machine"
+    return Check(notebook, key, p >= ALPHA, f"{label}: {where}; {other} ({'; '.join(why)}): "
                  f"{verdict}, Mann-Whitney over {len(here)} agents p = {p:.3g} (fails below {ALPHA})")
 
 
 def verify(folder: str | Path, runs: tuple[tuple[str, str], ...] = SAMPLE, episodes: int = DEFAULT_EPISODES,
-           echo: Callable[[str], Any] = print) -> bool:
+           echo: Callable[[str], Any] = print, overrides: dict[str, Any] | None = None) -> bool:
     """Check every run of ``runs`` against the digests in ``folder``, one line each; True if all pass. A folder
-    whose digests are not as its manifest records (docs/store.md#the-reference) fails in one line, unretrained."""
+    whose digests are not as its manifest records (docs/store.md#the-reference) fails in one line, unretrained.
+    ``overrides``: dotted config keys set on every retrained run (then compared statistically)."""
     try:
         digest.check_signed(folder, claims=False)
     except digest.DigestError as e:
@@ -188,7 +212,7 @@ def verify(folder: str | Path, runs: tuple[tuple[str, str], ...] = SAMPLE, episo
         return False
     ok = True
     for notebook, key in runs:
-        result = check(Path(folder), notebook, key, episodes)
+        result = check(Path(folder), notebook, key, episodes, overrides)
         echo(result.line)
         ok &= result.ok
     return ok
