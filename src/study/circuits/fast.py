@@ -1,17 +1,20 @@
 """The opt-in fast arithmetic (``arithmetic: fast``; docs/performance.md#the-fast-arithmetic).
 
 ``exact`` (the default) computes every circuit as study.circuits' fast paths do, in complex tensors through
-autograd, and gives the committed reference bits. ``fast`` computes the same circuits with real arithmetic:
+autograd, and gives the committed reference bits. ``fast`` computes the same circuits with other operations:
 
-- the state is kept as real planes (A, 2, 2^n, B), real part and imaginary part, samples last;
-- every layer is a diagonal phase times a real matrix. For the Skolik circuits the variational layer
-  RZ(b) RY(a) (with RX(e) = H RZ(e) H around it) is diag(e^{i beta}) K with K the real Kronecker product of
-  RY(a) H (or RY(a)); up to DENSE_MAX qubits the phase, the CZ ring and the following H^n fold into one real
-  2N x 2N matrix [[Re U, -Im U], [Im U, Re U]] per layer; above, K and H^n are applied in real Kronecker
-  blocks and the shared phase and ring as diagonals. For UQC every RY layer is real already;
-- the per-sample encodings are diagonal phases exp(i phi), phi = -Z e / 2, applied to the planes;
-- the whole chain on the state is one autograd function with a hand-written backward (:class:`_Chain`); the
-  layer matrices are built from the parameters by autograd on small real tensors.
+- every layer matrix comes from a real Kronecker product, RY(a) H (or RY(a)) per qubit, gathered by one
+  ``index_select`` and n - 1 contiguous products (:func:`kron_select`; broadcast outer products of 2 x 2 blocks,
+  what exact builds its complex layers with, run 10 to 50x slower per element on the CPU). For the Skolik
+  circuits the RZ(b) phases, the CZ ring and the H^n of the next encoding (RX(e) = H RZ(e) H) fold into it as a
+  column scaling and two real matmuls; UQC's RY layers are real and applied as one real matmul on the (re, im)
+  view;
+- the per-sample encoding diagonals are the product of two half-register factors (:func:`rz_diagonals`):
+  2 x 2^(n/2) sines and cosines per sample and layer instead of 2^n;
+- the chain on the state (diagonal, layer matrix, ... for every layer) is one autograd function with a
+  hand-written backward (:class:`_Chain`); autograd only builds the small layer matrices;
+- above DENSE_MAX qubits the Skolik circuits run the chain on real planes (A, 2, 2^n, B) with the Kronecker
+  blocks, the shared phases and the ring as separate ops.
 
 The result differs from ``exact`` by float rounding only (tests/test_fast_arithmetic.py bounds it against
 complex128). Above DENSE_MAX qubits UQC runs study.simulator.phase_chain, which is real arithmetic with a
@@ -276,11 +279,6 @@ def _ry(a: torch.Tensor) -> torch.Tensor:
     """RY(a) per element, real."""
     c, s = torch.cos(a / 2), torch.sin(a / 2)
     return torch.stack([c, -s, s, c], -1).reshape(*a.shape, 2, 2)
-
-
-def _phases(z: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
-    """-Z a / 2 over the basis states: the phases of RZ(a_q) on every qubit; angles (..., n) -> (..., N)."""
-    return torch.matmul(angles, z.T) * -0.5
 
 
 def _ring(family: Any, agents: int, dtype, device) -> torch.Tensor | None:
