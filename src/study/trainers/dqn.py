@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, fields, replace
+from typing import Literal
 
 import numpy as np
 import torch
@@ -18,6 +19,7 @@ import torch
 from ..base import calibrate
 from ..base.config import field, require, require_device, seed_sequence
 from ..base.errors import DivergedError
+from ..numerics.circuits import fast
 from ..numerics.envs import env_spec, make_stack, preprocess
 from ..numerics.gradients import grad_norms, loss_and_grads, td_loss
 from ..numerics.models import GROUPS, Model, ModelConfig
@@ -69,6 +71,9 @@ class DQNRunConfig:
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
     device: str = field("cpu", "torch device: cpu or cuda; auto in a sweep picks the faster per run")
+    arithmetic: Literal["exact", "fast"] = field(
+        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
+        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
     dqn: DQNConfig = field(DQNConfig(), "DQN hyperparameters")
     model: ModelConfig = field(ModelConfig(), "the circuit model")
     lr: LearningRates = field(LearningRates(), "learning rate per parameter group")
@@ -79,6 +84,9 @@ class DQNRunConfig:
         require(self.first_agent >= 0, "first_agent", self.first_agent, "must be >= 0")
         require(self.seed >= 0, "seed", self.seed, "must be >= 0")
         require_device("device", self.device)
+        fast.require_arithmetic("arithmetic", self.arithmetic)
+        if self.arithmetic == "fast":
+            fast.check(self.model)
         require(
             self.model.input_dim == spec.features,
             "model.input_dim",
@@ -235,7 +243,7 @@ class Stack:
         self.cfg, self.hp, self.spec = config, config.dqn, env_spec(config.env)
         self.device = available_device(config.device)
         self.settings = settings = settings or AgentSettings.of(config)
-        self.model = Model(config.model, settings.entangled)
+        self.model = Model(config.model, settings.entangled, config.arithmetic)
         seeds = [agent_seeds(s, k) for s, k in settings.agents]
         self.A = len(seeds)
         self.online = self.model.init_params([s[0] for s in seeds], self.device)
@@ -548,7 +556,7 @@ def tick_seconds(config: DQNRunConfig) -> float:
     over a few ticks of a fresh stack (cached per process and sizes, see :mod:`study.base.calibrate`)."""
     hp = config.dqn
     key = ("dqn", config.env, config.model, config.agents, hp.batch_size, hp.update_every,
-           hp.target_every > 1, config.device)
+           hp.target_every > 1, config.device, config.arithmetic)
     return calibrate.cached(key, lambda: _time_ticks(config)).best
 
 
