@@ -106,7 +106,7 @@ compare: setup  ## run NOTEBOOK (what is missing) and draw it against the refere
 reproduce: setup  ## execute the notebooks (all, or NOTEBOOK=...) headless into REPORTS/PROFILE/ with summary.md
 	$(PY) -m study reproduce --profile $(PROFILE) --reports $(REPORTS) $(STUDY_ARGS) $(NOTEBOOK_ARGS) $(SET_ARGS)
 
-report: setup  ## redraw reports/PROFILE/ from its committed digests in 1 to 2 minutes, no training
+report: setup  ## redraw reports/PROFILE/ from its committed digests in about 5 minutes on 2 cores, no training
 	$(PY) -m study report --profile $(PROFILE) $(NOTEBOOK_ARGS)
 
 digests: setup  ## write the digests of PROFILE's stored runs (results/) into reports/PROFILE/digests/, then report
