@@ -8,6 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 import torch
+from same_metrics import assert_same
 
 from study import verify
 from study.base.config import ConfigError, from_dict, to_dict
@@ -130,17 +131,6 @@ def test_the_default_model_computes_as_exact():
 EPISODES = 20
 
 
-def _same(got: dict, alone: dict, rows: slice = slice(None)) -> None:
-    part = packing.select_agents(alone, rows, len(alone["returns"]))
-    assert set(got) == set(part)
-    for key in got:
-        if key == "wall_seconds":
-            continue
-        a, b = np.asarray(got[key]), np.asarray(part[key])
-        assert a.shape == b.shape, key
-        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), key
-
-
 @pytest.fixture(scope="module")
 def skolik_fast():
     c = replace(fig3_config("CartPole-v0", EPISODES, agents=2), first_agent=1, arithmetic="fast")
@@ -162,8 +152,8 @@ def test_fast_packed_sharded_and_resumed_equal_alone(skolik_fast, tmp_path):
     other = replace(c, first_agent=5, agents=1, dqn=replace(c.dqn, target_every=500),
                     model=replace(c.model, input_scaling=False))  # another C, another trainable group
     pack = packing.PackConfig((other, c))
-    _same(packing.split(pack, packing.execute(pack))[1], alone)
-    _same(train(replace(c, first_agent=2, agents=1)), alone, slice(1, 2))  # a one-agent shard
+    assert_same(packing.split(pack, packing.execute(pack))[1], alone)
+    assert_same(train(replace(c, first_agent=2, agents=1)), alone, slice(1, 2))  # a one-agent shard
 
     class Killed(Exception):
         pass
@@ -177,7 +167,7 @@ def test_fast_packed_sharded_and_resumed_equal_alone(skolik_fast, tmp_path):
     ck = tmp_path / "checkpoint.pt"
     with pytest.raises(Killed):
         train(c, checkpoint=KillAfterSave(ck, interval_s=1e9))
-    _same(train(c, checkpoint=Checkpoint(ck, interval_s=1e9)), alone)
+    assert_same(train(c, checkpoint=Checkpoint(ck, interval_s=1e9)), alone)
 
 
 def test_fast_uqc_pack_with_the_ring_on_and_off_equals_alone():
@@ -191,7 +181,7 @@ def test_fast_uqc_pack_with_the_ring_on_and_off_equals_alone():
     ring = replace(c, first_agent=0, model=replace(c.model, entanglement=True))
     pack = packing.PackConfig((ring, c))
     assert packing.settings(pack).entangled is not None
-    _same(packing.split(pack, packing.execute(pack))[1], train(c))
+    assert_same(packing.split(pack, packing.execute(pack))[1], train(c))
 
 
 # --------------------------------------------------------------------------- verify

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from same_metrics import assert_same
 
 from study.pipeline.executors import Execution, run_sweep
 from study.pipeline.specs import RunSpec
@@ -41,19 +42,6 @@ UQC = dict(family="uqc_partial", n_qubits=4, entanglement=False)  # entanglement
 def skolik():
     c = paper_config("scaling_ablation", first_agent=1, **SKOLIK)
     return c, train(c)
-
-
-def assert_same(got: dict, alone: dict, rows: slice = slice(None)) -> None:
-    """Every metric array of ``got`` equals rows ``rows`` of ``alone`` bit for bit (series to their length)."""
-    part = packing.select_agents(alone, rows, len(alone["returns"]))
-    assert set(got) == set(part)
-    for key in got:
-        if key == "wall_seconds":
-            continue
-        a, b = np.asarray(got[key]), np.asarray(part[key])
-        assert a.shape == b.shape, key
-        differs = ~((a == b) | (np.isnan(a) & np.isnan(b))) if a.dtype.kind == "f" else a != b
-        assert not differs.any(), f"{key} differs (first at {np.argwhere(differs)[0]})"
 
 
 def test_the_run_learns_over_the_compared_episodes(skolik):
