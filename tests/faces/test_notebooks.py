@@ -104,8 +104,8 @@ def test_smoke_reproduce_writes_notebooks_figures_claims_and_summary(smoke_repor
         folder = out / "figures" / name
         pngs = sorted(folder.glob("*.png"))
         assert pngs, name
-        for png in pngs:
-            assert png.stat().st_size > 1000 and png.with_suffix(".pdf").exists()
+        for png in pngs:  # the paper's figures also as PDF; the robustness diagnostics PNG only
+            assert png.stat().st_size > 1000 and png.with_suffix(".pdf").exists() == (name != "robustness")
         rows = json.loads((folder / "claims.json").read_text())
         assert rows and all(r["verdict"] in VERDICTS for r in rows)
         status = _status(out, name)
