@@ -82,7 +82,7 @@ class Model:
 
     def __init__(self, config: ModelConfig, entangled: Sequence[bool] | None = None, arithmetic: str = "exact"):
         """``entangled``: per agent, whether its CZ ring is on (packed stacks); None: ``config.entanglement``.
-        ``arithmetic``: ``exact`` (the reference bits) or ``fast`` (study.circuits.fast)."""
+        ``arithmetic``: ``exact`` (the reference bits) or ``fast`` (study.numerics.circuits.fast)."""
         fast.require_arithmetic("arithmetic", arithmetic)
         if arithmetic == "fast":
             fast.check(config)

@@ -70,9 +70,7 @@ class BarrenPlateauConfig:
     dedupe: bool = field(True, "compute on the unique stored transition (same gradient as batch_size copies)")
     precision: Literal["complex64", "complex128"] = field("complex64", "state-vector precision")
     device: str = field("cpu", "torch device, e.g. cpu or cuda; auto in a sweep picks the faster per run")
-    arithmetic: Literal["exact", "fast"] = field(
-        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
-        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
+    arithmetic: Literal["exact", "fast"] = fast.arithmetic_field()
 
     def __post_init__(self):
         require_even_qubits("qubits", self.qubits, "the local cost splits the qubits in halves")

@@ -71,9 +71,7 @@ class DQNRunConfig:
     seed: int = field(0, "base seed; agent k draws everything from (seed, k)")
     first_agent: int = field(0, "index of the first agent (to train a slice of a stack)")
     device: str = field("cpu", "torch device: cpu or cuda; auto in a sweep picks the faster per run")
-    arithmetic: Literal["exact", "fast"] = field(
-        "exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float bits "
-        "within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)", implicit=True)
+    arithmetic: Literal["exact", "fast"] = fast.arithmetic_field()
     dqn: DQNConfig = field(DQNConfig(), "DQN hyperparameters")
     model: ModelConfig = field(ModelConfig(), "the circuit model")
     lr: LearningRates = field(LearningRates(), "learning rate per parameter group")

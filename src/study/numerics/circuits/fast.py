@@ -27,12 +27,20 @@ from typing import Any
 
 import torch
 
-from ...base.config import require
+from ...base.config import field, require
 from .. import simulator as sim
 
 ARITHMETICS = ("exact", "fast")
 SKOLIK = ("skolik_baseline", "skolik_reuploading")
 UQC = ("uqc_single", "uqc_full", "uqc_partial")
+
+
+def arithmetic_field() -> Any:
+    """The ``arithmetic`` field every run config that trains circuits declares: implicit, so that at ``exact``
+    no committed run's key moves, and part of a run's identity at ``fast``."""
+    return field("exact", "exact: the reference bits; fast: real arithmetic with hand-written backwards, new float "
+                 "bits within the tolerance of docs/performance.md#the-fast-arithmetic (a run of its own)",
+                 implicit=True)
 
 
 def require_arithmetic(key: str, value: Any) -> None:
