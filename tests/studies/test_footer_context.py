@@ -33,7 +33,7 @@ def _footers(monkeypatch) -> list[str]:
     """The footer text of every figure plots.save is given, in order (the figure is not written)."""
     seen: list[str] = []
 
-    def save(fig, folder, name, formats=("png", "pdf")):
+    def save(fig, folder, name, pdf=True):
         seen.append(" ".join(t.get_text() for t in fig.texts))
         plt.close(fig)
         return []

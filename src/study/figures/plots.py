@@ -369,8 +369,8 @@ def palette_png(fig: plt.Figure, dpi: int = PNG_DPI, colours: int = PNG_COLOURS)
     return out.getvalue()
 
 
-def save(fig: plt.Figure, folder: str | Path, name: str, formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
-    """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and, in ``formats``, .pdf (each
+def save(fig: plt.Figure, folder: str | Path, name: str, pdf: bool = True) -> list[Path]:
+    """Write fig as <folder>/<name>.png (a palette PNG, :func:`palette_png`) and, with ``pdf``, .pdf (each
     written, then renamed into place); closes nothing. The figure remembers its PNG (``fig.saved_png``), so a
     notebook names that file and its HTML export links it instead of embedding a second copy.
 
@@ -379,7 +379,7 @@ def save(fig: plt.Figure, folder: str | Path, name: str, formats: Sequence[str] 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
-    for ext in ("png", *(f for f in formats if f != "png")):
+    for ext in ("png", "pdf") if pdf else ("png",):
         final = folder / f"{name}.{ext}"
         with atomic_path(final) as tmp:
             if ext == "png":

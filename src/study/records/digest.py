@@ -88,7 +88,7 @@ def save(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
     """An npz compressed with LZMA, written atomically, its members dated 1980-01-01 so that the same arrays
     give the same bytes. Float arrays are stored as their byte planes (``<name>~<dtype>``, shape (itemsize,
     *shape)): the slowly varying high bytes then compress together. On the reference's float32 series the two
-    take a fifth off numpy's deflate; :func:`load` undoes the planes."""
+    take about an eighth off numpy's deflate; :func:`load` undoes the planes."""
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_LZMA) as zf:
         for name, value in arrays.items():
             a = np.asanyarray(value)

@@ -33,13 +33,13 @@ class Caption:
 
 
 def draw(panels: Mapping[str, Callable], results, out: str | Path, names: Sequence[str] | None = None,
-         formats: Sequence[str] = ("png", "pdf")) -> list[Path]:
-    """Draw and save (PNG, and PDF in ``formats``, via study.figures.plots.save) the panels ``names`` (default: all);
+         pdf: bool = True) -> list[Path]:
+    """Draw and save (PNG, and PDF with ``pdf``, via study.figures.plots.save) the panels ``names`` (default: all);
     paths written."""
     unknown = [n for n in names or () if n not in panels]
     if unknown:
         raise ValueError(f"panel {unknown[0]!r}: unknown; choose from {', '.join(panels)}")
     saved: list[Path] = []
     for name in names or panels:
-        saved += plots.save(panels[name](results), out, name, formats)
+        saved += plots.save(panels[name](results), out, name, pdf)
     return saved

@@ -152,7 +152,7 @@ def panels(results, out, names=None):
     the reference's weight (docs/commands.md#weight)."""
     present = _pairs(results)
     names = [n for n in names or PANELS if n not in PANELS or VARIANT_OF[n] in present]
-    return draw(PANELS, results, out, names, formats=("png",)) if names else []
+    return draw(PANELS, results, out, names, pdf=False) if names else []
 
 
 def claims(results) -> list[Verdict]:
