@@ -39,7 +39,8 @@ def _observables(n: int) -> tuple[str, ...]:
 CASES = [("skolik_baseline", 4, 4, True), ("skolik_baseline", 3, 3, False), ("skolik_reuploading", 4, 4, True),
          ("skolik_reuploading", 2, 2, False), ("skolik_reuploading", 6, 6, True), ("skolik_baseline", 5, 5, True),
          ("uqc_single", 1, 4, True), ("uqc_full", 2, 4, True), ("uqc_full", 4, 4, True), ("uqc_full", 3, 4, False),
-         ("uqc_partial", 4, 8, True), ("uqc_partial", 2, 6, False), ("uqc_full", 6, 4, True)]
+         ("uqc_partial", 4, 8, True), ("uqc_partial", 2, 6, False), ("uqc_full", 6, 4, True),
+         ("uqc_full", 8, 4, False)]
 
 
 def _loss_and_grads(cfg: ModelConfig, arithmetic: str, precision: str, seed: int = 3, A: int = 5, B: int = 12):
@@ -77,18 +78,21 @@ def test_fast_is_within_its_tolerance_of_exact_and_complex128(family, n, d, ent)
         assert (l32 - le).abs().max() < FLOAT32 and (g32 - ge).abs().max() < FLOAT32
 
 
-def test_fast_computes_every_paper_family_and_uqc_above_four_qubits_as_exact():
+def test_fast_computes_every_paper_family_and_uqc_above_four_qubits_with_its_own_backward():
     for name in circuits.names():
         cfg = ModelConfig(family=name, n_qubits=1 if name == "uqc_single" else 4,
                           input_dim=4 if name != "uqc_partial" else 8,
                           observables=("Z0",) if name == "uqc_single" else ("Z0Z1", "Z2Z3"))
         assert fast.computes(Model(cfg, arithmetic="fast").family)
     big = Model(ModelConfig(family="uqc_full", n_qubits=8, observables=("Z0", "Z7")), arithmetic="fast")
-    assert not fast.computes(big.family)  # the 12-qubit chain is study.numerics.simulator.phase_chain, real already
-    ref = _loss_and_grads(big.config, "exact", "complex64", A=2, B=4)
-    got = _loss_and_grads(big.config, "fast", "complex64", A=2, B=4)
-    for (a, b), (c, d) in zip(ref, got):
-        assert torch.equal(a, c) and torch.equal(b, d)
+    assert not fast.computes(big.family)  # the phase chain of study.numerics.simulator, with real block gradients
+    gen = torch.Generator().manual_seed(0)
+    params = big.init_params(range(2))
+    x = torch.randn(2, 4, 4, generator=gen)
+    exact = Model(big.config)
+    assert torch.equal(big(params, x), exact(params, x))  # the forward is the same chain
+    (_, exact_g), (_, fast_g) = (_loss_and_grads(big.config, a, "complex64", A=2, B=4)[0] for a in ("exact", "fast"))
+    assert not torch.equal(exact_g, fast_g)  # the backward is not (within FLOAT32: the tolerance test)
 
 
 # --------------------------------------------------------------------------- the config field
@@ -195,3 +199,18 @@ def test_verify_with_fast_retrains_and_compares_statistically():
     assert "statistically equivalent" in result.line
     bad = verify.check(reference_digests(), "target_period", key, episodes=2, overrides={"arithmetic": "quick"})
     assert not bad.ok and bad.line.endswith("config.arithmetic: 'quick' is not one of 'exact', 'fast'")
+
+
+def test_fast_phase_chain_alone_sharded_and_in_agent_slices_gives_the_same_bits(monkeypatch):
+    from study.base.paths import project_root
+    from study.numerics import simulator
+    from study.pipeline.sweep import load_sweep
+
+    (c,) = [r.config for r in load_sweep(project_root() / "params" / "qubit_scaling.yaml", "paper").runs
+            if r.config.env == "CartPole-v0" and r.config.model.n_qubits == 6]
+    c = replace(c, agents=3, arithmetic="fast", dqn=replace(c.dqn, episodes=3))
+    alone = train(c)
+    assert alone["loss"].shape[1] > 30
+    assert_same(train(replace(c, first_agent=1, agents=1)), alone, slice(1, 2))  # a one-agent shard
+    monkeypatch.setattr(simulator, "CHAIN_BYTES", 1)  # every agent a slice of its own
+    assert_same(train(c), alone)

@@ -23,12 +23,17 @@ def td_loss(model: Model, online: Params, target: Params | None, batch: Batch, g
 
     batch = (s (A,B,d), a (A,B) long, r (A,B), s' (A,B,d), done (A,B) float). ``target=None``
     means the target network equals the online one (C = 1): then s and s' go through a single
-    forward of 2B samples, and y is detached. Agents' losses are independent, so the gradient of
+    forward of 2B samples, and y is detached (where ``model.target_apart``, two forwards, s' without gradient, so
+    that the hand-written backward covers B samples instead of 2B). Agents' losses are independent, so the gradient of
     their sum is each agent's own gradient. ``gamma`` is a number or one value per agent (A, 1). ``layers``:
     ``model.layers(online)``, computed once for several forwards (None: computed here).
     """
     s, a, r, s2, done = batch
-    if target is None:
+    if target is None and model.target_apart:  # s' apart, without gradient: the backward covers s alone
+        with torch.no_grad():
+            q_next = model(online, s2, layers)
+        q_all = model(online, s, layers)
+    elif target is None:
         both = model(online, torch.cat([s, s2], dim=1), layers)
         q_all, q_next = both[:, : s.shape[1]], both[:, s.shape[1] :].detach()
     else:

@@ -24,7 +24,7 @@ import torch
 from ..base.config import ConfigError, field, from_dict, require
 from . import circuits
 from .circuits import fast
-from .simulator import Layer, Observables, parse_pauli
+from .simulator import DENSE_MAX, Layer, Observables, parse_pauli
 
 GROUPS = ("variational", "input_scaling", "output_scaling")
 
@@ -93,6 +93,9 @@ class Model:
         self.observables = Observables(config.observables, config.n_qubits)
         self.cdtype = self.family.cdtype
         self.dtype = self.family.dtype
+        # With C = 1, s' runs in a forward of its own, without gradient (study.numerics.gradients.td_loss): in the
+        # fast arithmetic above DENSE_MAX qubits, where the backward over the state outweighs a second call.
+        self.target_apart = arithmetic == "fast" and config.n_qubits > DENSE_MAX
 
     def rows(self, idx) -> Model:
         """The model of agents ``idx`` of this stack: itself unless its agents differ in entanglement."""
@@ -169,8 +172,8 @@ class Model:
         return self.rescale(params, self.expectations(params, x, layers))
 
 
-def build_model(config: ModelConfig | dict) -> Model:
-    """Build a :class:`Model` from a ModelConfig or the ``model:`` dict of a params YAML."""
+def build_model(config: ModelConfig | dict, arithmetic: str = "exact") -> Model:
+    """Build a :class:`Model` from a ModelConfig or the ``model:`` dict of a params YAML, in ``arithmetic``."""
     if isinstance(config, dict):
         config = from_dict(ModelConfig, config, "model")
-    return Model(config)
+    return Model(config, arithmetic=arithmetic)

@@ -413,7 +413,7 @@ class _PhaseChain(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, spec, x0, angles, phase0, *mats):
-        n, ring, blocks = spec
+        n, ring, blocks, _ = spec
         A, Lp, _, B = angles.shape
         fa, fb = _chain_factors(n, ring, angles, phase0, mats[0].dtype.to_complex())
         save = any(ctx.needs_input_grad)
@@ -433,7 +433,9 @@ class _PhaseChain(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g):
-        n, ring, blocks = ctx.spec
+        n, ring, blocks, real_grads = ctx.spec
+        if real_grads:
+            return _real_grads_backward(ctx, g)
         saved, nb = ctx.saved_tensors, len(blocks)
         Lp = (len(saved) - 2) // (2 * nb)
         mats, inputs, (fa, fb) = saved[: Lp * nb], saved[Lp * nb : 2 * Lp * nb], saved[2 * Lp * nb :]
@@ -460,8 +462,54 @@ class _PhaseChain(torch.autograd.Function):
         return None, g_x0, -0.5 * dtheta[:, :, :n], dtheta[:, 0, n], *g_mats
 
 
+def _real_grads_backward(ctx, g):
+    """The fast arithmetic's backward of :class:`_PhaseChain` (docs/performance.md#the-fast-arithmetic): it carries
+    the gradient g itself (one copy, where g comes as a conjugate view), so that each block's gradient
+    Re(g conj(h)^T) is one real matmul on the (re, im) views, half the work of the complex one, and the angle
+    gradient Im(g conj(y)) is real products on the two planes; the same operations otherwise."""
+    n, ring, blocks, _ = ctx.spec
+    saved, nb = ctx.saved_tensors, len(blocks)
+    Lp = (len(saved) - 2) // (2 * nb)
+    mats, inputs, (fa, fb) = saved[: Lp * nb], saved[Lp * nb : 2 * Lp * nb], saved[2 * Lp * nb :]
+    A, N, B = g.shape
+    shape = (A, 2 ** _halves(n)[0], 2, -1, 2, B)
+    zg = _chain_tables(n, ring, mats[0].dtype, g.device)[4]
+    fa, fb = fa.conj().resolve_conj(), fb.conj().resolve_conj()  # small: the diagonals' factors
+    c = g.resolve_conj()
+    g_mats: list[torch.Tensor | None] = [None] * len(mats)
+    g_angles = []
+    for layer in reversed(range(Lp)):
+        for j in reversed(range(nb)):
+            i, (start, k) = layer * nb + j, blocks[j]
+            if ctx.needs_input_grad[4 + i]:
+                g_mats[i] = _real_block_grad(c, inputs[i], 2**start, 2**k)
+            c = _matmul_samples(mats[i].transpose(-1, -2), c, 2**start, 2**k)
+        y = torch.view_as_real(inputs[layer * nb])
+        cr = torch.view_as_real(c)
+        t = cr[..., 1] * y[..., 0] - cr[..., 0] * y[..., 1]  # Im(g conj(y)) = dL/dphi (A, N, B)
+        g_angles.append(torch.matmul(zg.T, t))  # against [Z | 1]: (A, n+1, B)
+        c = c.view(shape).mul_(fa[:, layer]).mul_(fb[:, layer]).view(A, N, B)  # conj(D) g
+    g_angles.reverse()
+    dtheta = torch.stack(g_angles, dim=1)  # (A, L', n+1, B)
+    if ctx.x0_shape[-1] == 1 and B > 1:
+        c = c.sum(-1, keepdim=True)
+    g_x0 = c.real if ctx.x0_real else c
+    return None, g_x0, -0.5 * dtheta[:, :, :n], dtheta[:, 0, n], *g_mats
+
+
+def _real_block_grad(g: torch.Tensor, h: torch.Tensor, left: int, d: int) -> torch.Tensor:
+    """Gradient (A, d, d) of a real block m applied by _matmul_samples(m, h, left, d), g the output's gradient:
+    Re(g conj(h)^T) = g_re h_re^T + g_im h_im^T, one real matmul on the (re, im) views."""
+    A = g.shape[0]
+    g4, h4 = torch.view_as_real(g).reshape(A, left, d, -1), torch.view_as_real(h).reshape(A, left, d, -1)
+    if left == 1:
+        return torch.matmul(g4[:, 0], h4[:, 0].transpose(-1, -2))
+    return torch.matmul(g4, h4.transpose(-1, -2)).sum(1)
+
+
 def phase_chain(
     x0: torch.Tensor, angles: torch.Tensor, phase0: torch.Tensor, mats: torch.Tensor, ring: bool,
+    real_grads: bool = False,
 ) -> torch.Tensor:
     """psi_l = P_l (D_l psi_{l-1}) for l = 1..L', samples last: the final state (A, 2^n, B), complex.
 
@@ -469,6 +517,7 @@ def phase_chain(
     preceded by the CZ ring when ring is set, and times exp(i phase0) (phase0 (A, B)) in the first layer;
     mats (A, L', n, 2, 2) real: P_l is one 2x2 per qubit, applied in blocks of up to AGENT_BLOCK qubits.
     Needs n >= 3. Agents are independent, so on the CPU they run in slices of about CHAIN_BYTES of state.
+    ``real_grads`` (the fast arithmetic): the backward of :func:`_real_grads_backward`, other float bits.
     """
     n, Lp = angles.shape[-2], angles.shape[1]
     count = -(-n // AGENT_BLOCK)
@@ -476,7 +525,7 @@ def phase_chain(
     blocks = tuple((sum(sizes[:i]), k) for i, k in enumerate(sizes))
     per_qubit = mats.unbind(-3)
     kron = [_kron_list([q[:, layer] for q in per_qubit[s : s + k]]) for layer in range(Lp) for s, k in blocks]
-    spec, (A, B) = (n, ring, blocks), phase0.shape
+    spec, (A, B) = (n, ring, blocks, real_grads), phase0.shape
     step = A if angles.is_cuda else max(1, CHAIN_BYTES // (2**n * B * 2 * angles.element_size()))
     if step >= A:
         return _PhaseChain.apply(spec, x0, angles, phase0, *kron)

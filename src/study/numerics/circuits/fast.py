@@ -16,9 +16,11 @@ autograd, and gives the committed reference bits. ``fast`` computes the same cir
 - above DENSE_MAX qubits the Skolik circuits run the chain on real planes (A, 2, 2^n, B) with the Kronecker
   blocks, the shared phases and the ring as separate ops.
 
-The result differs from ``exact`` by float rounding only (tests/test_fast_arithmetic.py bounds it against
-complex128). Above DENSE_MAX qubits UQC runs study.simulator.phase_chain, which is real arithmetic with a
-hand-written backward already, so ``fast`` computes there as ``exact`` does.
+Above DENSE_MAX qubits UQC runs study.numerics.simulator.phase_chain, the forward exact's, with the backward of
+the fast arithmetic (``real_grads``: each block's gradient one real matmul instead of a complex one), and with C = 1
+s' goes through a forward of its own without gradient (``Model.target_apart``), so that the backward covers half
+the samples. The result differs from ``exact`` by float rounding only (tests/numerics/test_fast_arithmetic.py
+bounds it against complex128).
 """
 from __future__ import annotations
 
@@ -56,7 +58,8 @@ def check(config: Any, key: str = "arithmetic") -> None:
 
 
 def computes(family: Any) -> bool:
-    """Whether this module computes the family's circuit (else its exact fast path: UQC above DENSE_MAX qubits)."""
+    """Whether this module builds the family's circuit (else UQC above DENSE_MAX qubits: its phase chain, with the
+    backward of the fast arithmetic)."""
     return family.name in SKOLIK or (family.name in UQC and family.n <= sim.DENSE_MAX)
 
 
@@ -413,7 +416,7 @@ def expectations(family: Any, observables: sim.Observables, params: dict[str, to
                  layers_: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
     """<O_k> (A, B, k) of inputs x (A, B, d) in the fast arithmetic; ``layers_``: :func:`layers` of params."""
     if not computes(family):
-        return observables.expectations(family.state(params, x, layers_))
+        return observables.expectations(family.state(params, x, layers_, real_grads=True))
     layers_ = layers(family, params) if layers_ is None else layers_
     if family.name in SKOLIK:
         y, zero = _skolik(family, params, x, layers_), None

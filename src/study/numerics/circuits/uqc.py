@@ -74,9 +74,11 @@ class _UQC(CircuitFamily):
         R0, Rr = R.split([1, self.L - 1], dim=1)
         return {"col": sim.kron_columns(R0[:, 0]), "R": Rr}
 
-    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None) -> torch.Tensor:
+    def state(self, params: Params, x: torch.Tensor, layers: dict[str, torch.Tensor] | None = None,
+              real_grads: bool = False) -> torch.Tensor:
         """Fast path, samples last: the first-layer RZs on |0...0> are a global phase per sample; later RZs
-        (with the diagonal CZ ring) are one elementwise phase, each RY layer one shared real product."""
+        (with the diagonal CZ ring) are one elementwise phase, each RY layer one shared real product.
+        ``real_grads``: the fast arithmetic's backward of the phase chain (study.numerics.simulator.phase_chain)."""
         L, cd = self.L, self.cdtype
         xt, cz = self.samples_last(x)
         z = self.encodings_samples_last(params["w"], xt) + params["b"][..., None]  # (A, L, n, B)
@@ -85,7 +87,7 @@ class _UQC(CircuitFamily):
         g = -z[:, 0].sum(1)  # exp(-i sum_q z_q) per sample (A, B)
         if L > 1 and self.n > max(sim.DENSE_MAX, 2):  # larger circuits: one hand-differentiated chain
             col = layers["col"][..., None]  # RY layer 0 on |0...0>, shared: (A, 2^n, 1)
-            psi = sim.phase_chain(col, 2 * z[:, 1:], g, Rr, self.config.entanglement)
+            psi = sim.phase_chain(col, 2 * z[:, 1:], g, Rr, self.config.entanglement, real_grads)
             return psi.transpose(-1, -2)
         phase = torch.complex(torch.cos(g), torch.sin(g)).to(cd)[:, None, :]
         psi = layers["col"].to(cd)[..., None] * phase
