@@ -13,6 +13,7 @@ import time
 import traceback
 from pathlib import Path
 
+from benchmarks import targets
 from study.base.fileio import write_json
 
 HERE = Path(__file__).resolve().parent
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
     # Same thread count for every timed library (PennyLane's default.qubit runs on torch here too).
     torch.set_num_threads(args.threads)
     meta = machine(args.threads)
-    failed = []
+    failed, record = [], {}
     for name in chosen:
         t0 = time.perf_counter()
         try:
@@ -120,10 +121,14 @@ def main(argv: list[str] | None = None) -> int:
             continue
         result = {**result, "meta": {**meta, "wall_s": round(time.perf_counter() - t0, 1)}}
         show(name, result)
+        record[name] = result
         if not args.no_save:
             target = RESULTS if args.record else LATEST
             merge({name: result}, target)
             print(f"merged into {target}")
+    print("\n== targets (benchmarks/targets.py; rows of this run only) ==")
+    for row in targets.judge(record):
+        print(f"- {row['target']}: {row['measured']}: {row['verdict']}")
     if failed:
         print(f"\nfailed: {', '.join(failed)}", file=sys.stderr)
     return 1 if failed else 0

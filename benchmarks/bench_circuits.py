@@ -3,12 +3,14 @@
 Models: the Fig. 3 CartPole model (skolik_reuploading, n=4, L=5, batch 16,
 Z0Z1/Z2Z3, skolik rescaling, both scalings trainable) for A = 1 and 10 agents,
 the 12-qubit full-encoding UQC (batch 32, two half-Z observables, d = 4)
-for A = 1, and the qubit-scaling study's 12-qubit Acrobot model (three Z
-groups) for A = 10, with that step's time over its own matmul time (the target is
-within 1.5x). A training step is target forward on s' (no grad) +
-online forward + MSE backward + AMSGrad step (docs/study.md#s2, docs/study.md#s4). PennyLane runs one QNode per
-agent with parameter broadcasting over the batch, backprop, and
-torch.optim.Adam(amsgrad=True). Times are medians after warm-up, reported per
+for A = 1, and the qubit-scaling study's 12-qubit models for A = 10: Acrobot (three Z groups, C > 1) and CartPole
+(batch 16, C = 1), each step with its time over its own matmul time (the target is within 1.3x in ``fast``,
+benchmarks/targets.py). Every study row runs in both arithmetics (``exact``, the reference bits, and ``fast``,
+docs/performance.md#the-fast-arithmetic) against the same PennyLane time.
+A training step is target forward on s' (no grad; with C = 1 the online parameters) + online forward + MSE
+backward + AMSGrad step
+(docs/study.md#s2, docs/study.md#s4). PennyLane runs one QNode per agent with parameter broadcasting over
+the batch, backprop, and torch.optim.Adam(amsgrad=True). Times are medians after warm-up, reported per
 agent-step. Both libraries run on torch, so one thread setting covers both:
 ``python -m benchmarks`` calls torch.set_num_threads(--threads, default 1) first,
 and the result records the count in effect.
@@ -40,6 +42,7 @@ ACROBOT12 = dict(
     family="uqc_full", n_qubits=12, n_layers=5, input_dim=4,
     observables=["Z0Z1Z2Z3", "Z4Z5Z6Z7", "Z8Z9Z10Z11"], rescaling="expectation",
 )
+ARITHMETICS = ("exact", "fast")  # docs/performance.md#the-fast-arithmetic
 MATMULS = ("aten::bmm", "aten::mm", "aten::addmm", "aten::baddbmm")
 
 
@@ -75,10 +78,12 @@ def make_batch(cfg: dict, A: int, B: int, seed: int = 0, device: str = "cpu"):
 # --------------------------------------------------------------------------- study
 
 
-def study_case(cfg: dict, A: int, B: int, device: str = "cpu") -> tuple[Callable, Callable]:
-    model = build_model(cfg)
+def study_case(cfg: dict, A: int, B: int, device: str = "cpu", arithmetic: str = "exact",
+               c1: bool = False) -> tuple[Callable, Callable]:
+    """(training step, greedy action) of A agents; ``c1``: the target network is the online one (C = 1)."""
+    model = build_model(cfg, arithmetic)
     online = model.init_params(range(A), device)
-    target = {k: v.clone() for k, v in online.items()}
+    target = None if c1 else {k: v.clone() for k, v in online.items()}
     lrs = {name: LR[g] for g in model.trainable_groups() for name in model.groups()[g]}
     opt = StackedAMSGrad(online, lrs)
     batch = make_batch(cfg, A, B, device=device)
@@ -159,22 +164,28 @@ def matmul_share(step: Callable[[], object], steps: int = 3) -> dict:
 # --------------------------------------------------------------------------- run
 
 
-# (name, model, agents, batch, agents in the PennyLane peer): the peer runs one QNode per agent in a loop, so its
-# per-agent time does not depend on how many it loops over; the 12-qubit 10-agent case times it on one.
-CASES = [("cartpole_4q", CARTPOLE, 1, 16, 1), ("cartpole_4q", CARTPOLE, 10, 16, 10), ("uqc_12q", UQC12, 1, 32, 1),
-         ("acrobot_12q", ACROBOT12, 10, 32, 1)]
+# (name, model, agents, batch, agents in the PennyLane peer, C = 1): the peer runs one QNode per agent in a loop, so
+# its per-agent time does not depend on how many it loops over; the 12-qubit 10-agent cases time it on one. The
+# qubit-scaling study's 12-qubit CartPole runs have C = 1 (params/qubit_scaling.yaml): its step is the last case.
+CASES = [("cartpole_4q", CARTPOLE, 1, 16, 1, False), ("cartpole_4q", CARTPOLE, 10, 16, 10, False),
+         ("uqc_12q", UQC12, 1, 32, 1, False), ("acrobot_12q", ACROBOT12, 10, 32, 1, False),
+         ("cartpole_12q_c1", UQC12, 10, 16, 1, True)]
+SHARES = [case for case in CASES if case[2] == 10 and case[1] is not CARTPOLE]  # the 12-qubit stacks
 
 
 def run() -> dict:
     rows = []
-    for name, cfg, A, B, peer in CASES:
+    for name, cfg, A, B, peer, c1 in CASES:
         for what, idx in (("train_step", 0), ("greedy_action", 1)):
-            ours = median_ms(study_case(cfg, A, B)[idx]) / A
             theirs = median_ms(pennylane_case(cfg, peer, B)[idx], min_repeats=5, min_seconds=1.0) / peer
-            rows.append(
-                dict(case=name, op=what, agents=A, batch=B if idx == 0 else 1,
-                     study_ms=round(ours, 4), pennylane_ms=round(theirs, 3), speedup=round(theirs / ours, 1))
-            )
-    share = dict(case="acrobot_12q", agents=10, batch=32, **matmul_share(study_case(ACROBOT12, 10, 32)[0]))
+            for arithmetic in ARITHMETICS:
+                ours = median_ms(study_case(cfg, A, B, arithmetic=arithmetic, c1=c1)[idx]) / A
+                rows.append(
+                    dict(case=name, op=what, arithmetic=arithmetic, agents=A, batch=B if idx == 0 else 1,
+                         study_ms=round(ours, 4), pennylane_ms=round(theirs, 3), speedup=round(theirs / ours, 1))
+                )
+    shares = [dict(case=name, arithmetic=arithmetic, agents=A, batch=B,
+                   **matmul_share(study_case(cfg, A, B, arithmetic=arithmetic, c1=c1)[0]))
+              for name, cfg, A, B, _, c1 in SHARES for arithmetic in ARITHMETICS]
     return {"unit": "ms per agent-step (median)", "torch_threads": torch.get_num_threads(), "rows": rows,
-            "matmul_share": [share]}
+            "matmul_share": shares}

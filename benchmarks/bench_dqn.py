@@ -9,7 +9,8 @@ loop for one agent with default.qubit (torch, backprop), which is what independe
 agents cost per agent, however many there are. Both loops start from scratch, so the episodes
 are the short early ones of training, where updates dominate. The packed loops run in both arithmetics
 (``arithmetic: exact``, the reference bits, and ``fast``, docs/performance.md#the-fast-arithmetic), interleaved
-in one process, so that their ratio is measured under the same load.
+in one process, so that their ratio is measured under the same load; so is the qubit-scaling study's 12-qubit
+CartPole run (10 agents, C = 1), cut to its first episodes.
 """
 from __future__ import annotations
 
@@ -33,6 +34,7 @@ from study.validate import FIG3_PARAMS, fig3_config
 EPISODES = {"CartPole-v0": 12, "Acrobot-v1": 2}  # per timed study run
 ARITHMETICS = ("exact", "fast")
 PENNYLANE_STEPS = {"CartPole-v0": 150, "Acrobot-v1": 400}
+QUBIT_SCALING_EPISODES = 3  # of the 12-qubit CartPole slice (no PennyLane peer: one of its steps takes a second)
 
 
 def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
@@ -66,6 +68,21 @@ def packed_rate(episodes: int = EPISODES["CartPole-v0"], agents: int | None = No
     t0 = time.perf_counter()
     m = packing.execute(pack)
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0), pack.agents
+
+
+def qubit_scaling_slice(episodes: int, arithmetic: str = "exact") -> DQNRunConfig:
+    """The 12-qubit CartPole run of params/qubit_scaling.yaml (paper profile; C = 1), cut to ``episodes``."""
+    sweep = load_sweep(project_root() / "params" / "qubit_scaling.yaml", "paper", only=["qubits=12"])
+    (spec,) = [s for s in sweep.runs if s.config.env == "CartPole-v0"]
+    return replace(spec.config, dqn=replace(spec.config.dqn, episodes=episodes), arithmetic=arithmetic)
+
+
+def qubit_scaling_rate(config: DQNRunConfig) -> float:
+    """Agent-steps per second of a qubit-scaling slice (after a one-episode warm-up)."""
+    train(replace(config, dqn=replace(config.dqn, episodes=1)))
+    t0 = time.perf_counter()
+    metrics = train(config)
+    return float(metrics["agent_steps"].sum()) / (time.perf_counter() - t0)
 
 
 def pennylane_rate(env: str, steps: int) -> float:
@@ -134,6 +151,12 @@ def run(repeats: int = 3) -> dict:
             dict(env=env, agents=10, study_agent_steps_per_s=round(ours, 1),
                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))
         )
+        if env == "CartPole-v0":  # interleaved as the packed loops
+            slices = {a: qubit_scaling_slice(QUBIT_SCALING_EPISODES, a) for a in ARITHMETICS}
+            rates = [{a: qubit_scaling_rate(c) for a, c in slices.items()} for _ in range(repeats)]
+            rows += [dict(env=f"{env} qubit_scaling n=12 (C = 1), {QUBIT_SCALING_EPISODES} episodes, {a}",
+                          agents=c.agents, study_agent_steps_per_s=round(float(np.median([r[a] for r in rates])), 1))
+                     for a, c in slices.items()]
         for (per_member, arithmetic), runs in packed_runs.items():
             if runs:
                 packed = float(np.median(runs))

@@ -8,16 +8,12 @@ any, produced them (``meta.cuda``). ``make gpu-check`` runs this after the CUDA 
 """
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 
 import torch
 
-from study.base.paths import project_root
-from study.pipeline.sweep import load_sweep
-from study.trainers.dqn import train
-
 from .bench_circuits import ACROBOT12, CARTPOLE, median_ms, study_case
+from .bench_dqn import qubit_scaling_rate, qubit_scaling_slice
 
 SLICE_EPISODES = 3  # per agent: the early, short episodes, where every step also trains
 
@@ -26,20 +22,9 @@ def _devices() -> list[str]:
     return ["cpu", "cuda"] if torch.cuda.is_available() else ["cpu"]
 
 
-def qubit_scaling_slice(episodes: int = SLICE_EPISODES):
-    """The 12-qubit CartPole run of params/qubit_scaling.yaml (paper profile), cut to ``episodes``."""
-    sweep = load_sweep(project_root() / "params" / "qubit_scaling.yaml", "paper", only=["qubits=12"])
-    (spec,) = [s for s in sweep.runs if s.config.env == "CartPole-v0"]
-    return replace(spec.config, dqn=replace(spec.config.dqn, episodes=episodes))
-
-
 def slice_rate(device: str) -> float:
     """Agent-steps per second of the qubit-scaling slice on ``device`` (after a one-episode warm-up)."""
-    config = replace(qubit_scaling_slice(), device=device)
-    train(replace(config, dqn=replace(config.dqn, episodes=1)))
-    t0 = time.perf_counter()
-    metrics = train(config)
-    return float(metrics["agent_steps"].sum()) / (time.perf_counter() - t0)
+    return qubit_scaling_rate(replace(qubit_scaling_slice(SLICE_EPISODES), device=device))
 
 
 def run() -> dict:
