@@ -34,7 +34,7 @@ def run() -> dict:
         rows.append(dict(case=name, op="train_step", agents=A, batch=B, cpu_ms=round(ms["cpu"], 4),
                          cuda_ms=round(ms["cuda"], 4) if "cuda" in ms else None,
                          cuda_speedup=round(ms["cpu"] / ms["cuda"], 2) if "cuda" in ms else None))
-    rate, sliced = {d: slice_rate(d) for d in _devices()}, qubit_scaling_slice()
+    rate, sliced = {d: slice_rate(d) for d in _devices()}, qubit_scaling_slice(SLICE_EPISODES)
     rows.append(dict(case="qubit_scaling CartPole n=12 slice", op=f"DQN loop, {SLICE_EPISODES} episodes",
                      agents=sliced.agents, batch=sliced.dqn.batch_size,
                      cpu_agent_steps_per_s=round(rate["cpu"], 1),
