@@ -408,7 +408,9 @@ class _PhaseChain(torch.autograd.Function):
     """The chain of :func:`phase_chain` with a hand-written backward (see the section comment).
 
     The backward carries c = conj(grad), so that neither it nor the saved states need a conjugate copy:
-    the matmuls are real, c_x = D c_y, and the angle gradient Im(grad conj(y)) is -Im(c y).
+    the matmuls are real, c_x = D c_y, and the angle gradient Im(grad conj(y)) is -Im(c y). With ``real_grads``
+    (the fast arithmetic) it carries grad itself: grad_x = conj(D) grad_y, and each block's gradient is one real
+    matmul on the (re, im) views.
     """
 
     @staticmethod
@@ -434,67 +436,40 @@ class _PhaseChain(torch.autograd.Function):
     @staticmethod
     def backward(ctx, g):
         n, ring, blocks, real_grads = ctx.spec
-        if real_grads:
-            return _real_grads_backward(ctx, g)
         saved, nb = ctx.saved_tensors, len(blocks)
         Lp = (len(saved) - 2) // (2 * nb)
         mats, inputs, (fa, fb) = saved[: Lp * nb], saved[Lp * nb : 2 * Lp * nb], saved[2 * Lp * nb :]
         A, N, B = g.shape
         shape = (A, 2 ** _halves(n)[0], 2, -1, 2, B)
         zg = _chain_tables(n, ring, mats[0].dtype, g.device)[4]
-        c = g.conj().resolve_conj()
+        if real_grads:  # g itself (one copy where it comes as a conjugate view); conj(D) from the small factors
+            c, fa, fb = g.resolve_conj(), fa.conj().resolve_conj(), fb.conj().resolve_conj()
+        else:
+            c = g.conj().resolve_conj()
+        block_grad = _real_block_grad if real_grads else _block_grad
         g_mats: list[torch.Tensor | None] = [None] * len(mats)
         g_angles = []
         for layer in reversed(range(Lp)):
             for j in reversed(range(nb)):
                 i, (start, k) = layer * nb + j, blocks[j]
                 if ctx.needs_input_grad[4 + i]:
-                    g_mats[i] = _block_grad(c, inputs[i], 2**start, 2**k)
+                    g_mats[i] = block_grad(c, inputs[i], 2**start, 2**k)
                 c = _matmul_samples(mats[i].transpose(-1, -2), c, 2**start, 2**k)
-            t = torch.view_as_real(c * inputs[layer * nb]).view(A, N, 2 * B)
-            g_angles.append(torch.matmul(zg.T, t)[..., 1::2])  # -dL/dtheta summed against [Z | 1]: (A, n+1, B)
+            if real_grads:  # dL/dphi = Im(g conj(y)) on the two planes, summed against [Z | 1]: (A, n+1, B)
+                y, cr = torch.view_as_real(inputs[layer * nb]), torch.view_as_real(c)
+                g_angles.append(torch.matmul(zg.T, cr[..., 1] * y[..., 0] - cr[..., 0] * y[..., 1]))
+            else:
+                t = torch.view_as_real(c * inputs[layer * nb]).view(A, N, 2 * B)
+                g_angles.append(torch.matmul(zg.T, t)[..., 1::2])  # -dL/dtheta summed against [Z | 1]: (A, n+1, B)
             c = c.view(shape).mul_(fa[:, layer]).mul_(fb[:, layer]).view(A, N, B)
         g_angles.reverse()
-        dtheta = torch.stack(g_angles, dim=1).neg_()  # (A, L', n+1, B)
+        dtheta = torch.stack(g_angles, dim=1)  # (A, L', n+1, B)
+        if not real_grads:
+            dtheta.neg_()
         if ctx.x0_shape[-1] == 1 and B > 1:
             c = c.sum(-1, keepdim=True)
-        g_x0 = c.real if ctx.x0_real else c.conj()
+        g_x0 = c.real if ctx.x0_real else c if real_grads else c.conj()
         return None, g_x0, -0.5 * dtheta[:, :, :n], dtheta[:, 0, n], *g_mats
-
-
-def _real_grads_backward(ctx, g):
-    """The fast arithmetic's backward of :class:`_PhaseChain` (docs/performance.md#the-fast-arithmetic): it carries
-    the gradient g itself (one copy, where g comes as a conjugate view), so that each block's gradient
-    Re(g conj(h)^T) is one real matmul on the (re, im) views, half the work of the complex one, and the angle
-    gradient Im(g conj(y)) is real products on the two planes; the same operations otherwise."""
-    n, ring, blocks, _ = ctx.spec
-    saved, nb = ctx.saved_tensors, len(blocks)
-    Lp = (len(saved) - 2) // (2 * nb)
-    mats, inputs, (fa, fb) = saved[: Lp * nb], saved[Lp * nb : 2 * Lp * nb], saved[2 * Lp * nb :]
-    A, N, B = g.shape
-    shape = (A, 2 ** _halves(n)[0], 2, -1, 2, B)
-    zg = _chain_tables(n, ring, mats[0].dtype, g.device)[4]
-    fa, fb = fa.conj().resolve_conj(), fb.conj().resolve_conj()  # small: the diagonals' factors
-    c = g.resolve_conj()
-    g_mats: list[torch.Tensor | None] = [None] * len(mats)
-    g_angles = []
-    for layer in reversed(range(Lp)):
-        for j in reversed(range(nb)):
-            i, (start, k) = layer * nb + j, blocks[j]
-            if ctx.needs_input_grad[4 + i]:
-                g_mats[i] = _real_block_grad(c, inputs[i], 2**start, 2**k)
-            c = _matmul_samples(mats[i].transpose(-1, -2), c, 2**start, 2**k)
-        y = torch.view_as_real(inputs[layer * nb])
-        cr = torch.view_as_real(c)
-        t = cr[..., 1] * y[..., 0] - cr[..., 0] * y[..., 1]  # Im(g conj(y)) = dL/dphi (A, N, B)
-        g_angles.append(torch.matmul(zg.T, t))  # against [Z | 1]: (A, n+1, B)
-        c = c.view(shape).mul_(fa[:, layer]).mul_(fb[:, layer]).view(A, N, B)  # conj(D) g
-    g_angles.reverse()
-    dtheta = torch.stack(g_angles, dim=1)  # (A, L', n+1, B)
-    if ctx.x0_shape[-1] == 1 and B > 1:
-        c = c.sum(-1, keepdim=True)
-    g_x0 = c.real if ctx.x0_real else c
-    return None, g_x0, -0.5 * dtheta[:, :, :n], dtheta[:, 0, n], *g_mats
 
 
 def _real_block_grad(g: torch.Tensor, h: torch.Tensor, left: int, d: int) -> torch.Tensor:
@@ -517,7 +492,9 @@ def phase_chain(
     preceded by the CZ ring when ring is set, and times exp(i phase0) (phase0 (A, B)) in the first layer;
     mats (A, L', n, 2, 2) real: P_l is one 2x2 per qubit, applied in blocks of up to AGENT_BLOCK qubits.
     Needs n >= 3. Agents are independent, so on the CPU they run in slices of about CHAIN_BYTES of state.
-    ``real_grads`` (the fast arithmetic): the backward of :func:`_real_grads_backward`, other float bits.
+    ``real_grads`` (the fast arithmetic, docs/performance.md#the-fast-arithmetic): the backward carries the gradient
+    itself instead of its conjugate, so that each block's gradient is one real matmul (:func:`_real_block_grad`), half
+    the work of the complex one; other float bits.
     """
     n, Lp = angles.shape[-2], angles.shape[1]
     count = -(-n // AGENT_BLOCK)
