@@ -394,14 +394,20 @@ def _chain_factors(n: int, ring: bool, angles: torch.Tensor, phase0: torch.Tenso
     return fa.unsqueeze(-3), fb.view(A, Lp, 1, 2, 2 ** (nb - 2), 2, B)
 
 
-def _block_grad(c: torch.Tensor, h: torch.Tensor, left: int, d: int) -> torch.Tensor:
-    """Gradient (A, d, d) of a real block m applied by _matmul_samples(m, h, left, d), c the conjugate of the
-    output's gradient: Re sum conj(grad) conj(h)^T = Re sum c h^T, one complex matmul (no conjugate copies)."""
+def _block_grad(c: torch.Tensor, h: torch.Tensor, left: int, d: int, real_grads: bool) -> torch.Tensor:
+    """Gradient (A, d, d) of a real block m applied by _matmul_samples(m, h, left, d). c is the conjugate of the
+    output's gradient: Re sum conj(grad) conj(h)^T = Re sum c h^T, one complex matmul (no conjugate copies); with
+    ``real_grads`` c is the gradient itself: Re(c conj(h)^T) = c_re h_re^T + c_im h_im^T, one real matmul on the
+    (re, im) views, half the work."""
     A = c.shape[0]
+    if real_grads:
+        c, h = torch.view_as_real(c), torch.view_as_real(h)
     c4, h4 = c.reshape(A, left, d, -1), h.reshape(A, left, d, -1)
     if left == 1:
-        return torch.matmul(c4[:, 0], h4[:, 0].transpose(-1, -2)).real
-    return torch.matmul(c4, h4.transpose(-1, -2)).sum(1).real
+        out = torch.matmul(c4[:, 0], h4[:, 0].transpose(-1, -2))
+    else:
+        out = torch.matmul(c4, h4.transpose(-1, -2)).sum(1)
+    return out if real_grads else out.real
 
 
 class _PhaseChain(torch.autograd.Function):
@@ -446,14 +452,13 @@ class _PhaseChain(torch.autograd.Function):
             c, fa, fb = g.resolve_conj(), fa.conj().resolve_conj(), fb.conj().resolve_conj()
         else:
             c = g.conj().resolve_conj()
-        block_grad = _real_block_grad if real_grads else _block_grad
         g_mats: list[torch.Tensor | None] = [None] * len(mats)
         g_angles = []
         for layer in reversed(range(Lp)):
             for j in reversed(range(nb)):
                 i, (start, k) = layer * nb + j, blocks[j]
                 if ctx.needs_input_grad[4 + i]:
-                    g_mats[i] = block_grad(c, inputs[i], 2**start, 2**k)
+                    g_mats[i] = _block_grad(c, inputs[i], 2**start, 2**k, real_grads)
                 c = _matmul_samples(mats[i].transpose(-1, -2), c, 2**start, 2**k)
             if real_grads:  # dL/dphi = Im(g conj(y)) on the two planes, summed against [Z | 1]: (A, n+1, B)
                 y, cr = torch.view_as_real(inputs[layer * nb]), torch.view_as_real(c)
@@ -472,16 +477,6 @@ class _PhaseChain(torch.autograd.Function):
         return None, g_x0, -0.5 * dtheta[:, :, :n], dtheta[:, 0, n], *g_mats
 
 
-def _real_block_grad(g: torch.Tensor, h: torch.Tensor, left: int, d: int) -> torch.Tensor:
-    """Gradient (A, d, d) of a real block m applied by _matmul_samples(m, h, left, d), g the output's gradient:
-    Re(g conj(h)^T) = g_re h_re^T + g_im h_im^T, one real matmul on the (re, im) views."""
-    A = g.shape[0]
-    g4, h4 = torch.view_as_real(g).reshape(A, left, d, -1), torch.view_as_real(h).reshape(A, left, d, -1)
-    if left == 1:
-        return torch.matmul(g4[:, 0], h4[:, 0].transpose(-1, -2))
-    return torch.matmul(g4, h4.transpose(-1, -2)).sum(1)
-
-
 def phase_chain(
     x0: torch.Tensor, angles: torch.Tensor, phase0: torch.Tensor, mats: torch.Tensor, ring: bool,
     real_grads: bool = False,
@@ -493,7 +488,7 @@ def phase_chain(
     mats (A, L', n, 2, 2) real: P_l is one 2x2 per qubit, applied in blocks of up to AGENT_BLOCK qubits.
     Needs n >= 3. Agents are independent, so on the CPU they run in slices of about CHAIN_BYTES of state.
     ``real_grads`` (the fast arithmetic, docs/performance.md#the-fast-arithmetic): the backward carries the gradient
-    itself instead of its conjugate, so that each block's gradient is one real matmul (:func:`_real_block_grad`), half
+    itself instead of its conjugate, so that each block's gradient is one real matmul (:func:`_block_grad`), half
     the work of the complex one; other float bits.
     """
     n, Lp = angles.shape[-2], angles.shape[1]
