@@ -24,6 +24,7 @@ from typing import Callable
 import torch
 
 from study.base.config import to_dict
+from study.numerics.circuits.fast import ARITHMETICS
 from study.numerics.gradients import loss_and_grads
 from study.numerics.models import build_model
 from study.numerics.optim import StackedAMSGrad
@@ -42,7 +43,6 @@ ACROBOT12 = dict(
     family="uqc_full", n_qubits=12, n_layers=5, input_dim=4,
     observables=["Z0Z1Z2Z3", "Z4Z5Z6Z7", "Z8Z9Z10Z11"], rescaling="expectation",
 )
-ARITHMETICS = ("exact", "fast")  # docs/performance.md#the-fast-arithmetic
 MATMULS = ("aten::bmm", "aten::mm", "aten::addmm", "aten::baddbmm")
 
 
@@ -170,7 +170,7 @@ def matmul_share(step: Callable[[], object], steps: int = 3) -> dict:
 CASES = [("cartpole_4q", CARTPOLE, 1, 16, 1, False), ("cartpole_4q", CARTPOLE, 10, 16, 10, False),
          ("uqc_12q", UQC12, 1, 32, 1, False), ("acrobot_12q", ACROBOT12, 10, 32, 1, False),
          ("cartpole_12q_c1", UQC12, 10, 16, 1, True)]
-SHARES = [case for case in CASES if case[2] == 10 and case[1] is not CARTPOLE]  # the 12-qubit stacks
+SHARES = [case for case in CASES if case[0] in ("acrobot_12q", "cartpole_12q_c1")]  # the 12-qubit stacks
 
 
 def run() -> dict:

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from study.base.paths import project_root
+from study.numerics.circuits.fast import ARITHMETICS
 from study.numerics.envs import env_spec, make_env, preprocess
 from study.numerics.models import build_model
 from study.pennylane_ref import qnode
@@ -32,9 +33,10 @@ from study.trainers.dqn import DQNRunConfig, train
 from study.validate import FIG3_PARAMS, fig3_config
 
 EPISODES = {"CartPole-v0": 12, "Acrobot-v1": 2}  # per timed study run
-ARITHMETICS = ("exact", "fast")
 PENNYLANE_STEPS = {"CartPole-v0": 150, "Acrobot-v1": 400}
-QUBIT_SCALING_EPISODES = 3  # of the 12-qubit CartPole slice (no PennyLane peer: one of its steps takes a second)
+# Of the 12-qubit CartPole slice: the early, short episodes, where every step also trains (no PennyLane peer: one of
+# its steps takes a second).
+QUBIT_SCALING_EPISODES = 3
 
 
 def config(env: str, agents: int, episodes: int) -> DQNRunConfig:
@@ -70,7 +72,7 @@ def packed_rate(episodes: int = EPISODES["CartPole-v0"], agents: int | None = No
     return float(m["agent_steps"].sum()) / (time.perf_counter() - t0), pack.agents
 
 
-def qubit_scaling_slice(episodes: int, arithmetic: str = "exact") -> DQNRunConfig:
+def qubit_scaling_slice(episodes: int = QUBIT_SCALING_EPISODES, arithmetic: str = "exact") -> DQNRunConfig:
     """The 12-qubit CartPole run of params/qubit_scaling.yaml (paper profile; C = 1), cut to ``episodes``."""
     sweep = load_sweep(project_root() / "params" / "qubit_scaling.yaml", "paper", only=["qubits=12"])
     (spec,) = [s for s in sweep.runs if s.config.env == "CartPole-v0"]
@@ -152,7 +154,7 @@ def run(repeats: int = 3) -> dict:
                  pennylane_agent_steps_per_s=round(theirs, 2), speedup=round(ours / theirs, 1))
         )
         if env == "CartPole-v0":  # interleaved as the packed loops
-            slices = {a: qubit_scaling_slice(QUBIT_SCALING_EPISODES, a) for a in ARITHMETICS}
+            slices = {a: qubit_scaling_slice(arithmetic=a) for a in ARITHMETICS}
             rates = [{a: qubit_scaling_rate(c) for a, c in slices.items()} for _ in range(repeats)]
             rows += [dict(env=f"{env} qubit_scaling n=12 (C = 1), {QUBIT_SCALING_EPISODES} episodes, {a}",
                           agents=c.agents, study_agent_steps_per_s=round(float(np.median([r[a] for r in rates])), 1))

@@ -13,9 +13,7 @@ from dataclasses import replace
 import torch
 
 from .bench_circuits import ACROBOT12, CARTPOLE, median_ms, study_case
-from .bench_dqn import qubit_scaling_rate, qubit_scaling_slice
-
-SLICE_EPISODES = 3  # per agent: the early, short episodes, where every step also trains
+from .bench_dqn import QUBIT_SCALING_EPISODES, qubit_scaling_rate, qubit_scaling_slice
 
 
 def _devices() -> list[str]:
@@ -24,7 +22,7 @@ def _devices() -> list[str]:
 
 def slice_rate(device: str) -> float:
     """Agent-steps per second of the qubit-scaling slice on ``device`` (after a one-episode warm-up)."""
-    return qubit_scaling_rate(replace(qubit_scaling_slice(SLICE_EPISODES), device=device))
+    return qubit_scaling_rate(replace(qubit_scaling_slice(), device=device))
 
 
 def run() -> dict:
@@ -34,8 +32,8 @@ def run() -> dict:
         rows.append(dict(case=name, op="train_step", agents=A, batch=B, cpu_ms=round(ms["cpu"], 4),
                          cuda_ms=round(ms["cuda"], 4) if "cuda" in ms else None,
                          cuda_speedup=round(ms["cpu"] / ms["cuda"], 2) if "cuda" in ms else None))
-    rate, sliced = {d: slice_rate(d) for d in _devices()}, qubit_scaling_slice(SLICE_EPISODES)
-    rows.append(dict(case="qubit_scaling CartPole n=12 slice", op=f"DQN loop, {SLICE_EPISODES} episodes",
+    rate, sliced = {d: slice_rate(d) for d in _devices()}, qubit_scaling_slice()
+    rows.append(dict(case="qubit_scaling CartPole n=12 slice", op=f"DQN loop, {QUBIT_SCALING_EPISODES} episodes",
                      agents=sliced.agents, batch=sliced.dqn.batch_size,
                      cpu_agent_steps_per_s=round(rate["cpu"], 1),
                      cuda_agent_steps_per_s=round(rate["cuda"], 1) if "cuda" in rate else None))
