@@ -107,12 +107,11 @@ def _kron_matrices(mats: torch.Tensor) -> torch.Tensor:
     return _kron_list(mats.unbind(-3))
 
 
-def _blocks(n: int) -> list[tuple[int, int]]:
-    """(start, size) of ceil(n / BLOCK) contiguous qubit blocks of near-equal size."""
-    count = -(-n // BLOCK)
+def kron_blocks(n: int, size: int) -> tuple[tuple[int, int], ...]:
+    """(first qubit, size) of ceil(n / size) contiguous qubit blocks of near-equal size (differing by at most one)."""
+    count = -(-n // size)
     sizes = [n // count + (i < n % count) for i in range(count)]
-    starts = [sum(sizes[:i]) for i in range(count)]
-    return list(zip(starts, sizes))
+    return tuple((sum(sizes[:i]), k) for i, k in enumerate(sizes))
 
 
 def _apply_blocks(state: torch.Tensor, n: int, blocks: Sequence[tuple[int, int, torch.Tensor]]) -> torch.Tensor:
@@ -134,7 +133,7 @@ def apply_product(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     """Apply one single-qubit matrix per qubit, mats (..., n, 2, 2), to state (..., 2^n)."""
     n = mats.shape[-3]
     per_qubit = mats.unbind(-3)
-    blocks = [(start, k, _kron_list(per_qubit[start : start + k])) for start, k in _blocks(n)]
+    blocks = [(start, k, _kron_list(per_qubit[start : start + k])) for start, k in kron_blocks(n, BLOCK)]
     return _apply_blocks(state, n, blocks)
 
 
@@ -297,13 +296,8 @@ def apply_shared(state: torch.Tensor, mats: torch.Tensor) -> torch.Tensor:
     if n <= DENSE_MAX:
         return _matmul_samples(_kron_matrices(mats), state, 1, 2**n)
     per_qubit = mats.unbind(-3)
-    count = -(-n // AGENT_BLOCK)
-    start = 0
-    for i in range(count):
-        k = n // count + (i < n % count)
-        block = _kron_list(per_qubit[start : start + k])
-        state = _matmul_samples(block, state, 2**start, 2**k)
-        start += k
+    for start, k in kron_blocks(n, AGENT_BLOCK):
+        state = _matmul_samples(_kron_list(per_qubit[start : start + k]), state, 2**start, 2**k)
     return state
 
 
@@ -492,9 +486,7 @@ def phase_chain(
     the work of the complex one; other float bits.
     """
     n, Lp = angles.shape[-2], angles.shape[1]
-    count = -(-n // AGENT_BLOCK)
-    sizes = [n // count + (i < n % count) for i in range(count)]
-    blocks = tuple((sum(sizes[:i]), k) for i, k in enumerate(sizes))
+    blocks = kron_blocks(n, AGENT_BLOCK)
     per_qubit = mats.unbind(-3)
     kron = [_kron_list([q[:, layer] for q in per_qubit[s : s + k]]) for layer in range(Lp) for s, k in blocks]
     spec, (A, B) = (n, ring, blocks, real_grads), phase0.shape

@@ -366,22 +366,16 @@ def _skolik_dense_layers(family: Any, theta: torch.Tensor) -> dict[str, torch.Te
     return out
 
 
-def _blocks(n: int) -> list[tuple[int, int]]:
-    """(start, size) of the Kronecker blocks of an n-qubit product (as study.simulator.apply_shared)."""
-    count = -(-n // sim.AGENT_BLOCK)
-    sizes = [n // count + (i < n % count) for i in range(count)]
-    return [(sum(sizes[:i]), k) for i, k in enumerate(sizes)]
-
-
 def _kron_blocks(M: torch.Tensor, name: str) -> dict[str, torch.Tensor]:
     """Per-qubit matrices (A, L, n, 2, 2) as Kronecker blocks ``name0``, ``name1``, ... (A, L, 2^k, 2^k)."""
-    return {f"{name}{i}": sim.kron_matrices(M[..., s : s + k, :, :]) for i, (s, k) in enumerate(_blocks(M.shape[-3]))}
+    blocks = sim.kron_blocks(M.shape[-3], sim.AGENT_BLOCK)
+    return {f"{name}{i}": sim.kron_matrices(M[..., s : s + k, :, :]) for i, (s, k) in enumerate(blocks)}
 
 
 def _hadamard_blocks(n: int, dtype, device) -> list[torch.Tensor]:
     """H^n as Kronecker blocks (1, 2^k, 2^k) of :func:`_blocks`."""
     h = sim.constant("h", n, dtype, device)
-    return [sim.kron_matrices(h[s : s + k])[None] for s, k in _blocks(n)]
+    return [sim.kron_matrices(h[s : s + k])[None] for s, k in sim.kron_blocks(n, sim.AGENT_BLOCK)]
 
 
 def _hadamard_planes(x: torch.Tensor, n: int) -> torch.Tensor:
@@ -389,7 +383,7 @@ def _hadamard_planes(x: torch.Tensor, n: int) -> torch.Tensor:
     if n <= sim.DENSE_MAX:
         return torch.matmul(sim.constant("hd", n, x.dtype, x.device), x)
     A, _, N, B = x.shape
-    for (s, k), hb in zip(_blocks(n), _hadamard_blocks(n, x.dtype, x.device)):
+    for (s, k), hb in zip(sim.kron_blocks(n, sim.AGENT_BLOCK), _hadamard_blocks(n, x.dtype, x.device)):
         x = torch.matmul(hb[:, None, None], x.reshape(A, 2, 2**s, 2**k, -1)).reshape(A, 2, N, B)
     return x
 
@@ -460,7 +454,7 @@ def _skolik(family: Any, params: dict, x: torch.Tensor, lay: dict) -> torch.Tens
 def _skolik_blocks(family: Any, phi: torch.Tensor, lay: dict, x0: torch.Tensor) -> torch.Tensor:
     """Above DENSE_MAX qubits: K and H^n as real Kronecker blocks, the shared phase and the ring as diagonals."""
     n, dt, dev = family.n, family.dtype, phi.device
-    blocks = _blocks(n)
+    blocks = sim.kron_blocks(n, sim.AGENT_BLOCK)
     count = len(blocks)
     hb = _hadamard_blocks(n, dt, dev)
     cz = sim.constant("cz", n, dt, dev)[None] if family.config.entanglement else None
